@@ -2,6 +2,16 @@ site_name: studio
 site_description: Semi-active MR-damper control of base-isolated structures, centred on CasADi
 theme:
   name: material
+plugins:
+  - search
+  - mkdocstrings:
+      handlers:
+        python:
+          options:
+            docstring_style: numpy
+            show_source: false
+            show_root_heading: true
+            heading_level: 3
 nav:
   - Home: index.md
   - Tutorials:
@@ -13,6 +23,8 @@ nav:
       - "Deploy: generate C for the 500 Hz loop": tutorials/60-deploy-c.md
       - NMPC beside LPV: tutorials/70-nmpc-beside-lpv.md
   - Reference:
+      - Architecture: architecture.md
+      - API: api.md
       - Models: models.md
       - Simulator: simulator.md
       - Time scale and passive baseline: baselines.md

@@ -24,24 +24,24 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import emit  # noqa: E402  (prints the figures with json.dumps as the last line)
 
 from studio.codegen import GeneratedController, generate, measure, time_step  # noqa: E402
-from studio.codegen.report import BUDGET_NS, RecordingController  # noqa: E402
+from studio.paper.codegen import BUDGET_NS, RecordingController  # noqa: E402
 from studio.controllers.registry import known_kinds, resolve  # noqa: E402
 from studio.errors import StudioError  # noqa: E402
 from studio.problem import default_problem  # noqa: E402
-from studio.runner import prepare_motion  # noqa: E402
-from studio.simulate import simulate  # noqa: E402
+from studio.simulation.case import prepare_motion  # noqa: E402
+from studio.simulation.simulate import simulate  # noqa: E402
 
 
 def bench(problem, spec: str, work: Path, repeats: int) -> dict:
     setup = resolve(spec, problem)
-    d = work / setup.name
-    generate(setup.controller, problem, d, name=setup.name)
+    d = work / setup.kind
+    generate(setup, problem, d, name=setup.kind)
     rec = RecordingController(GeneratedController(d))
     simulate(problem, prepare_motion(problem, "el-centro", 0.6), rec, noise_seed=1)
     t = time_step(d, rec.raw, repeats=repeats)
     t32 = time_step(d, rec.raw, repeats=repeats, real="float")
     sizes = measure(d)
-    print(f"{setup.name}: {t['samples']} samples x {repeats}: median {t['median_ns']} ns, p99 {t['p99_ns']} ns, "
+    print(f"{setup.kind}: {t['samples']} samples x {repeats}: median {t['median_ns']} ns, p99 {t['p99_ns']} ns, "
           f"max {t['max_ns']} ns, per-sample best-of-repeats worst {t['wcet_ns']} ns "
           f"(timer {t['timer_overhead_ns']} ns; untimed mean {t['untimed_mean_ns']:.0f} ns); "
           f"float median {t32['median_ns']} ns; code {sizes.code_bytes} B, static RAM {sizes.static_ram_bytes} B",

@@ -26,9 +26,11 @@ import numpy as np
 def main() -> dict:
     t_import = time.perf_counter()
     from studio import jit
-    from studio.identify import ForceData, compare_models, fit_nonlinear, select_moving, simulate_experiment
-    from studio.models.dampers import MODIFIED_BINGHAM_DEFAULTS, make_damper
+    from studio.identification import ForceData, compare_models, fit_nonlinear, select_moving, simulate_experiment
+    from studio.models.dampers import make_damper
     from studio.problem import default_problem
+
+    DEVICE = default_problem().damper.params
     import_s = time.perf_counter() - t_import
 
     n, dt, starts = 35_000, 0.002, 20
@@ -36,7 +38,7 @@ def main() -> dict:
     phase = 2 * np.pi * (1.0 * t + 9.0 * t ** 2 / (2 * t[-1]))
     xd = 0.25 * (0.55 + 0.45 * np.sin(2 * np.pi * t / (t[-1] / 4))) * np.sin(phase)
     v = 2.5 + 2.5 * np.sin(2 * np.pi * 2.0 * t)
-    f = make_damper("modified-bingham").force(xd, v) + 0.02 * np.random.default_rng(0).standard_normal(n)
+    f = make_damper("modified-bingham", DEVICE).force(xd, v) + 0.02 * np.random.default_rng(0).standard_normal(n)
     data = select_moving(ForceData(t, xd, v, f, source="benchmark"), min_speed=0.0)
     assert data.used.sum() == n
 
@@ -48,7 +50,7 @@ def main() -> dict:
     t0 = time.perf_counter()
     fit_nonlinear(data, starts=starts, seed=1)
     second = time.perf_counter() - t0
-    err = max(abs(fit.params[k] - x) / x for k, x in MODIFIED_BINGHAM_DEFAULTS.items())
+    err = max(abs(fit.params[k] - x) / x for k, x in DEVICE.items())
     iters = sum(s.iterations for s in fit.starts)
 
     problem = default_problem()

@@ -27,12 +27,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import emit  # prints the figures with json.dumps as the last line
 
 from studio.codegen import GeneratedController, generate, measure, time_step
-from studio.codegen.report import RecordingController
+from studio.paper.codegen import RecordingController
 from studio.controllers.nmpc import NMPCRTI, NMPCIpopt
 from studio.excitation import GroundMotion
 from studio.problem import default_problem
-from studio.runner import prepare_motion
-from studio.simulate import simulate
+from studio.simulation.case import prepare_motion
+from studio.simulation.simulate import simulate
 
 
 def main() -> None:

@@ -22,8 +22,8 @@ from studio.controllers import Passive  # noqa: E402
 from studio.models.plant import STICK_TAU, STICTION_BAND  # noqa: E402
 from studio.models.structure import ShearBuilding  # noqa: E402
 from studio.problem import default_problem  # noqa: E402
-from studio.runner import prepare_motion  # noqa: E402
-from studio.simulate import simulate  # noqa: E402
+from studio.simulation.case import prepare_motion  # noqa: E402
+from studio.simulation.simulate import simulate  # noqa: E402
 
 
 def numpy_loop(problem, ag: np.ndarray, dt: float, substeps: int, v: float) -> np.ndarray:
@@ -86,7 +86,7 @@ def main():
 
     others = {}
     for spec in ("lpv", "clipped_optimal"):
-        c = resolve(spec, problem).controller
+        c = resolve(spec, problem)
         simulate(problem, motion, c)
         ts = []
         for _ in range(5):

@@ -11,33 +11,50 @@ over the uncontrolled peak base shear, J7 RMS base drift, J8 RMS absolute floor 
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
-from studio.simulate import SimulationResult
+if TYPE_CHECKING:  # metrics are pure functions of a response: no import of the simulator
+    from studio.simulation.simulate import SimulationResult
 
 CM = 100.0
-#: The keys of :func:`case_metrics`, in order (studies and reports may select among them).
-METRIC_NAMES = (
-    "peak_acc2_cm_s2", "rms_acc2_cm_s2", "peak_drift_cm", "rms_drift_cm", "peak_voltage_v", "mean_voltage_v",
-    "peak_interstory_drift_cm", "peak_floor_acc_cm_s2", "rms_floor_acc_cm_s2", "peak_force_n", "rms_force_n",
-    "peak_ground_acc_cm_s2", "rms_ground_acc_cm_s2", "peak_damper_velocity_m_s",
-)
+#: metric name -> (unit, description), in the order of :func:`case_metrics`; every results.json
+#: case and every study row has these keys
+METRICS: dict[str, tuple[str, str]] = {
+    "peak_acc2_cm_s2": ("cm/s^2", "peak absolute acceleration of the top floor"),
+    "rms_acc2_cm_s2": ("cm/s^2", "RMS absolute acceleration of the top floor"),
+    "peak_drift_cm": ("cm", "peak base drift (base relative to the table)"),
+    "rms_drift_cm": ("cm", "RMS base drift"),
+    "peak_voltage_v": ("V", "peak applied (saturated) voltage"),
+    "mean_voltage_v": ("V", "mean applied voltage"),
+    "rms_voltage_v": ("V", "RMS applied voltage"),
+    "peak_interstory_drift_cm": ("cm", "peak interstory drift over the stories above the base (0 without stories)"),
+    "peak_floor_acc_cm_s2": ("cm/s^2", "peak absolute acceleration over all floors, base included"),
+    "rms_floor_acc_cm_s2": ("cm/s^2", "largest RMS absolute acceleration over all floors, base included"),
+    "peak_force_n": ("N", "peak damper force"),
+    "rms_force_n": ("N", "RMS damper force"),
+    "peak_ground_acc_cm_s2": ("cm/s^2", "peak table (ground) acceleration as played"),
+    "rms_ground_acc_cm_s2": ("cm/s^2", "RMS table (ground) acceleration as played"),
+    "peak_damper_velocity_m_s": ("m/s", "peak damper velocity"),
+}
+METRIC_NAMES = tuple(METRICS)
 
 
 def _peak(x) -> float:
-    return float(np.max(np.abs(x))) if np.size(x) else 0.0
+    return float(np.max(np.abs(x))) if np.size(x) else float("nan")
 
 
 def _rms(x) -> float:
-    return float(np.sqrt(np.mean(np.square(x)))) if np.size(x) else 0.0
+    return float(np.sqrt(np.mean(np.square(x)))) if np.size(x) else float("nan")
 
 
-def _floors(result: SimulationResult, prefix: str) -> list[np.ndarray]:
+def _floors(result: "SimulationResult", prefix: str) -> list[np.ndarray]:
     return [v for k, v in result.outputs.items() if k.startswith(prefix)]
 
 
-def case_metrics(result: SimulationResult) -> dict[str, float]:
-    """Peaks and RMS values of one run (keys carry their units)."""
+def case_metrics(result: "SimulationResult") -> dict[str, float]:
+    """Peaks and RMS values of one run: the keys of :data:`METRICS` (each carries its unit)."""
     acc = _floors(result, "acc_")
     top = acc[-1]
     drift = result.outputs["drift_base"]
@@ -50,6 +67,7 @@ def case_metrics(result: SimulationResult) -> dict[str, float]:
         "rms_drift_cm": _rms(drift) * CM,
         "peak_voltage_v": _peak(result.voltage),
         "mean_voltage_v": float(np.mean(result.voltage)),
+        "rms_voltage_v": _rms(result.voltage),
         "peak_interstory_drift_cm": max((_peak(s) for s in stories), default=0.0) * CM,
         "peak_floor_acc_cm_s2": max(_peak(a) for a in acc) * CM,
         "rms_floor_acc_cm_s2": max(_rms(a) for a in acc) * CM,
@@ -61,14 +79,14 @@ def case_metrics(result: SimulationResult) -> dict[str, float]:
     }
 
 
-def shears(result: SimulationResult, mass: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def shears(result: "SimulationResult", mass: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Base shear (force into the foundation, N) and first-story (structural) shear (N)."""
     acc = np.vstack(_floors(result, "acc_"))
     inertial = np.asarray(mass, float) @ acc
     return inertial.sum(axis=0), inertial[1:].sum(axis=0)
 
 
-def j_indices(result: SimulationResult, uncontrolled: SimulationResult, mass: np.ndarray) -> dict[str, float]:
+def j_indices(result: "SimulationResult", uncontrolled: "SimulationResult", mass: np.ndarray) -> dict[str, float]:
     """J1..J8 of the base-isolation benchmark, normalised by the ``uncontrolled`` run."""
     base, story = shears(result, mass)
     base0, story0 = shears(uncontrolled, mass)

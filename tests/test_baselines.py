@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from studio.baselines import fit_time_scale, passive_sweep
+from studio.paper.baselines import fit_time_scale, passive_sweep
 
 
 def test_passive_sweep_shape_and_best(problem):

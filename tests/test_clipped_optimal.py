@@ -15,7 +15,7 @@ from studio.controllers.clipped_optimal import (ClippedOptimal, ClippedOptimalDe
 from studio.controllers.passive import Passive
 from studio.errors import StudioInputError
 from studio.excitation import load_record
-from studio.simulate import build_plant, simulate
+from studio.simulation.simulate import build_plant, simulate
 
 SETTLE_S = 1.0  # transient of the estimator from rest, excluded from tracking errors
 
@@ -168,7 +168,7 @@ def test_design_json_roundtrip_and_registry(problem, design, tmp_path):
     assert back.weights == design.weights and back.state_names == design.state_names
     setup = registry.resolve(f"clipped_optimal:{path}", problem)
     assert setup.name == "clipped_optimal" and setup.damper
-    assert np.array_equal(setup.controller.design.M, design.M)
+    assert np.array_equal(setup.design.M, design.M)
     assert "clipped_optimal" in registry.known_kinds()
     meas = np.array([1e-3, 2e-3, 0.5, -0.3, 0.02])
     a, b = ClippedOptimal(back), ClippedOptimal(design)

@@ -15,7 +15,7 @@ from studio.codegen import (STRICT_CFLAGS, Call, Channel, GeneratedController, P
                             save_controller)
 from studio.codegen.build import compile_strict
 from studio.codegen.core import forbidden_calls
-from studio.codegen.report import closed_loop_comparison, double_and_float_runs
+from studio.paper.codegen import closed_loop_comparison, double_and_float_runs
 from studio.controllers import Passive
 from studio.controllers.clipped_optimal import ClippedOptimal, design_clipped_optimal
 from studio.errors import StudioInputError
@@ -175,7 +175,7 @@ def test_controller_file_round_trip_and_errors(problem, co, tmp_path):
 def test_cli_codegen_then_simulate_with_c_in_the_loop(problem, co, tmp_path, capsys):
     from studio.cli import main
     from studio.controllers.registry import resolve
-    from studio.runner import run_case
+    from studio.simulation.case import run_case
 
     path = save_controller(co, tmp_path / "co.json", problem)
     out = tmp_path / "gen"
@@ -238,7 +238,7 @@ def test_lpv_controller_generates_fits_8kb_and_equals_python(problem, tmp_path):
     from studio.controllers.registry import resolve
 
     try:
-        lpv = resolve("lpv", problem).controller
+        lpv = resolve("lpv", problem)
     except ImportError as exc:
         pytest.skip(f"LPV synthesis not available yet: {exc}")
     generate(lpv, problem, tmp_path, name="lpv")

@@ -13,7 +13,7 @@ from studio.codegen import (FAULT_NONFINITE, FAULT_NUMERIC, FAULT_RANGE, Generat
                             SafetyLimits, generate)
 from studio.controllers.base import CasadiController
 from studio.controllers.clipped_optimal import ClippedOptimal, design_clipped_optimal
-from studio.sensors import N_MEAS
+from studio.models.sensors import N_MEAS
 
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc")
 

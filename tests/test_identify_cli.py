@@ -11,11 +11,13 @@ import pytest
 
 from studio.cli import main
 from studio.errors import StudioInputError
-from studio.identify import ForceData, MeasuredSignals, load_csv, reconstruct_force, write_csv
+from studio.identification import ForceData, MeasuredSignals, load_csv, reconstruct_force, write_csv
 from studio.models.dampers import make_damper
 from studio.problem import default_problem
 
 PARAMS = ("f_a", "f_b", "c_0", "c_0v", "v_0")
+
+DEVICE = default_problem().damper.params  # the paper's device
 
 
 @pytest.fixture(scope="module")
@@ -29,7 +31,7 @@ def _direct_rows(n=4000, voltage=None):
     t = np.arange(n) * 0.002
     xd = 0.2 * np.sin(2 * np.pi * 3.0 * t) * (0.6 + 0.4 * np.sin(2 * np.pi * 0.25 * t))
     v = 2.5 + 2.5 * np.sin(2 * np.pi * 2.0 * t) if voltage is None else np.full(n, voltage)
-    return t, xd, v, make_damper("modified-bingham").force(xd, v)
+    return t, xd, v, make_damper("modified-bingham", DEVICE).force(xd, v)
 
 
 @pytest.fixture()
@@ -75,7 +77,7 @@ def test_experiment_csv_round_trip(experiment_csv, tmp_path, capsys):
     doc = json.loads(stdout)
     assert json.loads(out.read_text()) == doc
     assert set(PARAMS) <= set(doc) and doc["model"] == "modified-bingham" and doc["rms_n"] > 0
-    truth = make_damper("modified-bingham").params
+    truth = dict(DEVICE)
     for k in PARAMS:
         assert doc[k] == pytest.approx(truth[k], rel=0.05), k
     assert doc["form"] == "measured" and doc["comparison"]["model"] == "bingham"

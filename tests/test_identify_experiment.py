@@ -10,19 +10,18 @@ import numpy as np
 import pytest
 
 from studio.errors import StudioInputError
-from studio.identify import (
+from studio.identification import (
     MeasuredSignals,
     NoiseLevels,
     compare_models,
     needs_table_acc,
     reconstruct_force,
-    reproduce_section,
     simulate_experiment,
     zero_phase_lowpass,
 )
-from studio.models.dampers import MODIFIED_BINGHAM_DEFAULTS
+from studio.problem import default_problem
 
-TRUTH = dict(MODIFIED_BINGHAM_DEFAULTS)
+TRUTH = dict(default_problem().damper.params)  # the paper's device
 
 
 @pytest.fixture(scope="module")
@@ -138,6 +137,8 @@ def test_bouc_wen_truth_both_fits(problem):
 
 
 def test_reproduce_section(tmp_path, problem):
+    from studio.paper.identification import reproduce_section
+
     out = reproduce_section(problem, tmp_path, quick=True)
     doc = json.loads(json.dumps(out))
     assert set(doc["modified"]["params"]) == set(TRUTH)

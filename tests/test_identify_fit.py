@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from studio.errors import SolverError, StudioInputError
-from studio.identify import (
+from studio.identification import (
     FitResult,
     ForceData,
     IdentifiabilityWarning,
@@ -25,10 +25,11 @@ from studio.identify import (
     simulate_experiment,
     start_ranges,
 )
-from studio.models.dampers import MODIFIED_BINGHAM_DEFAULTS, make_damper
+from studio.models.dampers import make_damper
+from studio.problem import default_problem
 from studio.problem import default_problem
 
-TRUTH = dict(MODIFIED_BINGHAM_DEFAULTS)
+TRUTH = dict(default_problem().damper.params)  # the paper's device
 
 
 @pytest.fixture(scope="module")
@@ -40,7 +41,7 @@ def experiment():
 def direct(experiment):
     """Exact modified-Bingham force at the experiment's velocity and voltage (35,001 samples)."""
     tr = experiment.truth
-    force = make_damper("modified-bingham").force(tr.velocity, tr.voltage)
+    force = make_damper("modified-bingham", TRUTH).force(tr.velocity, tr.voltage)
     return ForceData(tr.time, tr.velocity, tr.voltage, force, source="exact model")
 
 
@@ -130,7 +131,7 @@ def test_modified_model_never_worse_than_standard(direct):
 
 def test_constant_voltage_is_not_identifiable(direct):
     v = np.full(direct.n, 2.5)
-    d = ForceData(direct.time, direct.velocity, v, make_damper("modified-bingham").force(direct.velocity, v))
+    d = ForceData(direct.time, direct.velocity, v, make_damper("modified-bingham", TRUTH).force(direct.velocity, v))
     with pytest.warns(IdentifiabilityWarning, match=r"rank 3 < 5.*f_a.*f_b|rank 3 < 5.*f_b.*f_a"):
         fit = identify(d, "modified-bingham", starts=4)
     assert not fit.identifiable and fit.stats.rank == 3
@@ -141,7 +142,7 @@ def test_constant_voltage_is_not_identifiable(direct):
 def test_tiny_velocities_do_not_determine_v0(direct):
     # at 2 % of the amplitude the exponential is 1 - 1e-4: v_0 is out of reach
     xd = 0.02 * direct.velocity
-    f = make_damper("modified-bingham").force(xd, direct.voltage)
+    f = make_damper("modified-bingham", TRUTH).force(xd, direct.voltage)
     d = ForceData(direct.time, xd, direct.voltage, f + 0.01 * np.random.default_rng(0).standard_normal(direct.n))
     with pytest.warns(IdentifiabilityWarning, match="v_0"):
         fit = identify(d, "modified-bingham", starts=4, min_speed=1e-4)

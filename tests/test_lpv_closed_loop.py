@@ -6,9 +6,9 @@ import pytest
 from scipy import signal
 
 from studio.controllers import lpv
-from studio.controllers.registry import ControllerSetup, resolve
+from studio.controllers.registry import resolve
 from studio.models.plant import CoupledPlant
-from studio.runner import run_case
+from studio.simulation.case import run_case
 
 
 @pytest.fixture(scope="module")
@@ -82,7 +82,7 @@ def test_saved_design_round_trip(problem, design, tmp_path):
     design.save(path)
     setup = resolve(f"lpv:{path}", problem)
     a = run_case(problem, "northridge", 0.3, setup).row
-    b = run_case(problem, "northridge", 0.3, ControllerSetup("lpv", lpv.controller_for(problem, design))).row
+    b = run_case(problem, "northridge", 0.3, lpv.controller_for(problem, design)).row
     assert a["peak_acc2_cm_s2"] == pytest.approx(b["peak_acc2_cm_s2"], rel=1e-12)
 
 

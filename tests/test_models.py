@@ -9,6 +9,11 @@ from hypothesis import strategies as st
 from studio.errors import StudioInputError
 from studio.models import (Bingham, BoucWen, CoupledPlant, ModifiedBingham, ShearBuilding, make_damper,
                            rayleigh_coefficients, rayleigh_damping)
+from studio.problem import default_problem
+
+#: the paper's device, as its problem file gives it (the damper models have no defaults)
+PAPER = default_problem()
+DEVICE = dict(PAPER.damper.params)
 
 
 @pytest.fixture(scope="module")
@@ -42,7 +47,8 @@ def test_state_space_disturbance_is_minus_lambda(building):
     np.testing.assert_allclose(B_F.ravel()[3], -1 / 1.958)
 
 
-FORCES = {m: (make_damper(m).force_function(), make_damper(m).force_function(smooth=True))
+FORCES = {m: (make_damper(m, PAPER.damper_params(m)).force_function(),
+              make_damper(m, PAPER.damper_params(m)).force_function(smooth=True))
           for m in ("modified-bingham", "bingham")}
 
 
@@ -57,7 +63,7 @@ def test_bingham_dampers_are_dissipative(xd, v, model):
 
 
 def test_modified_bingham_equation_1():
-    d = ModifiedBingham()
+    d = ModifiedBingham(DEVICE)
     xd, v = 0.2, 3.0
     expected = (0.35 + 0.05 * v) * 1 + (26.7 + 3.1 * v) * xd * np.exp(-(xd / 0.5) ** 2)
     assert d.force(xd, v) == pytest.approx(expected, rel=1e-12)
@@ -68,7 +74,7 @@ def test_modified_bingham_equation_1():
 
 
 def test_bingham_is_linear_in_velocity_above_zero():
-    d = Bingham()
+    d = Bingham(PAPER.damper_params("bingham"))
     f1, f2 = d.force(0.1, 2.0), d.force(0.2, 2.0)
     assert f2 - f1 == pytest.approx((26.7 + 3.1 * 2) * 0.1, rel=1e-12)
 
@@ -98,7 +104,7 @@ def _bouc_wen_cycle(d, v, amp=0.01, f=2.5, dt=2e-5, periods=3):
 
 
 def test_bouc_wen_scaled_to_paper_device():
-    d = BoucWen()
+    d = BoucWen(PAPER.truth_damper.params)
     F8, xd = _bouc_wen_cycle(d, 8.0)
     F0, _ = _bouc_wen_cycle(d, 0.0)
     assert np.abs(F8).max() == pytest.approx(10.0, rel=0.05)  # about the paper's 10 N at 8 V
@@ -111,9 +117,17 @@ def test_unknown_damper_and_bad_parameter():
     with pytest.raises(StudioInputError, match="unknown damper model"):
         make_damper("magic")
     with pytest.raises(StudioInputError, match="c_0"):
-        make_damper("modified-bingham", {"c_0": -1.0})
+        make_damper("modified-bingham", {**DEVICE, "c_0": -1.0})
     with pytest.raises(StudioInputError, match="unknown parameter"):
-        make_damper("bingham", {"v_0": 0.5})
+        make_damper("bingham", {**PAPER.damper_params("bingham"), "v_0": 0.5})
+    with pytest.raises(StudioInputError, match="missing parameter.*f_b"):
+        make_damper("modified-bingham", {"f_a": 0.35})
+
+
+def test_bouc_wen_defaults_are_spencers_published_device():
+    # unscaled, Spencer et al. (1997)'s damper gives about 1.5 kN at 2.25 V
+    F, _ = _bouc_wen_cycle(BoucWen(), 2.25, amp=0.01, f=2.5)
+    assert 1000 < np.abs(F).max() < 3000
 
 
 def test_plant_outputs_absolute_acceleration(problem):

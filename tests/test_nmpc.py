@@ -24,8 +24,8 @@ from studio.controllers.nmpc import (
 from studio.controllers.nmpc.qp import BoxQP
 from studio.errors import StudioInputError
 from studio.excitation import GroundMotion
-from studio.runner import prepare_motion, run_case
-from studio.simulate import simulate
+from studio.simulation.case import prepare_motion, run_case
+from studio.simulation.simulate import simulate
 
 SETTLE_S = 0.5  # estimator transient from rest, excluded from tracking errors
 
@@ -38,7 +38,7 @@ def rti(problem):
 @pytest.fixture(scope="module")
 def el_centro_06(problem, rti):
     """Compiled closed loop with the default RTI on El Centro 0.6 g, and its replay."""
-    run = run_case(problem, "el-centro", 0.6, registry.ControllerSetup("nmpc_rti", rti))
+    run = run_case(problem, "el-centro", 0.6, rti)
     return run, rti.replay(run.result.measurements)
 
 
@@ -187,7 +187,7 @@ def test_rti_closed_loop_el_centro(problem, el_centro_06):
 def test_rti_lowers_the_cost_it_minimises(problem, el_centro_06):
     """The NMPC stage cost along the closed-loop response, per sample: lower with the RTI than
     with any constant voltage and than with the clipped-optimal controller."""
-    from studio.nmpc_report import realised_cost_per_step
+    from studio.paper.nmpc import realised_cost_per_step
 
     run, _ = el_centro_06
     s = NMPCSettings()

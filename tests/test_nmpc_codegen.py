@@ -13,8 +13,8 @@ import numpy as np
 from studio.codegen import GeneratedController, ReferenceController, build, generate, measure
 from studio.controllers.nmpc import NMPCRTI, NMPCSettings
 from studio.excitation import GroundMotion
-from studio.runner import prepare_motion
-from studio.simulate import simulate
+from studio.simulation.case import prepare_motion
+from studio.simulation.simulate import simulate
 
 
 def test_default_rti_generates_static_code(problem, tmp_path):
@@ -45,7 +45,7 @@ def test_generated_rti_equals_python(problem, tmp_path):
     res = simulate(problem, motion, c, noise_seed=1)
     assert not c.fault
     # the same raw inputs through the CasADi twin (sensors + step + saturation)
-    from studio.codegen.report import RecordingController
+    from studio.paper.codegen import RecordingController
 
     rec = RecordingController(GeneratedController(out))
     simulate(problem, motion, rec, noise_seed=1)

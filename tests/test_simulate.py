@@ -3,11 +3,13 @@
 import numpy as np
 import pytest
 
+from studio.controllers.base import PythonController
+
 from studio.controllers import Passive
 from studio.controllers.base import CasadiController
 from studio.excitation import GroundMotion
-from studio.runner import prepare_motion, run_case
-from studio.simulate import build_plant, simulate
+from studio.simulation.case import prepare_motion, run_case
+from studio.simulation.simulate import build_plant, simulate
 
 
 @pytest.fixture(scope="module")
@@ -63,11 +65,8 @@ def test_compiled_vm_and_python_loop_agree(problem):
     a = simulate(problem, motion, ctrl)
     b = simulate(problem, motion, ctrl, compiled=False)
 
-    class PyPassive:
+    class PyPassive(PythonController):
         name = "python passive"
-
-        def reset(self):
-            pass
 
         def step(self, meas):
             return 3.0

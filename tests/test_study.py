@@ -14,9 +14,9 @@ import pytest
 from dask.distributed import Client, LocalCluster
 
 from studio.controllers import registry
-from studio.controllers.registry import ControllerSetup
+from studio.controllers.base import PythonController
 from studio.study import CaseStore, run_batch, run_study, spec_from_dict
-from studio.study.metrics import METRICS
+from studio.metrics import METRICS
 
 METRIC_COLS = list(METRICS)
 
@@ -181,13 +181,10 @@ def test_resume_after_an_interruption_computes_only_the_missing_cases(quick_spec
     pd.testing.assert_frame_equal(metrics_by_key(retried.rows), metrics_by_key(reference.rows), check_exact=True)
 
 
-class CrashOnStep:
+class CrashOnStep(PythonController):
     """A Python-loop controller that kills the process running it (a segfaulting C library, say)."""
 
     name = "crash"
-
-    def reset(self):
-        pass
 
     def step(self, measurements):
         os._exit(13)
@@ -196,8 +193,7 @@ class CrashOnStep:
 def test_a_case_that_kills_its_worker_is_stored_as_failed(tmp_path, monkeypatch):
     import dask
 
-    registry.known_kinds()  # load the plugins first, then add "crash" for this test only
-    monkeypatch.setitem(registry._FACTORIES, "crash", lambda problem, arg: ControllerSetup("crash", CrashOnStep()))
+    monkeypatch.setitem(registry._FACTORIES, "crash", lambda problem, arg: CrashOnStep())
     data = spec_data()
     data["study"].update(controllers=["without", "crash", "passive:4"], batch_size=4, figures=False)
     data["records"]["stochastic"]["n"] = 1

@@ -11,10 +11,11 @@ import pytest
 from studio.errors import StudioInputError
 from studio.excitation import packaged_records
 from studio.models.structure import ShearBuilding
-from studio.simulate import build_plant, simulate
-from studio.study import (CaseStore, apply_variant, load_spec, make_batches, plan_study, run_batch, run_case,
-                          spec_from_dict)
-from studio.study.cases import story_stiffnesses
+from studio.simulation.simulate import build_plant, simulate
+from studio.simulation.variants import PlantVariant, apply_variant
+from studio.study import CaseStore, load_spec, make_batches, plan_study, run_batch, spec_from_dict
+from studio.study.runner import run_study_case
+from studio.simulation.variants import story_stiffnesses
 from studio.study.progress import ProgressBar
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -164,7 +165,6 @@ def test_uncertainty_draws_stay_in_their_bounds(problem):
 
 
 def test_plant_variants_change_the_physics_as_they_should(problem):
-    from studio.study.cases import PlantVariant
 
     f0 = ShearBuilding.from_spec(problem.structure).modal().undamped_frequencies_hz
     k = story_stiffnesses(problem.structure.stiffness)
@@ -181,13 +181,13 @@ def test_plant_variants_change_the_physics_as_they_should(problem):
     assert params["f_b"] == problem.damper.params["f_b"]
 
 
-def test_run_case_equals_a_direct_simulation(problem):
+def test_study_case_equals_a_direct_simulation(problem):
     plan = plan_study(small_spec())
     case = next(c for c in plan.cases if c.controller == "passive:4" and c.sample == 1 and c.pga_g == 0.4)
-    row = run_case(plan.problem, plan.records[case.record], case, plan.setups["passive:4"])
+    row = run_study_case(plan.problem, plan.records[case.record], case, plan.setups["passive:4"])
     variant, params = apply_variant(plan.problem, case.variant)
     motion = plan.records[case.record].scaled_to_pga(0.4).time_scaled(case.time_scale)
-    res = simulate(variant, motion, plan.setups["passive:4"].controller,
+    res = simulate(variant, motion, plan.setups["passive:4"],
                    plant=build_plant(variant, damper_params=params), noise_seed=case.noise_seed)
     assert row["status"] == "ok" and row["key"] == case.key
     assert row["peak_acc2_cm_s2"] == 100 * np.max(np.abs(res["acc_floor2"]))
@@ -195,11 +195,11 @@ def test_run_case_equals_a_direct_simulation(problem):
     assert row["peak_voltage_v"] == pytest.approx(4.0)
     assert row["mass_f1"] == case.variant.mass_factors[1]
     # the perturbation matters: the nominal plant with the same noise gives another response
-    nominal = simulate(plan.problem, motion, plan.setups["passive:4"].controller, noise_seed=case.noise_seed)
+    nominal = simulate(plan.problem, motion, plan.setups["passive:4"], noise_seed=case.noise_seed)
     assert abs(100 * np.max(np.abs(nominal["acc_floor2"])) - row["peak_acc2_cm_s2"]) > 1e-3
     # the structure without damper carries no damper force and no voltage
     case0 = next(c for c in plan.cases if c.controller == "without")
-    row0 = run_case(plan.problem, plan.records[case0.record], case0, plan.setups["without"])
+    row0 = run_study_case(plan.problem, plan.records[case0.record], case0, plan.setups["without"])
     assert row0["peak_force_n"] == 0.0 and row0["peak_voltage_v"] == 0.0 and row0["peak_drift_cm"] > 0.05
 
 

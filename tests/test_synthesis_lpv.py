@@ -9,7 +9,7 @@ from studio.problem import default_problem
 from studio.synthesis import design_lpv
 from studio.synthesis import reconstruct as rc
 from studio.synthesis.lpv import PlantFamily, mirror_signs
-from studio.synthesis.report import frozen_responses, peak_table
+from studio.synthesis.figures import frozen_responses, peak_table
 from studio.synthesis.verify import verify_design
 from studio.synthesis.weights import DesignWeights, TransferWeight
 

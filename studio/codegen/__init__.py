@@ -16,9 +16,8 @@ readings -> 0 V, fault flag, state kept). The pieces:
   :class:`ReferenceController`, :class:`SafetyLimits`, controller files
   (:func:`save_controller`, :func:`load_controller`);
 * :mod:`studio.codegen.build`: :func:`build`, :func:`measure`, :class:`GeneratedController`;
-* :mod:`studio.codegen.report`: :func:`codegen_report` and ``reproduce_section``.
 
-Registers the controller kind ``c:DIR`` (a directory written by :func:`generate`).
+:func:`load_generated` is the controller kind ``c:DIR`` (a directory written by :func:`generate`).
 """
 
 from studio.codegen.build import BuildError, GeneratedController, SizeReport, build, build_program, measure, time_step
@@ -27,29 +26,21 @@ from studio.codegen.controller import (FAULT_EVAL, FAULT_NONFINITE, FAULT_NUMERI
                                        read_controller_file, save_controller)
 from studio.codegen.core import (STRICT_CFLAGS, Call, Channel, GeneratedCode, Program, StateBlock, emit_program,
                                  read_manifest)
-from studio.codegen.report import codegen_report, reproduce_section
-from studio.controllers.registry import ControllerSetup, register
+from studio.codegen.controller import check_problem
 
 
-def _factory(problem, arg):
-    from studio.codegen.controller import check_problem
-    from studio.errors import StudioInputError
-
-    if not arg:
-        raise StudioInputError("controller 'c' needs a directory written by `studio codegen`: c:DIR")
-    manifest = read_manifest(arg)
+def load_generated(directory, problem) -> GeneratedController:
+    """The generated C in ``directory`` (written by :func:`generate`), built and loaded, after
+    checking that it samples, filters and saturates like ``problem``."""
+    manifest = read_manifest(directory)
     summary = manifest.get("meta", {}).get("problem")
     if summary:
-        check_problem(summary, problem, f"{arg}/codegen.json")
-    ctl = GeneratedController(arg)
-    return ControllerSetup(ctl.name, ctl)
+        check_problem(summary, problem, f"{directory}/codegen.json")
+    return GeneratedController(directory)
 
-
-register("c", _factory)
-
-__all__ = ["BuildError", "Call", "Channel", "ControllerSetup", "FAULT_EVAL", "FAULT_NONFINITE", "FAULT_NUMERIC",
+__all__ = ["BuildError", "Call", "Channel", "FAULT_EVAL", "FAULT_NONFINITE", "FAULT_NUMERIC",
            "FAULT_RANGE", "GeneratedCode", "GeneratedController", "Program", "ReferenceController", "STRICT_CFLAGS",
-           "SafetyLimits", "SizeReport", "StateBlock", "build", "build_program", "codegen_report", "controller_program",
-           "emit_program", "generate", "load_controller", "measure", "read_controller_file", "read_manifest",
+           "SafetyLimits", "SizeReport", "StateBlock", "build", "build_program", "controller_program",
+           "emit_program", "generate", "load_controller", "load_generated", "measure", "read_controller_file", "read_manifest",
            "time_step",
-           "reproduce_section", "save_controller"]
+           "save_controller"]

@@ -3,7 +3,7 @@
 :func:`build` compiles a directory written by :func:`studio.codegen.core.emit_program` into a
 shared library (cached in :func:`studio.jit.cache_dir`, keyed by the sources and flags);
 :func:`measure` compiles the objects alone and reads code size, static data and stack frames;
-:class:`GeneratedController` runs the library as a studio controller (``takes_raw = True``), so
+:class:`GeneratedController` runs the library as a studio controller (it reads the raw channels), so
 ``simulate`` can put the generated C in the loop.
 """
 
@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from studio import jit
+from studio.controllers.base import RAW
 from studio.codegen.core import REALS, STRICT_CFLAGS, read_manifest
 from studio.errors import StudioError, StudioInputError
 
@@ -147,20 +148,21 @@ def measure(directory: str | Path, real: str | None = None) -> SizeReport:
 class GeneratedController:
     """Generated C loaded through ctypes, as a studio controller.
 
-    ``takes_raw = True``: :meth:`step` takes the raw channels in the order of the manifest's
-    inputs (:data:`studio.sensors.RAW_NAMES`), SI units, and returns the voltage (V). After each
+    It ``reads`` :data:`~studio.controllers.base.RAW`: :meth:`step` takes the raw channels in the order of the manifest's
+    inputs (:data:`studio.models.sensors.RAW_NAMES`), SI units, and returns the voltage (V). After each
     step ``fault_code`` holds the sample's fault bits; ``fault`` is True once any sample since
     :meth:`reset` was faulty (``fault_latched`` its bits, ``fault_count`` how many).
     """
 
-    takes_raw = True
+    reads = RAW
+    damper = True
 
     def __init__(self, directory: str | Path, real: str | None = None):
         self.directory = Path(directory)
         self.manifest = read_manifest(self.directory)
         self.real = real or self.manifest["real"]
         self.library = build(self.directory, self.real)
-        self.name = f"c_{self.manifest['name']}"
+        self.name = self.kind = f"c_{self.manifest['name']}"
         cname = self.manifest["name"]
         creal = ctypes.c_float if self.real == "float" else ctypes.c_double
         self._creal = creal

@@ -2,7 +2,7 @@
 velocity estimator, the controller step, saturation and the safety logic; its Python twin; and
 controller files (JSON) to hand a controller to ``studio codegen``.
 
-The generated step takes the four raw channels (:data:`studio.sensors.RAW_NAMES`), runs
+The generated step takes the four raw channels (:data:`studio.models.sensors.RAW_NAMES`), runs
 ``SensorModel(problem.sensors).step_function()`` (raw -> the five filtered measurements) and the
 controller's ``step_function`` ``(xc, meas) -> (xc_next, v)``, then saturates ``v`` to
 ``[0, v_max]``. :class:`ReferenceController` is the same step evaluated by CasADi in Python, with
@@ -20,12 +20,13 @@ import casadi as ca
 import numpy as np
 
 from studio.codegen.core import Call, Channel, GeneratedCode, Program, StateBlock, c_identifier, emit_program
-from studio.controllers.base import CasadiController
+from studio.controllers.base import RAW, CasadiController
+from studio.controllers.loop import sensed_step
 from studio.fileio import read_json
 from studio.errors import StudioInputError
 from studio.excitation import G_ACC
 from studio.problem import Problem
-from studio.sensors import N_MEAS, N_RAW, RAW_NAMES, SensorModel
+from studio.models.sensors import N_MEAS, N_RAW, RAW_NAMES, SensorModel
 
 #: full scale of the accelerometers (ADXL203: +-1.7 g)
 ACCELEROMETER_RANGE_G = 1.7
@@ -58,7 +59,7 @@ class SafetyLimits:
         return cls(problem.damper.stroke_m * (1.0 + DISPLACEMENT_MARGIN), ACCELEROMETER_RANGE_G * G_ACC)
 
     def channel_limits(self) -> np.ndarray:
-        """Per raw channel, in :data:`studio.sensors.RAW_NAMES` order."""
+        """Per raw channel, in :data:`studio.models.sensors.RAW_NAMES` order."""
         return np.array([self.disp_m, self.disp_m, self.acc_m_s2, self.acc_m_s2])
 
 
@@ -136,24 +137,25 @@ def generate(controller: CasadiController, problem: Problem, out_dir: str | Path
 # -- the Python twin --------------------------------------------------------------------------
 class ReferenceController:
     """The generated step evaluated in Python by CasADi: same inputs (raw channels), same
-    saturation, same fault logic. ``takes_raw = True``.
+    saturation, same fault logic; it ``reads`` the raw channels.
 
     Attributes after each step: ``fault_code`` (this sample's fault bits), ``fault_latched``,
     ``fault_count``; ``fault`` is True once any sample was faulty since :meth:`reset`.
     """
 
-    takes_raw = True
+    reads = RAW
+    damper = True
 
     def __init__(self, controller: CasadiController, problem: Problem, limits: SafetyLimits | None = None):
         _check_controller(controller)
         self.name = f"reference_{controller.name}"
+        self.kind = controller.kind
         self.sensors = SensorModel(problem.sensors)
-        self._fs = self.sensors.step_function()
-        self._fc = controller.step_function
+        self.v_max = float(problem.damper.v_max)
+        self._loop = sensed_step(controller, self.sensors, self.v_max)
         self._x0s = self.sensors.initial_state()
         self._x0c = np.asarray(controller.x0, dtype=float)
         self.limits = (limits or SafetyLimits.from_problem(problem)).channel_limits()
-        self.v_max = float(problem.damper.v_max)
         self.reset()
 
     def reset(self) -> None:
@@ -176,10 +178,9 @@ class ReferenceController:
         if np.any(np.isfinite(raw) & (np.abs(raw) > self.limits)):
             fault |= FAULT_RANGE
         if not fault:
-            s_next, meas = self._fs(self._s, raw)
-            xc_next, v = self._fc(self._xc, meas)
-            s_next, xc_next, v = np.asarray(s_next).ravel(), np.asarray(xc_next).ravel(), float(v)
-            if not (np.all(np.isfinite(s_next)) and np.all(np.isfinite(xc_next)) and math.isfinite(v)):
+            s_next, xc_next, v_cmd, v, _ = self._loop(self._s, self._xc, raw)
+            s_next, xc_next, v_cmd, v = np.asarray(s_next).ravel(), np.asarray(xc_next).ravel(), float(v_cmd), float(v)
+            if not (np.all(np.isfinite(s_next)) and np.all(np.isfinite(xc_next)) and math.isfinite(v_cmd)):
                 fault |= FAULT_NUMERIC
         self.fault_code = fault
         if fault:
@@ -187,7 +188,7 @@ class ReferenceController:
             self.fault_count += 1
             return 0.0
         self._s, self._xc = s_next, xc_next
-        return min(max(v, 0.0), self.v_max)
+        return v
 
 
 # -- controller files -------------------------------------------------------------------------

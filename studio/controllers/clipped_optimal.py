@@ -34,6 +34,7 @@ Design (formulas, reasons and measured figures in ``docs/clipped-optimal.md``):
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from dataclasses import asdict, dataclass, field, fields
@@ -44,18 +45,18 @@ import numpy as np
 import scipy.linalg
 
 from studio.controllers.base import CasadiController
-from studio.controllers.registry import ControllerSetup, register
 from studio.fileio import read_json
 from studio.errors import SolverError, StudioInputError
 from studio.models.dampers import BinghamType, make_damper
 from studio.models.structure import ShearBuilding
-from studio.sensors import MEASUREMENT_NAMES, N_MEAS, N_RAW, SensorModel
+from studio.models.sensors import MEASUREMENT_NAMES, N_MEAS, N_RAW, SensorModel
+from studio.settings import CLIPPED_FORCE_ESTIMATES as FORCE_ESTIMATES
+from studio.settings import CLIPPED_VELOCITY_SOURCES as VELOCITY_SOURCES
+from studio.settings import ClippedOptimalSettings, unknown_key_message
 
 #: Peak factor of the design ground motion: RMS = PGA / peak factor (a usual value for
 #: earthquake records and for Gaussian processes of a few hundred cycles).
 PEAK_FACTOR = 3.0
-#: Band of the design ground motion (Hz): the Quanser Shaker II's operational bandwidth.
-GROUND_BAND_HZ = 20.0
 #: Default design PGA (g) when the problem lists no cases.
 DEFAULT_DESIGN_PGA_G = 0.4
 #: Lower bounds of the sensor noise levels used in the Kalman filter when the problem sets a
@@ -66,8 +67,6 @@ MIN_NOISE_ACC_M_S2 = 1.0e-4
 #: range in this time (s): the true force sticks (Karnopp) or flips sign at a velocity reversal
 #: within a sample or two, which the delayed measured velocity sees late.
 FORCE_ERROR_TIME_S = 0.01
-VELOCITY_SOURCES = ("measured", "estimated")
-FORCE_ESTIMATES = ("model", "corrected")
 FORMAT_VERSION = 1
 
 _ARRAYS = ("A_struct", "B_force_struct", "B_ground_struct", "K_continuous", "K", "A", "B_interval",
@@ -80,7 +79,7 @@ class ClippedOptimalDesign:
 
     Estimator state ``z = [q (n), q' (n), ag, dF, sensor-filter states (4 x 2)]``: ``n`` DOF
     relative to the table (m, m/s), the ground acceleration ``ag`` (m/s^2), the force-model
-    error ``dF`` (N), the filter states in :class:`studio.sensors.SensorModel` order.
+    error ``dF`` (N), the filter states in :class:`studio.models.sensors.SensorModel` order.
 
     Discrete model (sample ``k``, interval ``dt``)::
 
@@ -306,15 +305,19 @@ def damper_force_capacity(damper: BinghamType, v_max: float, v_range_m_s: float 
     return float(np.max(np.abs(damper.force(xd, np.full_like(xd, v_max)))))
 
 
-def design_clipped_optimal(problem, *, acc_weight: float = 1.0, drift_weight: float = 1.0,
-                           force_weight: float = 1.0, design_pga_g: float | None = None,
-                           ground_band_hz: float = GROUND_BAND_HZ, velocity_source: str = "measured",
-                           force_estimate: str = "model") -> ClippedOptimalDesign:
+def design_clipped_optimal(problem, settings: ClippedOptimalSettings | None = None,
+                           **overrides) -> ClippedOptimalDesign:
     """Design the clipped-optimal controller for ``problem``.
 
     Parameters
     ----------
     problem : :class:`studio.problem.Problem` (structure, Bingham-type damper, sensors)
+    settings : :class:`studio.settings.ClippedOptimalSettings`; default the problem's
+        ``[design.clipped_optimal]`` (``problem.design.clipped_optimal``)
+    **overrides : fields of the settings to replace, e.g. ``drift_weight=2.0``
+
+    The settings' fields:
+
     acc_weight, drift_weight, force_weight : dimensionless factors on Bryson's-rule weights:
         ``q_acc = acc_weight / (g * design_pga_g)^2`` (1/(m/s^2)^2),
         ``q_drift = drift_weight / stroke^2`` (1/m^2),
@@ -341,20 +344,17 @@ def design_clipped_optimal(problem, *, acc_weight: float = 1.0, drift_weight: fl
     """
     from studio.excitation import G_ACC
 
-    for name, value in (("acc_weight", acc_weight), ("drift_weight", drift_weight),
-                        ("force_weight", force_weight), ("ground_band_hz", ground_band_hz)):
-        if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-            raise StudioInputError(f"design_clipped_optimal: '{name}' must be a positive number, got {value!r}")
-    if velocity_source not in VELOCITY_SOURCES:
-        raise StudioInputError(f"design_clipped_optimal: velocity_source {velocity_source!r}; "
-                               f"known: {', '.join(VELOCITY_SOURCES)}")
-    if force_estimate not in FORCE_ESTIMATES:
-        raise StudioInputError(f"design_clipped_optimal: force_estimate {force_estimate!r}; "
-                               f"known: {', '.join(FORCE_ESTIMATES)}")
+    settings = settings if settings is not None else problem.design.clipped_optimal
+    for name in overrides:
+        if name not in settings.__dataclass_fields__:
+            raise StudioInputError(unknown_key_message(name, settings.__dataclass_fields__, "design_clipped_optimal",
+                                                       "setting"))
+    s = dataclasses.replace(settings, **overrides).validate(where="design_clipped_optimal")
+    acc_weight, drift_weight, force_weight = s.acc_weight, s.drift_weight, s.force_weight
+    ground_band_hz, velocity_source, force_estimate = s.ground_band_hz, s.velocity_source, s.force_estimate
+    design_pga_g = s.design_pga_g
     if design_pga_g is None:
         design_pga_g = float(np.mean([c.pga_g for c in problem.cases])) if problem.cases else DEFAULT_DESIGN_PGA_G
-    if not (math.isfinite(design_pga_g) and design_pga_g > 0):
-        raise StudioInputError(f"design_clipped_optimal: 'design_pga_g' must be positive, got {design_pga_g!r}")
     damper = make_damper(problem.damper.model, problem.damper.params)
     if not isinstance(damper, BinghamType):
         raise StudioInputError(f"{problem.source or 'problem'} [damper]: field 'model' is {problem.damper.model!r}; "
@@ -527,7 +527,8 @@ class ClippedOptimal(CasadiController):
                 "z_filt": diag[5:]}
 
 
-def _factory(problem, arg):
+def from_spec(problem, arg: str | None) -> "ClippedOptimal":
+    """``clipped_optimal[:FILE]``: designed for the problem, or the design saved in ``FILE``."""
     if arg:
         design = ClippedOptimalDesign.load(arg)
         if abs(design.dt - problem.sensors.dt) > 1e-12:
@@ -538,7 +539,4 @@ def _factory(problem, arg):
                                    f"v_max = {problem.damper.v_max} V")
     else:
         design = design_clipped_optimal(problem)
-    return ControllerSetup("clipped_optimal", ClippedOptimal(design))
-
-
-register("clipped_optimal", _factory)
+    return ClippedOptimal(design)

@@ -5,7 +5,7 @@ matrices ``A_K(rho), B_K(rho), C_K(rho), D_K(rho)`` from ``y = -(absolute 2nd-fl
 acceleration)`` in m/s^2 to the voltage in V) to a discrete controller:
 
 * **Scheduling.** ``rho`` is the measured base velocity (filtered differentiation of the laser
-  base displacement, :mod:`studio.sensors`), clipped to the design range.
+  base displacement, :mod:`studio.models.sensors`), clipped to the design range.
 * **Discretisation.** Each grid point's controller is discretised with the bilinear (Tustin)
   transform at the sampling period, which maps stable to stable and keeps the frequency
   response within ``(omega T)^2 / 12`` below the Nyquist frequency (1.3 % at the third mode,
@@ -38,9 +38,8 @@ import numpy as np
 import scipy.linalg
 
 from studio.controllers.base import CasadiController
-from studio.controllers.registry import ControllerSetup, register
 from studio.errors import StudioInputError
-from studio.sensors import MEASUREMENT_NAMES, N_MEAS
+from studio.models.sensors import MEASUREMENT_NAMES, N_MEAS
 
 ZERO_VELOCITY_THRESHOLD = 2.0e-3  # m/s
 #: Runtime table: 41 points a side, dense near rho = 0 (spacing 0.19 mm/s there, 15 mm/s at the ends)
@@ -209,9 +208,7 @@ def default_design(problem):
     """The problem's LPV design with the documented default procedure (cached per problem)."""
     from studio.synthesis import design_lpv
 
-    st = problem.structure
-    key = repr((problem.source, problem.damper, problem.sensors, st.mass.tolist(), st.damping.tolist(),
-                st.stiffness.tolist(), st.damper_location.tolist(), st.ground_influence.tolist()))
+    key = problem.fingerprint()
     if key not in _DESIGNS:
         _DESIGNS[key] = design_lpv(problem)
     return _DESIGNS[key]
@@ -225,15 +222,11 @@ def controller_for(problem, design=None, antiwindup: bool = True, name: str = "l
     return LPVController(rt, name)
 
 
-def _factory(problem, arg):
-    design = load_design(arg) if arg else None
-    return ControllerSetup("lpv", controller_for(problem, design))
+def from_spec(problem, arg: str | None) -> LPVController:
+    """``lpv[:FILE]``: the problem's default design, or the design saved in ``FILE``."""
+    return controller_for(problem, load_design(arg) if arg else None)
 
 
-def _factory_no_aw(problem, arg):
-    design = load_design(arg) if arg else None
-    return ControllerSetup("lpv_no_aw", controller_for(problem, design, antiwindup=False, name="lpv_no_aw"))
-
-
-register("lpv", _factory)
-register("lpv_no_aw", _factory_no_aw)
+def from_spec_no_aw(problem, arg: str | None) -> LPVController:
+    """``lpv_no_aw[:FILE]``: the same without anti-windup."""
+    return controller_for(problem, load_design(arg) if arg else None, antiwindup=False, name="lpv_no_aw")

@@ -6,7 +6,7 @@ import casadi as ca
 import numpy as np
 
 from studio.controllers.base import CasadiController
-from studio.sensors import N_MEAS
+from studio.models.sensors import N_MEAS
 
 
 class SineVoltage(CasadiController):

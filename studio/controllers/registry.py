@@ -1,43 +1,38 @@
-"""Controller specifications as strings, shared by the CLI and studies.
+"""Controller specifications as strings, shared by the API, the CLI and studies.
 
-``without`` (damper removed), ``passive:V`` (constant voltage V), and further kinds registered
-by later modules with :func:`register` (``lpv[:FILE]``, ``clipped_optimal``, ``nmpc_rti``,
-``nmpc_ipopt``, ``c:DIR``). A spec resolves to a :class:`ControllerSetup`: the controller and
-whether the plant keeps its damper.
+``kind[:argument]`` resolves to a :class:`~studio.controllers.base.Controller` for a problem:
+
+=====================  ==========================================================================
+``without``            the structure without its damper
+``passive:V``          constant voltage ``V``
+``lpv[:FILE]``         the LPV controller (default design of the problem, or a design file)
+``lpv_no_aw[:FILE]``   the same without anti-windup
+``clipped_optimal``    clipped-optimal (LQG) control, ``[:FILE]`` a saved design
+``nmpc_rti[:opts]``    NMPC, real-time iteration (``option=value,...``)
+``nmpc_ipopt[:opts]``  NMPC solved to convergence by IPOPT (slow, a reference)
+``c:DIR``              generated C (a folder written by ``studio codegen``), through ctypes
+=====================  ==========================================================================
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import Callable
 
+from studio.controllers import clipped_optimal, lpv, nmpc
 from studio.controllers.base import Controller
-from studio.controllers.passive import Passive
+from studio.controllers.passive import Passive, Without
 from studio.errors import StudioInputError
 
-
-@dataclass
-class ControllerSetup:
-    name: str               # the row name in tables and results.json ("without", "passive", "lpv", ...)
-    controller: Controller
-    damper: bool = True     # False: the damper is removed from the plant
+Factory = Callable[[object, str | None], Controller]  # (problem, argument after ':') -> controller
 
 
-Factory = Callable[[object, str | None], ControllerSetup]  # (problem, argument after ':') -> setup
-_FACTORIES: dict[str, Factory] = {}
-
-
-def register(kind: str, factory: Factory) -> None:
-    _FACTORIES[kind] = factory
-
-
-def _without(problem, arg):
+def _without(problem, arg) -> Controller:
     if arg:
         raise StudioInputError(f"controller 'without' takes no argument, got {arg!r}")
-    return ControllerSetup("without", Passive(0.0), damper=False)
+    return Without()
 
 
-def _passive(problem, arg):
+def _passive(problem, arg) -> Controller:
     if arg is None:
         raise StudioInputError("controller 'passive' needs a voltage: passive:V, e.g. passive:4")
     try:
@@ -46,34 +41,42 @@ def _passive(problem, arg):
         raise StudioInputError(f"controller 'passive:{arg}': the voltage must be a number") from None
     if not 0 <= v <= problem.damper.v_max:
         raise StudioInputError(f"controller 'passive:{arg}': voltage must be in [0, {problem.damper.v_max:g}] V")
-    return ControllerSetup("passive", Passive(v))
+    return Passive(v)
 
 
-register("without", _without)
-register("passive", _passive)
+def _generated_c(problem, arg) -> Controller:
+    # generated C is loaded through the code generator's build step; imported here so that the
+    # controllers layer does not import codegen at start-up
+    from studio.codegen import load_generated
+
+    if not arg:
+        raise StudioInputError("controller 'c' needs a directory written by `studio codegen`: c:DIR")
+    return load_generated(arg, problem)
 
 
-def _load_plugins() -> None:
-    """Import the modules that register further controller kinds (each optional)."""
-    import importlib
+_FACTORIES: dict[str, Factory] = {
+    "without": _without,
+    "passive": _passive,
+    "lpv": lpv.from_spec,
+    "lpv_no_aw": lpv.from_spec_no_aw,
+    "clipped_optimal": clipped_optimal.from_spec,
+    "nmpc_rti": nmpc.rti_from_spec,
+    "nmpc_ipopt": nmpc.ipopt_from_spec,
+    "c": _generated_c,
+}
 
-    for mod in ("studio.controllers.lpv", "studio.controllers.clipped_optimal", "studio.controllers.nmpc",
-                "studio.codegen"):
-        try:
-            importlib.import_module(mod)
-        except ModuleNotFoundError as exc:
-            if exc.name != mod:
-                raise
+
+def register(kind: str, factory: Factory) -> None:
+    """Add a controller kind (e.g. a user's own controller) to the spec strings."""
+    _FACTORIES[kind] = factory
 
 
 def known_kinds() -> list[str]:
-    _load_plugins()
     return sorted(_FACTORIES)
 
 
-def resolve(spec: str, problem) -> ControllerSetup:
+def resolve(spec: str, problem) -> Controller:
     """Turn ``kind[:argument]`` into a controller for ``problem``."""
-    _load_plugins()
     kind, _, arg = spec.partition(":")
     kind = kind.strip().lower().replace("-", "_")
     if kind not in _FACTORIES:

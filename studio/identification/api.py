@@ -8,13 +8,17 @@ import numpy as np
 
 from studio.errors import StudioInputError
 from studio.identification.linear import fit_bingham_ls
-from studio.identification.nonlinear import DEFAULT_STARTS, FIT_DELTA, FitResult, fit_nonlinear
+from studio.identification.nonlinear import FIT_DELTA, FitResult, fit_nonlinear
 from studio.identification.reconstruct import reconstruct_force
 from studio.identification.selection import select_moving
 from studio.identification.signals import ForceData, MeasuredSignals
 from studio.problem import Problem, default_problem
 
 MODELS = ("modified-bingham", "bingham")
+
+
+def _starts(problem: Problem | None) -> int:
+    return (problem or default_problem()).design.identification.starts
 
 
 def prepare(data: ForceData | MeasuredSignals, problem: Problem | None = None, min_speed: float | None = None,
@@ -30,7 +34,7 @@ def prepare(data: ForceData | MeasuredSignals, problem: Problem | None = None, m
 
 
 def identify(data: ForceData | MeasuredSignals, model: str = "modified-bingham", problem: Problem | None = None, *,
-             starts: int = DEFAULT_STARTS, seed: int = 0, min_speed: float | None = None,
+             starts: int | None = None, seed: int = 0, min_speed: float | None = None,
              guard_s: float | None = None, ranges: dict | None = None, delta: float = FIT_DELTA,
              ipopt_options: dict | None = None, prepared: bool = False) -> FitResult:
     """Identify a damper model from data.
@@ -38,10 +42,12 @@ def identify(data: ForceData | MeasuredSignals, model: str = "modified-bingham",
     ``modified-bingham``: IPOPT multi-start (:func:`~studio.identification.nonlinear.fit_nonlinear`);
     ``bingham``: linear least squares (:func:`~studio.identification.linear.fit_bingham_ls`).
     ``prepared=True`` skips :func:`prepare` (``data`` is already selected ForceData).
+    ``starts``: default the problem's ``[design.identification] starts``.
     """
     if model not in MODELS:
         raise StudioInputError(f"unknown model {model!r} to identify; choose one of {', '.join(MODELS)}")
     d = data if prepared else prepare(data, problem, min_speed, guard_s)
+    starts = _starts(problem) if starts is None else starts
     if model == "bingham":
         return fit_bingham_ls(d, delta=delta)
     return fit_nonlinear(d, model, starts=starts, seed=seed, ranges=ranges, delta=delta, ipopt_options=ipopt_options)
@@ -71,10 +77,11 @@ class ModelComparison:
 
 
 def compare_models(data: ForceData | MeasuredSignals, problem: Problem | None = None, *,
-                   starts: int = DEFAULT_STARTS, seed: int = 0, min_speed: float | None = None,
+                   starts: int | None = None, seed: int = 0, min_speed: float | None = None,
                    guard_s: float | None = None, ipopt_options: dict | None = None) -> ModelComparison:
     """Fit the modified (IPOPT) and the standard (least squares) Bingham model to the same samples."""
     d = prepare(data, problem, min_speed, guard_s)
+    starts = _starts(problem) if starts is None else starts
     mod = identify(d, "modified-bingham", starts=starts, seed=seed, ipopt_options=ipopt_options, prepared=True)
     std = identify(d, "bingham", prepared=True)
     return ModelComparison(d, mod, std)

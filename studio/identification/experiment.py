@@ -6,7 +6,8 @@ channels are sampled at 500 Hz. The "truth" damper inside the simulated plant is
 the modified Bingham model (the paper's values by default) or Spencer's Bouc-Wen model (model
 mismatch).
 
-Chirp amplitude: ``PEAK_ACC_M_S2 = 2.0`` m/s^2 puts the base (damper) velocity in the paper's
+The experiment is the problem's ``[design.identification]`` settings. Chirp amplitude:
+``peak_table_acc_m_s2 = 2.0`` m/s^2 (the default) puts the base (damper) velocity in the paper's
 range -- peak about 0.25 m/s, 99th percentile about 0.21 m/s with the modified Bingham truth --
 and keeps every limit: table stroke 61 mm (limit 75 mm), table velocity 0.22 m/s (0.838 m/s),
 acceleration 2 m/s^2 (24.5 m/s^2), base drift 18 mm (damper stroke 20 mm). 3 m/s^2 would
@@ -15,7 +16,7 @@ checks these figures.
 
 Measured signals are the *raw* plant outputs at the samples (the simulator's causal sensor
 filters are bypassed: identification filters offline, zero-phase), plus seeded white noise:
-:data:`NOISE_VOLTAGE_V` on the voltage and the problem's sensor levels on displacements
+``voltage_noise_v`` on the voltage and the problem's sensor levels on displacements
 (laser, 2e-5 m) and accelerations (1 mg = 0.01 m/s^2). The table acceleration written beside
 them is the commanded chirp (noise-free, as a shaker controller knows it).
 """
@@ -31,12 +32,6 @@ from studio.errors import StudioInputError
 from studio.identification.signals import ForceData, MeasuredSignals
 from studio.problem import Problem
 
-PEAK_ACC_M_S2 = 2.0
-CHIRP_F0_HZ, CHIRP_F1_HZ, CHIRP_DURATION_S = 1.0, 10.0, 70.0
-#: The paper's voltage: a 2 Hz sine of 5 V peak to peak between 0 and 5 V.
-VOLTAGE_FREQ_HZ, VOLTAGE_OFFSET_V, VOLTAGE_AMPLITUDE_V = 2.0, 2.5, 2.5
-#: White noise on the recorded voltage (1 sigma, V): a 12-bit DAQ on +-10 V is 5 mV per count.
-NOISE_VOLTAGE_V = 0.01
 TRUTH_MODELS = ("modified-bingham", "bouc-wen", "bingham")
 
 
@@ -50,8 +45,10 @@ class NoiseLevels:
 
     @classmethod
     def realistic(cls, problem: Problem) -> "NoiseLevels":
-        """The problem's sensor levels (laser, accelerometer) and :data:`NOISE_VOLTAGE_V`."""
-        return cls(problem.sensors.noise_disp_m, problem.sensors.noise_acc_m_s2, NOISE_VOLTAGE_V)
+        """The problem's sensor levels (laser, accelerometer) and the voltage noise of its
+        ``[design.identification]`` settings."""
+        return cls(problem.sensors.noise_disp_m, problem.sensors.noise_acc_m_s2,
+                   problem.design.identification.voltage_noise_v)
 
     def as_dict(self) -> dict:
         return {"disp_m": self.disp_m, "acc_m_s2": self.acc_m_s2, "voltage_v": self.voltage_v}
@@ -77,7 +74,7 @@ class Experiment:
 
 def simulate_experiment(problem: Problem, truth: str = "modified-bingham", truth_params: dict | None = None,
                         noise: NoiseLevels | None = None, noise_seed: int | None = 0,
-                        peak_acc_m_s2: float = PEAK_ACC_M_S2, duration_s: float = CHIRP_DURATION_S,
+                        peak_acc_m_s2: float | None = None, duration_s: float | None = None,
                         chirp_seed: int | None = None) -> Experiment:
     """Simulate the paper's chirp experiment and record the testbed's channels.
 
@@ -89,20 +86,24 @@ def simulate_experiment(problem: Problem, truth: str = "modified-bingham", truth
     truth_params : parameters overriding the truth model's
     noise : sensor noise levels; default :meth:`NoiseLevels.realistic`
     noise_seed : seed of the noise generator
-    peak_acc_m_s2 : chirp peak table acceleration (m/s^2)
-    duration_s : chirp length (s); 70 s in the paper
+    peak_acc_m_s2 : chirp peak table acceleration (m/s^2); default the problem's
+        ``[design.identification] peak_table_acc_m_s2``
+    duration_s : chirp length (s); default the problem's ``duration_s`` (70 s in the paper)
     chirp_seed : random start phase of the chirp (None: phase 0)
     """
     from studio.excitation import chirp, check_shaker
-    from studio.simulate import build_plant, simulate
+    from studio.simulation.simulate import build_plant, simulate
 
     if truth not in TRUTH_MODELS:
         raise StudioInputError(f"unknown truth damper model {truth!r}; known: {', '.join(TRUTH_MODELS)}")
     dt = problem.sensors.dt
     noise = NoiseLevels.realistic(problem) if noise is None else noise
-    motion = chirp(CHIRP_F0_HZ, CHIRP_F1_HZ, duration_s, dt, peak_acc_m_s2, seed=chirp_seed)
+    ex = problem.design.identification
+    peak_acc_m_s2 = ex.peak_table_acc_m_s2 if peak_acc_m_s2 is None else peak_acc_m_s2
+    duration_s = ex.duration_s if duration_s is None else duration_s
+    motion = chirp(ex.chirp_f0_hz, ex.chirp_f1_hz, duration_s, dt, peak_acc_m_s2, seed=chirp_seed)
     plant = build_plant(problem, damper_model=truth, damper_params=truth_params)
-    voltage = SineVoltage(VOLTAGE_FREQ_HZ, VOLTAGE_OFFSET_V, VOLTAGE_AMPLITUDE_V, dt)
+    voltage = SineVoltage(ex.voltage_freq_hz, ex.voltage_offset_v, ex.voltage_amplitude_v, dt)
     # noise_seed=None: the simulator's own noise feeds only the controller's (causal) sensor
     # model, which the open-loop voltage ignores; the recorded channels get noise below
     res = simulate(problem, motion, voltage, plant=plant, noise_seed=None)

@@ -10,9 +10,17 @@ from scipy import signal
 
 from studio.identification.nonlinear import FitResult
 from studio.identification.signals import ForceData
+from studio.models.structure import ShearBuilding
+from studio.problem import Problem
 
 WINDOW_S = 1.0
 LABELS = {"modified-bingham": "modified Bingham", "bingham": "standard Bingham"}
+
+
+def second_mode_hz(problem: Problem) -> float:
+    """The structure's second natural frequency (Hz), where the paper shows its Fig. 2."""
+    f = ShearBuilding.from_spec(problem.structure).modal().frequencies_hz
+    return float(f[1] if f.size > 1 else f[0])
 
 
 def mode_window(data: ForceData, f_hz: float, width_s: float = WINDOW_S) -> tuple[float, float]:

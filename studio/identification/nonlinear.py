@@ -42,11 +42,13 @@ from studio import jit
 from studio.errors import SolverError, StudioInputError
 from studio.identification.signals import ForceData
 from studio.identification.uncertainty import JacobianStatistics, jacobian_statistics, warn_if_unidentifiable
-from studio.models.dampers import BinghamType, make_damper
+from studio.models.dampers import BinghamType, make_damper, parameter_names
+from studio.settings import IdentificationSettings
 
 FIT_DELTA = 1.0e-5
 CHUNK = 512
-DEFAULT_STARTS = 20
+#: the multi-start points when none are given: :class:`studio.settings.IdentificationSettings`
+DEFAULT_STARTS = IdentificationSettings.starts
 #: Multipliers of the data scales (F_s = 99th percentile of |force| [N], X_s = 99th percentile of
 #: |velocity| [m/s], V_s = max voltage [V]) giving each parameter's start range (log-uniform).
 RANGE_FACTORS = {
@@ -128,6 +130,17 @@ class FitResult:
         """The identified model as a :class:`~studio.models.dampers.DamperModel`."""
         return make_damper(self.model, self.params)
 
+    def into(self, problem):
+        """``problem`` with its damper replaced by the identified one (model and parameters;
+        limits kept), so that every design made from it uses the identified damper.
+
+        Examples
+        --------
+        >>> problem = fit.into(problem)          # doctest: +SKIP
+        >>> design = studio.design_lpv(problem)  # designed on the identified damper  # doctest: +SKIP
+        """
+        return problem.with_damper(self.model, **self.params)
+
     def predict(self, velocity, voltage) -> np.ndarray:
         """Force (N) of the identified model (exact sign) at velocity (m/s) and voltage (V)."""
         return self.damper().force(velocity, voltage)
@@ -172,7 +185,8 @@ def start_ranges(data: ForceData, names: list[str]) -> dict[str, tuple[float, fl
 
 
 def _bingham_model(model: str) -> BinghamType:
-    dm = make_damper(model)
+    """The model's symbolic structure (its parameters are free symbols in every use here)."""
+    dm = make_damper(model, dict.fromkeys(parameter_names(model), 1.0))
     if not isinstance(dm, BinghamType):
         raise StudioInputError(f"identification fits Bingham-type models (modified-bingham, bingham), not {model!r}")
     return dm

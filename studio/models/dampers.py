@@ -12,7 +12,8 @@ Three models:
 * :class:`Bingham` -- the standard Bingham model ``F = (f_a + f_b v) sign(xd) + (c_0 + c_0v v) xd``.
 * :class:`BoucWen` -- Spencer, Dyke, Sain and Carlson (1997), "Phenomenological model for
   magnetorheological dampers", with internal states (evolutionary variable z, internal
-  displacement y, filtered voltage u), rescaled to the paper's 10 N device.
+  displacement y, filtered voltage u), optionally rescaled to another device (``force_scale``,
+  ``voltage_scale``).
 
 The Bingham-type models are written as a Coulomb level ``fc(v)`` times a sign plus a viscous
 coefficient ``cv(xd, v)`` times the velocity. From that one split come the exact force (for
@@ -35,13 +36,16 @@ from studio.errors import StudioInputError
 #: ``f_a / delta`` stays small enough for IPOPT to converge from poor starting points.
 SMOOTH_DELTA = 1.0e-3
 
-MODIFIED_BINGHAM_DEFAULTS = {"f_a": 0.35, "f_b": 0.05, "c_0": 26.7, "c_0v": 3.1, "v_0": 0.50}
-#: The standard Bingham model without the exponential; the defaults are the paper's Coulomb and
-#: viscous values (identification refits them, see :mod:`studio.identify`).
-BINGHAM_DEFAULTS = {"f_a": 0.35, "f_b": 0.05, "c_0": 26.7, "c_0v": 3.1}
+#: The parameters of each model, SI units (N, N/V, N s/m, N s/(m V), m/s). The Bingham-type
+#: models have no defaults: their values are a device's, given by the problem file or identified.
+PARAMETERS = {
+    "modified-bingham": ("f_a", "f_b", "c_0", "c_0v", "v_0"),
+    "bingham": ("f_a", "f_b", "c_0", "c_0v"),
+}
 
-#: Spencer et al. (1997) identified parameters, converted to SI (N, m, s, V). The published
-#: device produced about 1.5 kN at 2.25 V; :data:`BOUC_WEN_DEFAULTS` rescales it.
+#: Spencer et al. (1997) identified parameters, converted to SI (N, m, s, V): the defaults of
+#: :class:`BoucWen` (with ``force_scale = voltage_scale = 1``). The published device produced
+#: about 1.5 kN at 2.25 V; a problem's ``[truth_damper]`` table rescales it to its own device.
 SPENCER_1997_SI = {
     "c0a": 2100.0,   # N s/m      (21.0 N s/cm)
     "c0b": 350.0,    # N s/(m V)  (3.50 N s/(cm V))
@@ -57,20 +61,23 @@ SPENCER_1997_SI = {
     "n": 2.0,
     "eta": 190.0,     # 1/s, voltage (current driver) filter
 }
-#: Rescaling of Spencer's device to the paper's: ``voltage_scale`` maps the studio's 0-8 V onto
-#: Spencer's 0-2.25 V, and ``force_scale`` multiplies every force-like coefficient (c0, c1, k0,
-#: k1, alpha), which scales the force exactly while keeping the internal dynamics (y, z)
-#: unchanged. The value is chosen so that the peak force at 8 V for a 2.5 Hz, 1 cm sinusoid
-#: (velocity 0.157 m/s, the paper's operating range) is 10 N; ``tests/test_models.py`` checks it.
-BOUC_WEN_DEFAULTS = {**SPENCER_1997_SI, "force_scale": 0.00708, "voltage_scale": 2.25 / 8.0}
+BOUC_WEN_DEFAULTS = {**SPENCER_1997_SI, "force_scale": 1.0, "voltage_scale": 1.0}
+PARAMETERS["bouc-wen"] = tuple(BOUC_WEN_DEFAULTS)
 
 
 def default_params(model: str) -> dict[str, float]:
-    """Default parameters of a damper model by name (``modified-bingham``, ``bingham``, ``bouc-wen``)."""
-    table = {"modified-bingham": MODIFIED_BINGHAM_DEFAULTS, "bingham": BINGHAM_DEFAULTS, "bouc-wen": BOUC_WEN_DEFAULTS}
-    if model not in table:
-        raise StudioInputError(f"unknown damper model {model!r}; known: {', '.join(table)}")
-    return dict(table[model])
+    """Default parameters of a damper model by name: Spencer's published values for
+    ``bouc-wen``; none for the Bingham-type models (an empty dict)."""
+    if model not in PARAMETERS:
+        raise StudioInputError(f"unknown damper model {model!r}; known: {', '.join(PARAMETERS)}")
+    return dict(BOUC_WEN_DEFAULTS) if model == "bouc-wen" else {}
+
+
+def parameter_names(model: str) -> tuple[str, ...]:
+    """The parameters of a damper model by name, in the order of its parameter vector."""
+    if model not in PARAMETERS:
+        raise StudioInputError(f"unknown damper model {model!r}; known: {', '.join(PARAMETERS)}")
+    return PARAMETERS[model]
 
 
 def _exact_sign(x):
@@ -93,11 +100,16 @@ class DamperModel:
     min_substeps: int = 1
 
     def __post_init__(self):
-        defaults = default_params(self.name)
-        merged = {**defaults, **{k: float(v) for k, v in self.params.items()}}
-        unknown = set(self.params) - set(defaults)
+        names = parameter_names(self.name)
+        unknown = set(self.params) - set(names)
         if unknown:
-            raise StudioInputError(f"damper {self.name!r}: unknown parameter(s) {sorted(unknown)}")
+            raise StudioInputError(f"damper {self.name!r}: unknown parameter(s) {sorted(unknown)}; known: "
+                                   f"{', '.join(names)}")
+        given = {k: float(v) for k, v in self.params.items()}
+        missing = [k for k in names if k not in given and k not in default_params(self.name)]
+        if missing:
+            raise StudioInputError(f"damper {self.name!r}: missing parameter(s) {', '.join(missing)}")
+        merged = {k: given.get(k, default_params(self.name).get(k)) for k in names}
         for k, v in merged.items():
             if not np.isfinite(v) or v < 0:
                 raise StudioInputError(f"damper {self.name!r}: parameter {k!r} must be finite and >= 0, got {v}")

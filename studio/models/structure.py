@@ -11,7 +11,45 @@ from dataclasses import dataclass
 import numpy as np
 
 from studio.errors import StudioInputError
-from studio.problem import StructureSpec, validate_structure
+
+
+@dataclass(frozen=True)
+class StructureSpec:
+    """Shear-building matrices in SI units (kg, N s/m, N/m) and the input maps Gamma, Lambda."""
+
+    mass: np.ndarray
+    damping: np.ndarray
+    stiffness: np.ndarray
+    damper_location: np.ndarray
+    ground_influence: np.ndarray
+
+
+def validate_structure(mass, damping, stiffness, gamma, lam, where: str = "structure") -> StructureSpec:
+    """Check shapes, symmetry and definiteness of M, C, K; returns a :class:`StructureSpec`."""
+    m, c, k = (np.asarray(a, dtype=float) for a in (mass, damping, stiffness))
+    n = m.shape[0] if m.ndim == 2 else -1
+    for name, a in (("mass_kg", m), ("damping_n_s_m", c), ("stiffness_n_m", k)):
+        if a.ndim != 2 or a.shape[0] != a.shape[1]:
+            raise StudioInputError(f"{where}: field '{name}' must be a square matrix, got shape {a.shape}")
+        if a.shape[0] != n:
+            raise StudioInputError(f"{where}: field '{name}' is {a.shape[0]}x{a.shape[0]}, mass_kg is {n}x{n}")
+        if not np.all(np.isfinite(a)):
+            raise StudioInputError(f"{where}: field '{name}' contains NaN or inf")
+        if not np.allclose(a, a.T, rtol=1e-9, atol=1e-12 * max(1.0, np.abs(a).max())):
+            raise StudioInputError(f"{where}: field '{name}' is not symmetric")
+    if np.linalg.eigvalsh(m).min() <= 0:
+        raise StudioInputError(f"{where}: field 'mass_kg' is not positive definite (eigenvalues {np.linalg.eigvalsh(m)})")
+    if np.linalg.eigvalsh(k).min() <= 0:
+        raise StudioInputError(f"{where}: field 'stiffness_n_m' is not positive definite (eigenvalues {np.linalg.eigvalsh(k)})")
+    if np.linalg.eigvalsh(c).min() < -1e-9 * np.abs(c).max():
+        raise StudioInputError(f"{where}: field 'damping_n_s_m' is not positive semi-definite")
+    g, l = (np.asarray(a, dtype=float).reshape(-1) for a in (gamma, lam))
+    for name, a in (("damper_location", g), ("ground_influence", l)):
+        if a.shape != (n,):
+            raise StudioInputError(f"{where}: field '{name}' has {a.size} entries, expected {n}")
+        if not np.all(np.isfinite(a)):
+            raise StudioInputError(f"{where}: field '{name}' contains NaN or inf")
+    return StructureSpec(m, c, k, g, l)
 
 
 @dataclass(frozen=True)

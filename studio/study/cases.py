@@ -26,11 +26,13 @@ from pathlib import Path
 import numpy as np
 
 import studio
-from studio.controllers.registry import ControllerSetup, resolve
+from studio.controllers.base import Controller
+from studio.controllers.registry import resolve
 from studio.errors import StudioInputError
 from studio.excitation import GroundMotion
 from studio.problem import Problem, default_problem, load_problem
 from studio.study.records import load_records, record_fingerprint
+from studio.simulation.variants import PlantVariant, story_stiffnesses
 from studio.study.spec import StudySpec
 
 
@@ -44,32 +46,6 @@ def _fmt(x) -> str:
     if isinstance(x, float):
         return f"{x:.12g}"
     return str(x)
-
-
-@dataclass(frozen=True)
-class PlantVariant:
-    """Multiplicative factors of one uncertainty sample (1.0 = nominal).
-
-    ``mass_factors`` per floor, ``stiffness_factors`` per story (or one factor for the whole
-    stiffness matrix when it is not a shear-building chain), ``damper_factors`` as
-    ``(parameter, factor)`` pairs.
-    """
-
-    mass_factors: tuple[float, ...] = ()
-    stiffness_factors: tuple[float, ...] = ()
-    damper_factors: tuple[tuple[str, float], ...] = ()
-
-    @property
-    def nominal(self) -> bool:
-        return all(f == 1.0 for f in self.mass_factors + self.stiffness_factors) and all(
-            f == 1.0 for _, f in self.damper_factors)
-
-    def columns(self) -> dict[str, float]:
-        """Flat row columns: ``mass_f0``, ``stiffness_f0``, ``damper_f_a_f``, ..."""
-        cols = {f"mass_f{i}": f for i, f in enumerate(self.mass_factors)}
-        cols.update({f"stiffness_f{i}": f for i, f in enumerate(self.stiffness_factors)})
-        cols.update({f"damper_{k}_f": f for k, f in self.damper_factors})
-        return cols
 
 
 @dataclass(frozen=True)
@@ -89,34 +65,6 @@ class StudyCase:
 
 def case_key(record: str, pga_g: float, time_scale: float, sample: int, controller: str) -> str:
     return f"{record}|pga={pga_g:.10g}|ts={time_scale:.10g}|u={sample}|{controller}"
-
-
-# ---- plant variants ----------------------------------------------------------------------------
-def story_stiffnesses(K: np.ndarray) -> np.ndarray | None:
-    """Story stiffnesses ``k`` of a shear-building chain (``K[i,i+1] = -k[i+1]``, ``K[i,i] = k[i] +
-    k[i+1]``, last ``K[n-1,n-1] = k[n-1]``), or ``None`` if ``K`` is not one."""
-    n = K.shape[0]
-    k = np.empty(n)
-    for i in range(1, n):
-        k[i] = -K[i - 1, i]
-    k[0] = K[0, 0] - (k[1] if n > 1 else 0.0)
-    if np.any(k <= 0):
-        return None
-    rebuilt = chain_stiffness(k)
-    return k if np.allclose(rebuilt, K, rtol=1e-12, atol=1e-12 * np.abs(K).max()) else None
-
-
-def chain_stiffness(k: np.ndarray) -> np.ndarray:
-    """Stiffness matrix of a shear-building chain from story stiffnesses (N/m)."""
-    n = k.size
-    K = np.zeros((n, n))
-    for i in range(n):
-        K[i, i] += k[i]
-        if i > 0:
-            K[i - 1, i - 1] += k[i]
-            K[i - 1, i] -= k[i]
-            K[i, i - 1] -= k[i]
-    return K
 
 
 def _uniform(seed: int, n: int, pct: float) -> tuple[float, ...]:
@@ -142,41 +90,7 @@ def draw_variant(spec: StudySpec, problem: Problem, sample: int) -> PlantVariant
     return PlantVariant(mass, stiff, tuple(damper))
 
 
-def apply_variant(problem: Problem, variant: PlantVariant) -> tuple[Problem, dict[str, float]]:
-    """The perturbed problem (masses, stiffness) and the perturbed damper parameters."""
-    p = problem
-    if variant.mass_factors and any(f != 1.0 for f in variant.mass_factors):
-        p = p.with_masses_scaled(variant.mass_factors)
-    if variant.stiffness_factors and any(f != 1.0 for f in variant.stiffness_factors):
-        K = p.structure.stiffness
-        f = np.asarray(variant.stiffness_factors)
-        if f.size == 1:
-            K_new = K * f[0]
-        else:
-            k = story_stiffnesses(K)
-            if k is None or k.size != f.size:
-                raise StudioInputError("stiffness factors per story need a shear-building chain stiffness matrix")
-            K_new = chain_stiffness(k * f)
-        p = dataclasses.replace(p, structure=dataclasses.replace(p.structure, stiffness=K_new))
-    factors = dict(variant.damper_factors)
-    params = {k: v * factors.get(k, 1.0) for k, v in problem.damper.params.items()}
-    return p, params
-
-
 # ---- fingerprints --------------------------------------------------------------------------------
-def problem_fingerprint(problem: Problem) -> str:
-    """Hash of what decides a simulation: structure, damper, sensors, substeps (not names)."""
-    s = problem.structure
-    data = {
-        "structure": [np.asarray(a, dtype=float).tolist() for a in
-                      (s.mass, s.damping, s.stiffness, s.damper_location, s.ground_influence)],
-        "damper": [problem.damper.model, sorted(problem.damper.params.items()), problem.damper.v_max],
-        "sensors": dataclasses.asdict(problem.sensors),
-        "substeps": problem.simulation.substeps,
-    }
-    return hashlib.sha256(json.dumps(data, sort_keys=True).encode()).hexdigest()[:16]
-
-
 def _controller_argument_path(label: str, base_dir: Path) -> tuple[str, Path | None]:
     """``kind:ARG`` with ARG a path relative to the spec file -> the spec to resolve and the path."""
     kind, sep, arg = label.partition(":")
@@ -207,7 +121,7 @@ class StudyPlan:
     spec: StudySpec
     problem: Problem
     records: dict[str, GroundMotion]
-    setups: dict[str, ControllerSetup]
+    setups: dict[str, Controller]
     controller_specs: dict[str, str]   # label -> the spec resolved (relative paths made absolute)
     cases: list[StudyCase]
     time_scales: tuple[float, ...]
@@ -220,15 +134,15 @@ class StudyPlan:
         return len(self.cases)
 
 
-def _references(spec: StudySpec, setups: dict[str, ControllerSetup]) -> tuple[str | None, str | None]:
+def _references(spec: StudySpec, setups: dict[str, Controller]) -> tuple[str | None, str | None]:
     passive = spec.passive_reference
     if passive is None:
-        passives = [c for c, s in setups.items() if s.name == "passive"]
-        four = [c for c in passives if getattr(setups[c].controller, "voltage_v", None) == 4.0]
+        passives = [c for c, s in setups.items() if s.kind == "passive"]
+        four = [c for c in passives if getattr(setups[c], "voltage_v", None) == 4.0]
         passive = (four or passives or [None])[0]
     without = spec.without_reference
     if without is None:
-        without = next((c for c, s in setups.items() if s.name == "without"), None)
+        without = next((c for c, s in setups.items() if s.kind == "without"), None)
     return passive, without
 
 
@@ -250,7 +164,7 @@ def plan_study(spec: StudySpec, problem: Problem | None = None) -> StudyPlan:
     time_scales = spec.time_scales or (problem.simulation.time_scale,)
     records = load_records(spec)
 
-    setups: dict[str, ControllerSetup] = {}
+    setups: dict[str, Controller] = {}
     specs: dict[str, str] = {}
     ctrl_fp: dict[str, str] = {}
     for i, label in enumerate(spec.controllers):
@@ -263,7 +177,7 @@ def plan_study(spec: StudySpec, problem: Problem | None = None) -> StudyPlan:
         ctrl_fp[label] = label + ("#" + _path_fingerprint(path) if path is not None else "")
     passive, without = _references(spec, setups)
 
-    pfp = problem_fingerprint(problem)
+    pfp = problem.fingerprint()
     rfp = {name: record_fingerprint(gm) for name, gm in records.items()}
     variants = {u: draw_variant(spec, problem, u) for u in range(unc.samples)}
     cases = []

@@ -30,9 +30,9 @@ import numpy as np
 import pandas as pd
 
 from studio.errors import StudioInputError
-from studio.study.cases import StudyCase, StudyPlan, plan_study, problem_fingerprint
+from studio.study.cases import StudyCase, StudyPlan, plan_study
 from studio.study.figures import study_figures
-from studio.study.metrics import METRICS
+from studio.metrics import METRICS
 from studio.study.progress import ProgressBar
 from studio.study.runner import case_row, run_batch
 from studio.study.spec import StudySpec
@@ -311,7 +311,7 @@ def _write_manifest(result: StudyResult) -> None:
     manifest = {
         "spec": _jsonable(dataclasses.asdict(plan.spec)),
         "problem": {"name": plan.problem.name, "source": plan.problem.source,
-                    "fingerprint": problem_fingerprint(plan.problem)},
+                    "fingerprint": plan.problem.fingerprint()},
         "records": {name: {"dt": gm.dt, "n": gm.n, "source": gm.source} for name, gm in plan.records.items()},
         "time_scales": list(plan.time_scales),
         "passive_reference": plan.passive_reference,

@@ -11,7 +11,7 @@ import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
 
-from studio.study.metrics import METRICS
+from studio.metrics import METRICS
 
 
 _SUFFIXES = ("_cm_s2", "_cm", "_n", "_v", "_m_s")

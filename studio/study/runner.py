@@ -14,23 +14,25 @@ import time
 
 import numpy as np
 
-from studio.controllers.registry import ControllerSetup, resolve
+from studio.controllers.base import Controller
+from studio.controllers.registry import resolve
 from studio.errors import StudioError
 from studio.excitation import GroundMotion
+from studio.metrics import METRICS
 from studio.problem import Problem
-from studio.simulate import build_plant, simulate
-from studio.study.cases import StudyCase, apply_variant, problem_fingerprint
-from studio.study.metrics import METRICS, case_metrics
+from studio.simulation.case import run_case
+from studio.simulation.variants import variant_plant
+from studio.study.cases import StudyCase
 
 _local = threading.local()
 
 
-def _resolved(spec: str, problem: Problem) -> ControllerSetup:
+def _resolved(spec: str, problem: Problem) -> Controller:
     """``resolve`` once per thread (controllers keep state while they run)."""
     cache = getattr(_local, "setups", None)
     if cache is None:
         cache = _local.setups = {}
-    key = (spec, problem_fingerprint(problem))
+    key = (spec, problem.fingerprint())
     if key not in cache:
         cache[key] = resolve(spec, problem)
     return cache[key]
@@ -45,35 +47,36 @@ def case_row(case: StudyCase) -> dict:
     return row
 
 
-def run_case(problem: Problem, motion: GroundMotion, case: StudyCase, setup: ControllerSetup) -> dict:
-    """Simulate one case and return its row (identifying columns, metrics, status, timing).
+def run_study_case(problem: Problem, motion: GroundMotion, case: StudyCase, controller: Controller) -> dict:
+    """Simulate one case of a study and return its row (identifying columns, metrics, status, timing).
 
-    ``motion`` is the raw record; it is scaled to the case's PGA (g) and played ``time_scale``
-    times faster. A :class:`~studio.errors.StudioError` (e.g. a solver failure inside a
-    controller) gives a row with ``status = "error"`` and the message; other exceptions propagate.
+    ``motion`` is the raw record; :func:`studio.simulation.run_case` scales it to the case's PGA
+    (g), plays it ``time_scale`` times faster and runs ``controller`` on the case's plant variant.
+    A :class:`~studio.errors.StudioError` (e.g. a solver failure inside a controller) gives a row
+    with ``status = "error"`` and the message; other exceptions propagate.
     """
     row = case_row(case)
     t0 = time.perf_counter()
     try:
-        m = motion.scaled_to_pga(case.pga_g).time_scaled(case.time_scale)
-        variant, damper_params = apply_variant(problem, case.variant)
-        plant = build_plant(variant, damper=setup.damper, damper_params=damper_params if setup.damper else None)
-        result = simulate(variant, m, setup.controller, plant=plant, noise_seed=case.noise_seed, pga_g=case.pga_g)
-        metrics = case_metrics(result)
+        plant = variant_plant(problem, case.variant, damper=controller.damper)
+        run = run_case(problem, motion, case.pga_g, controller, time_scale=case.time_scale,
+                       noise_seed=case.noise_seed, plant=plant)
+        metrics = run.metrics
         finite = all(np.isfinite(v) for v in metrics.values())
         row.update(metrics)
+        t = run.result.time
         row.update(status="ok" if finite else "diverged", error="" if finite else "non-finite response",
-                   controller_name=setup.name, duration_s=float(result.time[-1]) if result.time.size else 0.0)
+                   controller_name=controller.kind, duration_s=float(t[-1]) if t.size else 0.0)
     except StudioError as exc:
         row.update({k: float("nan") for k in METRICS})
-        row.update(status="error", error=f"{type(exc).__name__}: {exc}", controller_name=setup.name,
+        row.update(status="error", error=f"{type(exc).__name__}: {exc}", controller_name=controller.kind,
                    duration_s=float("nan"))
     row["wall_s"] = time.perf_counter() - t0
     return row
 
 
 def run_batch(problem: Problem, motions: dict[str, GroundMotion], cases: list[StudyCase],
-              setups: dict[str, ControllerSetup | str], token: str = "") -> list[dict]:
+              setups: dict[str, Controller | str], token: str = "") -> list[dict]:
     """Run ``cases`` in order and return their rows (the unit of work of a Dask task).
 
     ``setups[label]`` is the controller resolved on the client, or, when that could not be
@@ -86,7 +89,7 @@ def run_batch(problem: Problem, motions: dict[str, GroundMotion], cases: list[St
         setup = setups[case.controller]
         if isinstance(setup, str):
             setup = _resolved(setup, problem)
-        row = run_case(problem, motions[case.record], case, setup)
+        row = run_study_case(problem, motions[case.record], case, setup)
         row["worker"] = where
         row["run_token"] = token
         rows.append(row)

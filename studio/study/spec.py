@@ -46,6 +46,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from studio.fileio import read_toml
+from studio.metrics import METRICS
 from studio.errors import StudioInputError
 
 #: kanai_tajimi / suite arguments a stochastic record table may set
@@ -288,9 +289,7 @@ def spec_from_dict(data: dict, source: str = "<dict>", base_dir: str | Path | No
     metrics = _string_list(st.get("metrics", list(DEFAULT_METRICS)), w("metrics"))
     if not metrics:
         raise StudioInputError(f"{w('metrics')}: list at least one metric")
-    from studio.study.metrics import known_metrics
-
-    known = known_metrics()
+    known = list(METRICS)
     for i, m in enumerate(metrics):
         if m not in known:
             raise StudioInputError(f"{w('metrics')}[{i}] = {m!r}: unknown metric; known: {', '.join(known)}")

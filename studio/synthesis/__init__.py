@@ -10,14 +10,10 @@ Public API::
 
 Modules: :mod:`.weights` (weights, generalised plant), :mod:`.lmi` (eliminated LMIs),
 :mod:`.sdp` (assembly, Clarabel/SCS), :mod:`.reconstruct` (explicit controller formulas),
-:mod:`.lti`, :mod:`.lpv`, :mod:`.verify`, :mod:`.storage`, :mod:`.report` (frequency responses).
+:mod:`.lti`, :mod:`.lpv`, :mod:`.verify`, :mod:`.storage`, :mod:`.figures` (frequency responses).
 """
 
 from __future__ import annotations
-
-import sys
-import time
-from pathlib import Path
 
 from studio.synthesis.lpv import LPVDesign, design_lpv
 from studio.synthesis.lti import LTIDesign, hinf_lmi
@@ -41,43 +37,5 @@ __all__ = [
     "design_lpv",
     "hinf_lmi",
     "modal_band_weight",
-    "reproduce_section",
     "verify_design",
 ]
-
-
-def reproduce_section(problem, out_dir, quick: bool = False) -> dict:
-    """The ``lpv`` section of ``results.json``: design, verify, save the design and a figure.
-
-    Writes ``out_dir/lpv_design.json`` and ``out_dir/lpv_frequency_response.png``. ``quick``
-    uses an 11-point design grid instead of 21 (the verification grid stays 10x denser).
-    """
-    from studio.synthesis.report import peak_table, plot_frozen_responses
-
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    n = 11 if quick else 21
-    print(f"lpv: designing on a {n}-point grid", file=sys.stderr)
-    t0 = time.perf_counter()
-    design = design_lpv(problem, grid_points=n)
-    seconds = time.perf_counter() - t0
-    v = design.verification
-    section = design.summary() | {
-        "grid_points": n, "verified": design.verified, "worst_frozen_norm": v.worst_frozen_norm,
-        "verification_points": v.points, "verification_seconds": v.seconds, "total_seconds": seconds,
-        "solver_status": {k: s["status"] for k, s in design.solver_stats.items()},
-        "solver_iterations": {k: s["iterations"] for k, s in design.solver_stats.items()},
-    }
-    if design.verified:
-        path = out_dir / "lpv_design.json"
-        design.save(path)
-        section["design_file"] = path.name
-    else:
-        section["verification_messages"] = list(v.messages)
-    fig = out_dir / "lpv_frequency_response.png"
-    responses = plot_frozen_responses(design, fig)
-    section["figure"] = fig.name
-    section["modal_peaks"] = peak_table(responses)
-    print(f"lpv: gamma = {design.gamma:.4f} (gamma_opt {design.gamma_opt:.4f}), verified = {design.verified}, "
-          f"{seconds:.2f} s", file=sys.stderr)
-    return section

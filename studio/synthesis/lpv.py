@@ -26,6 +26,7 @@ Procedure (``docs/synthesis.md`` explains each step and its reasons):
 
 from __future__ import annotations
 
+import dataclasses
 import sys
 import time
 from dataclasses import dataclass, field
@@ -33,6 +34,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from studio.errors import SolverError, StudioInputError, VerificationError
+from studio.settings import LPV_OBJECTIVES, LPVSettings
 from studio.synthesis import lmi
 from studio.synthesis import reconstruct as rc
 from studio.synthesis.scaling import Scaling, make_scaling
@@ -43,17 +45,13 @@ from studio.synthesis.weights import (
     modal_band_weight,
 )
 
-OBJECTIVES = ("modal", "gamma")
+OBJECTIVES = LPV_OBJECTIVES
 #: Gravity (m/s^2), the unit of ``w``, ``y`` and ``z`` inside the solver.
 G_UNIT = 9.81
-#: Default relative back-off of the bound for the second objective.
-DEFAULT_BACKOFF = 0.2
 #: Relative increase of the bound at which the controller is rebuilt when phase 2 is skipped.
 RECONSTRUCTION_SLACK = 1e-4
 #: Default relative relaxation of the bounds at which the controller is rebuilt after phase 2.
 DEFAULT_RELAX = 0.05
-#: Default measurement-noise level of the second objective (m/s^2 on y per m/s^2 of w).
-DEFAULT_SENSOR_NOISE = 0.1
 
 
 class PlantFamily:
@@ -305,14 +303,44 @@ def _solve(prob, objective, solver, label, stats):
     return res
 
 
-def design_lpv(problem=None, grid_points: int = 21, rho_max: float = 0.3, rate_bound: float = 5.0,
-               eps: float | None = None, backoff: float = DEFAULT_BACKOFF, objective: str = "modal",
-               verify: bool = True, weights: DesignWeights | None = None, basis: str = "abs",
-               modal_band_hz: tuple[float, float] = (1.5, 10.0), solver: str = "CLARABEL",
-               exploit_symmetry: bool = True, margin: float = 1e-7, variable_bound: float = 1e4,
-               sensor_noise: float | None = None, reconstruction_relax: float = DEFAULT_RELAX,
-               verify_density: int = 10) -> LPVDesign:
-    """Design the gridded, rate-bounded LPV H-infinity controller (see the module docstring).
+def design_lpv(problem=None, settings: LPVSettings | None = None, **options) -> LPVDesign:
+    """Design the gridded, rate-bounded LPV H-infinity controller of ``problem``.
+
+    Parameters
+    ----------
+    problem : Problem, optional
+        Default: the paper's testbed.
+    settings : LPVSettings, optional
+        Default: the problem's ``[design.lpv]`` (``problem.design.lpv``).
+    **options
+        Fields of :class:`~studio.settings.LPVSettings` to replace (``grid_points=41``,
+        ``rate_bound=10.0``, ...), and the numerical options of :func:`design_lpv_with`.
+
+    Examples
+    --------
+    >>> import studio
+    >>> design = studio.design_lpv(studio.load_problem(), grid_points=11)   # doctest: +SKIP
+    >>> design.verified                                                       # doctest: +SKIP
+    True
+    """
+    from studio.problem import default_problem
+
+    problem = problem if problem is not None else default_problem()
+    settings = settings if settings is not None else problem.design.lpv
+    fields = settings.__dataclass_fields__
+    chosen = {k: v for k, v in options.items() if k in fields}
+    settings = dataclasses.replace(settings, **chosen).validate(where="design_lpv")
+    numerics = {k: v for k, v in options.items() if k not in fields}
+    return design_lpv_with(problem, **dataclasses.asdict(settings), **numerics)
+
+
+def design_lpv_with(problem, *, grid_points: int, rho_max: float, rate_bound: float, eps: float | None,
+                    backoff: float, objective: str, basis: str, modal_band_hz: tuple[float, float],
+                    solver: str, sensor_noise: float | None, verify: bool = True,
+                    weights: DesignWeights | None = None, exploit_symmetry: bool = True, margin: float = 1e-7,
+                    variable_bound: float = 1e4, reconstruction_relax: float = DEFAULT_RELAX,
+                    verify_density: int = 10) -> LPVDesign:
+    """:func:`design_lpv` with every setting explicit (see the module docstring).
 
     Parameters
     ----------
@@ -369,7 +397,7 @@ def design_lpv(problem=None, grid_points: int = 21, rho_max: float = 0.3, rate_b
     problem = problem if problem is not None else default_problem()
     eps = LPV_EPS if eps is None else eps
     _validate(grid_points, rho_max, rate_bound, eps, backoff, objective, basis)
-    noise = float(DEFAULT_SENSOR_NOISE if sensor_noise is None else sensor_noise)
+    noise = float(sensor_noise)
     relax = float(reconstruction_relax)
     if not (np.isfinite(noise) and noise >= 0):
         raise StudioInputError(f"sensor_noise must be a number >= 0 (m/s^2), got {sensor_noise!r}")

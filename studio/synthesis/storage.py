@@ -16,30 +16,10 @@ import numpy as np
 
 from studio.errors import StudioInputError, VerificationError
 from studio.fileio import json_default, read_json
+from studio.problem import problem_to_dict
 
 FORMAT = "studio-lpv-design"
 FORMAT_VERSION = 1
-
-
-def problem_to_dict(problem) -> dict:
-    """A problem as the nested dict :func:`studio.problem.problem_from_dict` reads back."""
-    st, dm, se, si = problem.structure, problem.damper, problem.sensors, problem.simulation
-    ps = problem.passive_sweep
-    return {
-        "problem": {"name": problem.name, "description": problem.description},
-        "structure": {"mass_kg": st.mass.tolist(), "damping_n_s_m": st.damping.tolist(),
-                      "stiffness_n_m": st.stiffness.tolist(), "damper_location": st.damper_location.tolist(),
-                      "ground_influence": st.ground_influence.tolist()},
-        "damper": {"model": dm.model, **{k: float(v) for k, v in dm.params.items()}, "v_max": dm.v_max,
-                   "stroke_m": dm.stroke_m},
-        "sensors": {"sample_rate_hz": se.sample_rate_hz, "lowpass_hz": se.lowpass_hz,
-                    "noise_disp_m": se.noise_disp_m, "noise_acc_m_s2": se.noise_acc_m_s2},
-        "simulation": {"substeps": si.substeps, "time_scale": si.time_scale},
-        "shaker": dict(problem.shaker),
-        "cases": [{"record": c.record, "pga_g": c.pga_g} for c in problem.cases],
-        "passive_sweep": {"record": ps.record, "pga_g": list(ps.pga_g), "voltages_v": list(ps.voltages_v),
-                          "paper_best_v": list(ps.paper_best_v)},
-    }
 
 
 def _fingerprint(design) -> list:

@@ -26,8 +26,7 @@ from studio.controllers.nmpc.ipopt import NMPCIpopt
 from studio.controllers.nmpc.model import PredictionModel
 from studio.controllers.nmpc.qp import BoxQP
 from studio.controllers.nmpc.rti import NMPCRTI, STATUS_OK, STATUS_PASSIVE, STATUS_SHIFTED
-from studio.controllers.nmpc.settings import NMPCSettings
-from studio.controllers.registry import ControllerSetup, register
+from studio.settings import NMPCSettings, unknown_key_message
 from studio.errors import StudioInputError
 
 __all__ = [
@@ -46,9 +45,10 @@ __all__ = [
 ]
 
 
-def parse_options(text: str | None, where: str = "NMPC options") -> NMPCSettings:
-    """:class:`NMPCSettings` from ``"field=value,field=value"`` (``None`` or empty: defaults)."""
-    settings = NMPCSettings()
+def parse_options(text: str | None, where: str = "NMPC options", base: NMPCSettings | None = None) -> NMPCSettings:
+    """``base`` (default :class:`NMPCSettings`) with the fields of ``"field=value,field=value"``
+    replaced (``None`` or empty: ``base`` itself)."""
+    settings = base if base is not None else NMPCSettings()
     if not text:
         return settings
     fields = {f.name: f for f in dataclasses.fields(NMPCSettings)}
@@ -58,7 +58,7 @@ def parse_options(text: str | None, where: str = "NMPC options") -> NMPCSettings
         if not sep or not key:
             raise StudioInputError(f"{where}: {item!r} is not field=value")
         if key not in fields:
-            raise StudioInputError(f"{where}: unknown field {key!r}; known: {', '.join(fields)}")
+            raise StudioInputError(unknown_key_message(key, fields, where))
         default = getattr(settings, key)
         try:
             if isinstance(default, bool):
@@ -77,13 +77,11 @@ def parse_options(text: str | None, where: str = "NMPC options") -> NMPCSettings
     return settings.replace(**changes)
 
 
-def _rti_factory(problem, arg):
-    return ControllerSetup("nmpc_rti", NMPCRTI(problem, parse_options(arg, f"controller 'nmpc_rti:{arg}'")))
+def rti_from_spec(problem, arg: str | None) -> NMPCRTI:
+    """``nmpc_rti[:option=value,...]``: real-time iteration NMPC with :class:`NMPCSettings` options."""
+    return NMPCRTI(problem, parse_options(arg, f"controller 'nmpc_rti:{arg}'", problem.design.nmpc))
 
 
-def _ipopt_factory(problem, arg):
-    return ControllerSetup("nmpc_ipopt", NMPCIpopt(problem, parse_options(arg, f"controller 'nmpc_ipopt:{arg}'")))
-
-
-register("nmpc_rti", _rti_factory)
-register("nmpc_ipopt", _ipopt_factory)
+def ipopt_from_spec(problem, arg: str | None) -> NMPCIpopt:
+    """``nmpc_ipopt[:option=value,...]``: NMPC solved to convergence by IPOPT at every sample."""
+    return NMPCIpopt(problem, parse_options(arg, f"controller 'nmpc_ipopt:{arg}'", problem.design.nmpc))

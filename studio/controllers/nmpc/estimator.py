@@ -9,7 +9,7 @@ low-pass filters, so that the estimate is not delayed by them.
 It is *extended* in the model: prediction and measurement use the nonlinear smoothed plant of
 :class:`~studio.controllers.nmpc.model.PredictionModel` (one RK4 step per 2 ms sample, the
 new voltage held; the sensors see the accelerations at ``t_k`` with the previous voltage, as in
-:mod:`studio.simulate`). The gain is *constant*: the steady-state Kalman gain of the linear
+:mod:`studio.simulation.simulate`). The gain is *constant*: the steady-state Kalman gain of the linear
 structure with the damper force as a known input (ZOH, process noise by Van Loan, discrete
 Riccati equation), computed once at design time. That keeps the 500 Hz step free of
 covariance updates (a 16-state EKF covariance update would cost more than the QP), and the
@@ -30,7 +30,7 @@ import scipy.linalg
 
 from studio.controllers.nmpc.model import PredictionModel
 from studio.errors import SolverError
-from studio.sensors import MEASUREMENT_NAMES, N_MEAS, N_RAW, SensorModel
+from studio.models.sensors import MEASUREMENT_NAMES, N_MEAS, N_RAW, SensorModel
 
 #: lower bounds of the noise levels (1 um, 1e-4 m/s^2): the filter needs R > 0 when a
 #: problem switches the sensor noise off

@@ -17,9 +17,10 @@ import time
 import casadi as ca
 import numpy as np
 
+from studio.controllers.base import MEASUREMENTS
 from studio.controllers.nmpc.estimator import Estimator
 from studio.controllers.nmpc.model import PredictionModel
-from studio.controllers.nmpc.settings import NMPCSettings
+from studio.settings import NMPCSettings
 
 STATUS_OK, STATUS_SHIFTED, STATUS_PASSIVE = 0, 1, 2
 
@@ -34,13 +35,14 @@ class NMPCIpopt:
     name : controller name
     """
 
-    takes_raw = False
+    reads = MEASUREMENTS
+    damper = True
 
     def __init__(self, problem, settings: NMPCSettings | None = None, name: str = "nmpc_ipopt"):
-        self.settings = settings or NMPCSettings()
+        self.settings = settings if settings is not None else problem.design.nmpc
         self.model = PredictionModel(problem, self.settings)
         self.estimator = Estimator(self.model)
-        self.name = name
+        self.name = self.kind = name
         m, N = self.model, self.model.N
         u = ca.SX.sym("u", N)
         p = ca.SX.sym("p", m.nx + 3)  # x0, ag0, dF, v_prev

@@ -21,7 +21,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from studio.controllers.nmpc.settings import NMPCSettings
+from studio.settings import NMPCSettings
 from studio.errors import StudioInputError
 from studio.models.dampers import BinghamType, make_damper
 from studio.models.plant import CoupledPlant

@@ -42,9 +42,9 @@ from studio.controllers.base import CasadiController
 from studio.controllers.nmpc.estimator import Estimator
 from studio.controllers.nmpc.model import N_RESIDUALS, PredictionModel
 from studio.controllers.nmpc.qp import BoxQP
-from studio.controllers.nmpc.settings import NMPCSettings
+from studio.settings import NMPCSettings
 from studio.errors import StudioInputError
-from studio.sensors import N_MEAS
+from studio.models.sensors import N_MEAS
 
 STATUS_OK, STATUS_SHIFTED, STATUS_PASSIVE = 0, 1, 2
 
@@ -148,7 +148,7 @@ class NMPCRTI(CasadiController):
 
     def __init__(self, problem, settings: NMPCSettings | None = None, name: str = "nmpc_rti",
                  inline: bool = False):
-        self.settings = settings or NMPCSettings()
+        self.settings = settings if settings is not None else problem.design.nmpc
         self.model = PredictionModel(problem, self.settings)
         self.estimator = Estimator(self.model)
         self.functions = RTIFunctions(self.model, self.estimator, inline=inline)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from studio.cli import add_problem_option
+from studio.cli.common import add_problem_option
 from studio.errors import StudioInputError
 
 

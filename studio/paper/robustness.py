@@ -21,59 +21,60 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from studio import paper
 from studio.controllers.registry import resolve
 from studio.problem import Problem
-from studio.runner import run_case
-from studio.simulate import build_plant
+from studio.simulation.case import run_case
+from studio.simulation.variants import PlantVariant, variant_plant
 
 METRICS = ("peak_acc2_cm_s2", "rms_acc2_cm_s2", "peak_drift_cm")
 
 
 @dataclass(frozen=True)
 class Scenario:
+    """A named plant variant with optional seeded sensor noise."""
+
     name: str
-    damper_model: str | None = None
-    damper_factors: dict | None = None
-    mass_factors: tuple | None = None
+    variant: PlantVariant = PlantVariant()
     noise_seed: int | None = None
+
+    def as_dict(self) -> dict:
+        v = self.variant
+        return {"name": self.name, "damper_model": v.damper_model,
+                "damper_factors": dict(v.damper_factors) or None, "mass_factors": v.mass_factors or None,
+                "noise_seed": self.noise_seed}
 
 
 def scenarios(problem: Problem, n_samples: int, seed: int = 2024) -> list[Scenario]:
     rng = np.random.default_rng(seed)
-    out = [Scenario("nominal"), Scenario("noise", noise_seed=seed), Scenario("bouc_wen", damper_model="bouc-wen")]
+    out = [Scenario("nominal"), Scenario("noise", noise_seed=seed),
+           Scenario("bouc_wen", PlantVariant(damper_model="bouc-wen"))]
     names = list(problem.damper.params)
     n = problem.structure.mass.shape[0]
     for k in range(n_samples):
-        out.append(Scenario(f"sample_{k}", damper_factors={p: float(rng.uniform(0.8, 1.2)) for p in names},
-                            mass_factors=tuple(float(x) for x in rng.uniform(0.9, 1.1, n)), noise_seed=seed + 1 + k))
+        damper = tuple((p, float(rng.uniform(0.8, 1.2))) for p in names)
+        mass = tuple(float(x) for x in rng.uniform(0.9, 1.1, n))
+        out.append(Scenario(f"sample_{k}", PlantVariant(mass_factors=mass, damper_factors=damper), seed + 1 + k))
     return out
 
 
-def truth_plant(problem: Problem, sc: Scenario, damper: bool):
-    prob = problem.with_masses_scaled(sc.mass_factors) if sc.mass_factors else problem
-    params = None
-    if sc.damper_factors:
-        params = {k: problem.damper.params[k] * f for k, f in sc.damper_factors.items()}
-    return build_plant(prob, damper=damper, damper_model=sc.damper_model, damper_params=params)
-
-
-def robustness_study(problem: Problem, specs: list[str], n_samples: int = 4, cases=paper.CASES,
-                     progress: bool = False) -> dict:
-    """Run every controller spec under every scenario; returns rows and a degradation table."""
+def robustness_study(problem: Problem, specs: list[str], n_samples: int = 4, cases=None,
+                     progress: bool = False, design_problem: Problem | None = None) -> dict:
+    """Run every controller spec (designed on ``design_problem``, default ``problem``) under every
+    scenario on ``cases`` (default the problem's); returns rows and a degradation table."""
     rows = []
     scs = scenarios(problem, n_samples)
+    cases = cases if cases is not None else [(c.record, c.pga_g) for c in problem.cases]
     for spec in specs:
-        setup = resolve(spec, problem)
+        controller = resolve(spec, design_problem if design_problem is not None else problem)
         for sc in scs:
-            plant = truth_plant(problem, sc, setup.damper)
+            plant = variant_plant(problem, sc.variant, controller.damper)
             for record, g in cases:
-                row = run_case(problem, record, g, setup, noise_seed=sc.noise_seed, plant=plant).row
-                rows.append({"controller": setup.name, "scenario": sc.name, "record": record, "pga_g": g,
+                row = run_case(problem, record, g, controller, noise_seed=sc.noise_seed, plant=plant).row
+                rows.append({"controller": controller.kind, "scenario": sc.name, "record": record, "pga_g": g,
                              **{m: row[m] for m in METRICS}})
         if progress:
-            print(f"  robustness: {setup.name} done", file=sys.stderr)
-    return {"scenarios": [s.__dict__ for s in scs], "rows": rows,
+            print(f"  robustness: {controller.kind} done", file=sys.stderr)
+    return {"scenarios": [s.as_dict() for s in scs], "rows": rows,
             "degradation": degradation_table(rows)}
 
 
@@ -99,12 +100,12 @@ def degradation_table(rows: list[dict]) -> list[dict]:
     return table
 
 
-def reproduce_section(problem: Problem, out_dir, quick: bool) -> dict:
-    from studio import report
-    from studio.reproduce import table_controllers
+def reproduce_section(problem: Problem, out_dir, quick: bool, design_problem: Problem | None = None) -> dict:
+    from studio.paper import report
+    from studio.paper.controllers import table_controllers
 
     specs = [s for s in table_controllers(out_dir, quick=True) if s != "without" and not s.startswith("lpv_no_aw")]
-    res = robustness_study(problem, specs, n_samples=2 if quick else 8, progress=True)
+    res = robustness_study(problem, specs, n_samples=2 if quick else 8, progress=True, design_problem=design_problem)
     cols = ["controller", "scenario"] + [f"{m}_{k}_ratio" for m in METRICS for k in ("median", "worst")]
     text = report.rows_table(res["degradation"], cols)
     (out_dir / "robustness.txt").write_text("Degradation under model mismatch (ratio to nominal)\n" + text + "\n")

@@ -15,7 +15,7 @@ as the key says):
   and IPOPT's solve times;
 * ``robustness``: the same controllers with Spencer's Bouc-Wen damper as the truth plant and,
   separately, with the problem's sensor noise; ratios to each controller's nominal run;
-* ``codegen``: :func:`studio.codegen.codegen_report` for the RTI (sources in ``out_dir/c/nmpc_rti``:
+* ``codegen``: :func:`studio.paper.codegen.codegen_report` for the RTI (sources in ``out_dir/c/nmpc_rti``:
   sizes, static RAM, C-vs-Python equality, float build, C timing of the step).
 
 Figures: ``nmpc_el_centro_0.6g.png`` (time histories), ``nmpc_robustness.png``.
@@ -31,14 +31,16 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from studio import paper
-from studio.controllers.registry import ControllerSetup, resolve
+from studio.paper import published as paper
+from studio.controllers.base import Controller
+from studio.controllers.registry import resolve
 from studio.errors import StudioError
 from studio.excitation import GroundMotion
 from studio.metrics import case_metrics
 from studio.problem import Problem
-from studio.runner import prepare_motion, run_case
-from studio.simulate import SimulationResult, build_plant, simulate
+from studio.simulation.case import prepare_motion, run_case
+from studio.simulation.simulate import SimulationResult, simulate
+from studio.simulation.variants import PlantVariant, variant_plant
 
 #: seconds of El Centro 0.6 g (at the problem's time scale) for the IPOPT comparisons in quick mode
 QUICK_SECONDS = 2.0
@@ -65,7 +67,7 @@ def realised_cost_per_step(result: SimulationResult, settings, problem: Problem)
 def comparison_specs(out_dir: Path) -> list[str]:
     """Registry specs beside the NMPC: passive 4 V, clipped-optimal, LPV (its design file from
     the ``lpv`` section when there is one) when installed."""
-    from studio.reproduce import table_controllers
+    from studio.paper.controllers import table_controllers
 
     return [s for s in table_controllers(out_dir) if s != "without" and not s.startswith("nmpc_")]
 
@@ -84,10 +86,14 @@ def _row(result: SimulationResult, settings, problem) -> dict:
             "realised_cost_per_step": realised_cost_per_step(result, settings, problem)}
 
 
-def closed_loop_section(problem: Problem, setups: dict, settings, ipopt: ControllerSetup | None) -> dict:
-    """Nominal closed loops for the paper's cases; ``setups`` name -> ControllerSetup."""
+def _cases(problem: Problem) -> list[tuple[str, float]]:
+    return [(c.record, c.pga_g) for c in problem.cases]
+
+
+def closed_loop_section(problem: Problem, setups: dict, settings, ipopt: Controller | None) -> dict:
+    """Nominal closed loops for the paper's cases; ``setups`` name -> controller."""
     rows, best = [], []
-    for record, g in paper.CASES:
+    for record, g in _cases(problem):
         passive = {}
         for v in range(int(problem.damper.v_max) + 1):
             passive[v] = run_case(problem, record, g, f"passive:{v}").row["peak_acc2_cm_s2"]
@@ -164,9 +170,9 @@ def robustness_section(problem: Problem, setups: dict, settings, nominal_rows: l
     nominal = {(r["record"], r["pga_g"], r["controller"]): r for r in nominal_rows}
     rows = []
     for scenario in ("bouc_wen", "noise"):
-        for record, g in paper.CASES:
+        for record, g in _cases(problem):
             for name, setup in setups.items():
-                plant = build_plant(problem, damper=setup.damper, damper_model="bouc-wen") \
+                plant = variant_plant(problem, PlantVariant(damper_model="bouc-wen"), setup.damper) \
                     if scenario == "bouc_wen" else None
                 seed = 1 if scenario == "noise" else None
                 row = _row(run_case(problem, record, g, setup, plant=plant, noise_seed=seed).result, settings, problem)
@@ -188,7 +194,7 @@ def robustness_section(problem: Problem, setups: dict, settings, nominal_rows: l
 
 
 def _figures(out_dir: Path, runs: dict, robustness: dict, nominal_rows: list[dict], passive_run) -> list[str]:
-    from studio import report
+    from studio.paper import report
 
     plt = report._plt()
     files = []
@@ -217,33 +223,34 @@ def _figures(out_dir: Path, runs: dict, robustness: dict, nominal_rows: list[dic
     return files
 
 
-def reproduce_section(problem: Problem, out_dir: Path, quick: bool) -> dict:
-    """The ``nmpc`` section of results.json (see the module docstring)."""
-    from studio.codegen import codegen_report
+def reproduce_section(problem: Problem, out_dir: Path, quick: bool, design_problem: Problem | None = None) -> dict:
+    """The ``nmpc`` section of results.json (see the module docstring); the controllers are
+    designed on ``design_problem`` (default ``problem``), the closed loops run on ``problem``."""
+    from studio.paper.codegen import codegen_report
     from studio.controllers.nmpc import NMPCIpopt
 
     out_dir = Path(out_dir)
-    rti_setup = resolve("nmpc_rti", problem)
-    rti = rti_setup.controller
+    design_problem = design_problem if design_problem is not None else problem
+    rti = resolve("nmpc_rti", design_problem)
     settings = rti.settings
-    ipopt = NMPCIpopt(problem, settings)
-    setups = {"nmpc_rti": rti_setup}
+    ipopt = NMPCIpopt(design_problem, settings)
+    setups = {"nmpc_rti": rti}
     section_left_out: dict[str, str] = {}
     for spec in comparison_specs(out_dir):
         try:
-            setup = resolve(spec, problem)
-        except (ImportError, StudioError) as exc:  # e.g. an LPV design not available or not verified
+            setup = resolve(spec, design_problem)
+        except StudioError as exc:  # e.g. an LPV design not available or not verified
             log(f"{spec}: left out ({type(exc).__name__}: {exc})")
             section_left_out[spec] = f"{type(exc).__name__}: {exc}"
             continue
-        setups[setup.name if setup.name != "passive" else "passive_4v"] = setup
+        setups[setup.kind if setup.kind != "passive" else "passive_4v"] = setup
     section = {"settings": {**dataclasses.asdict(settings), "interval_s": rti.model.h,
                             "horizon_s": rti.model.h * rti.model.N, "v_max": rti.model.v_max,
                             "stroke_m": rti.model.stroke},
                "quick": quick, "controllers": list(setups) + ["nmpc_ipopt"], "left_out": section_left_out}
     log(f"closed loops: {', '.join(setups)}" + ("" if quick else " and nmpc_ipopt (Python loop, slow)"))
     section["closed_loop"] = closed_loop_section(problem, setups, settings,
-                                                 None if quick else ControllerSetup("nmpc_ipopt", ipopt))
+                                                 None if quick else ipopt)
     log("cost per step: RTI against IPOPT ...")
     section["cost_per_step"], runs = cost_per_step_section(problem, rti, ipopt, quick)
     log("robustness: Bouc-Wen truth damper and sensor noise ...")
@@ -260,6 +267,6 @@ def reproduce_section(problem: Problem, out_dir: Path, quick: bool) -> dict:
                         "horizon": rti.model.N, "static_ram_bytes": rep["sizes"]["double"]["static_ram_bytes"],
                         "code_bytes": rep["sizes"]["double"]["code_bytes"]}
     passive_run = simulate(problem, _segment(problem, "el-centro", 0.6, runs["nmpc_rti"].time[-1] + problem.sensors.dt),
-                           resolve("passive:4", problem).controller)
+                           resolve("passive:4", problem))
     section["figures"] = _figures(out_dir, runs, section["robustness"], nominal, passive_run)
     return section

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from studio.cli import add_problem_option
+from studio.cli.common import add_problem_option
 from studio.errors import StudioInputError
 from studio.problem import load_problem
 
@@ -18,6 +18,8 @@ def register(sub) -> None:
     add_problem_option(p)
     p.add_argument("--out", default="results", metavar="DIR", help="output directory (default: results)")
     p.add_argument("--quick", action="store_true", help="coarser grids and fewer starts, for a fast check")
+    p.add_argument("--design-damper", choices=("identified", "nominal"), default="identified",
+                   help="design the controllers on the identified damper (default) or on the problem's own")
     p.set_defaults(handler=cmd_reproduce)
 
     p = sub.add_parser("simulate", help="simulate one earthquake case")
@@ -56,27 +58,23 @@ def register(sub) -> None:
 
 
 def cmd_reproduce(args) -> int:
-    from studio.reproduce import reproduce
+    from studio.paper.reproduce import reproduce
 
-    reproduce(args.problem, args.out, quick=args.quick)
+    reproduce(args.problem, args.out, quick=args.quick, design_damper=args.design_damper)
     return 0
 
 
 def cmd_simulate(args) -> int:
-    from studio.controllers.registry import resolve
-    from studio.runner import run_case
+    from studio.simulation.case import run_case
 
     problem = load_problem(args.problem)
-    setup = resolve(args.controller, problem)
-    run = run_case(problem, args.record, args.pga, setup, time_scale=args.time_scale, noise_seed=args.noise_seed)
+    run = run_case(problem, args.record, args.pga, args.controller, time_scale=args.time_scale,
+                   noise_seed=args.noise_seed)
     row = dict(run.row)
-    row["controller_spec"] = args.controller
     if row.get("shaker_exceeded"):
         print(f"warning: {row['shaker_message']}", file=sys.stderr)
     if args.plot:
-        from studio.report import figure_time_histories
-
-        figure_time_histories({setup.name: run.result}, Path(args.plot), f"{args.record} {args.pga:g} g")
+        run.plot(Path(args.plot), f"{args.record} {args.pga:g} g")
     if args.json:
         print(json.dumps(row))
     else:
@@ -120,7 +118,7 @@ def cmd_records(args) -> int:
 
 
 def cmd_passive_sweep(args) -> int:
-    from studio.baselines import passive_sweep
+    from studio.paper.baselines import passive_sweep
 
     problem = load_problem(args.problem)
     if args.pga is not None and any(not np.isfinite(g) or g <= 0 for g in args.pga):
@@ -137,7 +135,7 @@ def cmd_passive_sweep(args) -> int:
 
 
 def cmd_fit_time_scale(args) -> int:
-    from studio.baselines import fit_time_scale
+    from studio.paper.baselines import fit_time_scale
 
     problem = load_problem(args.problem)
     fit = fit_time_scale(problem, progress=not args.json)

@@ -15,12 +15,25 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from studio.problem import SensorSpec
-
 RAW_NAMES = ("base_disp_m", "floor1_disp_m", "base_acc_m_s2", "floor2_acc_m_s2")
 MEASUREMENT_NAMES = RAW_NAMES + ("base_vel_m_s",)
 N_RAW = len(RAW_NAMES)
 N_MEAS = len(MEASUREMENT_NAMES)
+
+
+@dataclass(frozen=True)
+class SensorSpec:
+    """Sampling and filtering of the paper's sensors, and optional noise levels (1 sigma)."""
+
+    sample_rate_hz: float = 500.0
+    lowpass_hz: float = 18.0
+    noise_disp_m: float = 2.0e-5
+    noise_acc_m_s2: float = 0.01
+
+    @property
+    def dt(self) -> float:
+        """Sample interval (s)."""
+        return 1.0 / self.sample_rate_hz
 
 
 def lowpass_ss(cutoff_hz: float, fs_hz: float, order: int = 2):

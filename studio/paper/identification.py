@@ -13,19 +13,14 @@ import time
 from pathlib import Path
 
 from studio.identification.api import ModelComparison, compare_models
+from studio.identification.nonlinear import FitResult
 from studio.identification.experiment import Experiment, simulate_experiment
-from studio.identification.figure import fit_figure
-from studio.models.structure import ShearBuilding
+from studio.identification.figure import fit_figure, second_mode_hz
+from studio.paper import published as paper
 from studio.problem import Problem
 
 FIGURE = "identification_fit.png"
 FIGURE_BOUC_WEN = "identification_fit_bouc_wen.png"
-
-
-def second_mode_hz(problem: Problem) -> float:
-    """The structure's second natural frequency (Hz), where the paper shows its Fig. 2."""
-    f = ShearBuilding.from_spec(problem.structure).modal().frequencies_hz
-    return float(f[1] if f.size > 1 else f[0])
 
 
 def _relative_errors(fit_params: dict, truth: dict) -> dict:
@@ -38,16 +33,22 @@ def _run(problem: Problem, truth: str, starts: int, noise_seed: int) -> tuple[Ex
 
 
 def reproduce_section(problem: Problem, out_dir: Path, quick: bool = False) -> dict:
+    """The ``identification`` entry of ``results.json`` (see :func:`identify_testbed`)."""
+    return identify_testbed(problem, out_dir, quick)[0]
+
+
+def identify_testbed(problem: Problem, out_dir: Path, quick: bool = False) -> tuple[dict, FitResult]:
     """Simulate the identification experiment, fit both models, write the fit figure(s).
 
     Returns the ``identification`` entry of ``results.json``: ``modified`` and ``standard``
     (``params`` in SI, ``rms_n`` in N, ...), ``rms_improvement_pct``, the truth and the
     relative parameter errors (%), and ``bouc_wen_truth`` with both fits under mismatch.
-    ``quick`` uses 8 starts instead of 20.
+    ``quick`` uses 8 starts instead of the problem's ``[design.identification] starts``. Also
+    returns the modified Bingham fit, the damper the later designs are made on.
     """
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    starts = 8 if quick else 20
+    starts = 8 if quick else problem.design.identification.starts
     t0 = time.perf_counter()
     f2 = second_mode_hz(problem)
     print(f"identification: simulating the chirp experiment (modified Bingham truth), {starts} starts",
@@ -69,8 +70,7 @@ def reproduce_section(problem: Problem, out_dir: Path, quick: bool = False) -> d
         "selection": {"min_speed_m_s": cmp.data.info["min_speed_m_s"], "guard_s": cmp.data.info["guard_s"]},
         "second_mode_hz": f2,
         "figure": FIGURE,
-        "paper": {"params": {"f_a": 0.35, "f_b": 0.05, "c_0": 26.7, "c_0v": 3.1, "v_0": 0.50},
-                  "rms_improvement_pct": 5.0},
+        "paper": {"params": dict(paper.DAMPER_PARAMS), "rms_improvement_pct": paper.RMS_IMPROVEMENT_PCT},
     })
     print("identification: Bouc-Wen truth (model mismatch)", file=sys.stderr)
     _, cmp_bw = _run(problem, "bouc-wen", starts, noise_seed=0)
@@ -78,4 +78,4 @@ def reproduce_section(problem: Problem, out_dir: Path, quick: bool = False) -> d
                title="Identification, simulated chirp experiment (truth: Bouc-Wen, sensor noise)")
     result["bouc_wen_truth"] = {**cmp_bw.as_dict(), "figure": FIGURE_BOUC_WEN}
     result["seconds"] = time.perf_counter() - t0
-    return result
+    return result, cmp.modified

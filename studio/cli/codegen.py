@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from studio.cli import add_problem_option
+from studio.cli.common import add_problem_option
 
 
 def register(sub) -> None:
@@ -39,9 +39,9 @@ def _controller_from_file(path: Path, problem):
     fmt = data.get("format") if isinstance(data, dict) else None
     kind = data.get("kind") if isinstance(data, dict) else None
     if fmt == "studio-lpv-design":
-        return resolve(f"lpv:{path}", problem).controller
+        return resolve(f"lpv:{path}", problem)
     if kind == "clipped_optimal":
-        return resolve(f"clipped_optimal:{path}", problem).controller
+        return resolve(f"clipped_optimal:{path}", problem)
     return load_controller(path, problem)
 
 
@@ -54,7 +54,7 @@ def _controller(spec: str, problem):
     kind = spec.partition(":")[0].strip().lower().replace("-", "_")
     if spec.endswith(".json") and kind not in known_kinds():
         raise StudioInputError(f"controller file not found: {spec}")
-    controller = resolve(spec, problem).controller
+    controller = resolve(spec, problem)
     if getattr(controller, "step_function", None) is None:
         raise StudioInputError(f"controller {spec!r} has no CasADi step function: it cannot be generated to C")
     return controller

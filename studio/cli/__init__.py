@@ -1,6 +1,6 @@
 """The ``studio`` command line. Thin: every command is a few calls into the library.
 
-Commands live in ``studio/cli_*.py`` modules, each with ``register(subparsers)`` adding its
+Commands live in the modules of this package, each with ``register(subparsers)`` adding its
 subcommands; a subcommand's handler takes the parsed arguments and returns an exit code.
 Every command takes ``--problem FILE``; bad input exits with status 2 and a one-line message.
 """
@@ -8,32 +8,20 @@ Every command takes ``--problem FILE``; bad input exits with status 2 and a one-
 from __future__ import annotations
 
 import argparse
-import importlib
 import sys
 
+from studio.cli import codegen, core, design, identify, sweep
 from studio.errors import StudioError
 
-COMMAND_MODULES = ("studio.cli_core", "studio.cli_identify", "studio.cli_design", "studio.cli_codegen",
-                   "studio.cli_sweep")
+COMMAND_MODULES = (core, identify, design, codegen, sweep)
 
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="studio", description="Semi-active MR-damper control of base-isolated structures")
     sub = parser.add_subparsers(dest="command", required=True)
-    for name in COMMAND_MODULES:
-        try:
-            module = importlib.import_module(name)
-        except ModuleNotFoundError as exc:
-            if exc.name == name:
-                continue
-            raise
+    for module in COMMAND_MODULES:
         module.register(sub)
     return parser
-
-
-def add_problem_option(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--problem", metavar="FILE", default=None,
-                   help="problem file (TOML); default: the paper's two-story testbed")
 
 
 def main(argv: list[str] | None = None) -> int:

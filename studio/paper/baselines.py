@@ -25,9 +25,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from studio import paper
+from studio.paper import published as paper
 from studio.problem import Problem
-from studio.runner import run_case
+from studio.simulation.case import run_case
 
 
 @dataclass
@@ -99,7 +99,7 @@ class PassiveSweep:
 def passive_sweep(problem: Problem, record: str | None = None, pga_g=None, voltages=None,
                   progress: bool = False) -> PassiveSweep:
     """Peak 2nd-floor acceleration for constant voltages; the best voltage per intensity."""
-    spec = problem.passive_sweep
+    spec = problem.sweep_plan()
     record = record or spec.record
     pga_g = list(pga_g if pga_g is not None else spec.pga_g)
     voltages = list(voltages if voltages is not None else spec.voltages_v)

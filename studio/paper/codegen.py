@@ -18,10 +18,11 @@ import numpy as np
 
 from studio.codegen.build import GeneratedController, measure, time_step
 from studio.codegen.controller import ReferenceController, generate
+from studio.controllers.base import RAW, CasadiController
 from studio.errors import StudioError
 from studio.metrics import case_metrics
 from studio.problem import Problem
-from studio.simulate import simulate
+from studio.simulation.simulate import simulate
 
 BUDGET_NS = 2_000_000  # one sample at 500 Hz
 EQUALITY_TOL_V = 1e-9
@@ -30,11 +31,12 @@ EQUALITY_TOL_V = 1e-9
 class RecordingController:
     """Wraps a raw-input controller and keeps every raw sample it was given (``raw``: 4 x N)."""
 
-    takes_raw = True
+    reads = RAW
+    damper = True
 
     def __init__(self, inner):
         self.inner = inner
-        self.name = inner.name
+        self.name, self.kind = inner.name, inner.kind
         self._raw: list[np.ndarray] = []
 
     def reset(self) -> None:
@@ -63,7 +65,7 @@ def closed_loop_comparison(problem: Problem, controller, directory: str | Path, 
     the two ``SimulationResult`` s, the ``motion``, ``max_abs_dv_loop_v`` (C vs Python, closed loop),
     ``max_abs_dv_replay_v`` (C vs twin, same raw inputs), ``c_fault`` and the seconds per run.
     """
-    from studio.runner import prepare_motion
+    from studio.simulation.case import prepare_motion
 
     motion = prepare_motion(problem, record, pga_g)
     t0 = time.perf_counter()
@@ -197,9 +199,9 @@ def section_specs(out_dir: Path) -> list[str]:
     return specs
 
 
-def reproduce_section(problem: Problem, out_dir: Path, quick: bool) -> dict:
+def reproduce_section(problem: Problem, out_dir: Path, quick: bool, design_problem: Problem | None = None) -> dict:
     """The ``codegen`` section of results.json: one :func:`codegen_report` per available
-    controller (sources in ``out_dir/c/<name>``)."""
+    controller (designed on ``design_problem``, default ``problem``; sources in ``out_dir/c/<name>``)."""
     from studio.controllers.registry import resolve
 
     out_dir = Path(out_dir)
@@ -207,14 +209,14 @@ def reproduce_section(problem: Problem, out_dir: Path, quick: bool) -> dict:
     for spec in section_specs(out_dir):
         kind = spec.split(":")[0]
         try:
-            setup = resolve(spec, problem)
+            setup = resolve(spec, design_problem if design_problem is not None else problem)
         except StudioError as exc:  # e.g. an LPV design that failed verification: say so, go on
             print(f"[studio] codegen: {spec}: not generated ({exc})", file=sys.stderr)
             section["controllers"][kind] = {"spec": spec, "error": str(exc)}
             continue
-        if getattr(setup.controller, "step_function", None) is None:
-            section["controllers"][setup.name] = {"spec": spec, "error": "no CasADi step function"}
+        if not isinstance(setup, CasadiController):
+            section["controllers"][setup.kind] = {"spec": spec, "error": "no CasADi step function"}
             continue
-        rep = codegen_report(problem, setup.controller, out_dir / "c" / setup.name, name=setup.name, quick=quick)
-        section["controllers"][setup.name] = {"spec": spec, **rep}
+        rep = codegen_report(problem, setup, out_dir / "c" / setup.kind, name=setup.kind, quick=quick)
+        section["controllers"][setup.kind] = {"spec": spec, **rep}
     return section

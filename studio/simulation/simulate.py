@@ -7,9 +7,9 @@ held, ground acceleration linear between samples). For controllers with a CasADi
 ``step_function`` the whole sample is one CasADi Function, compiled to native code
 (:mod:`studio.jit`) and rolled over the record with ``mapaccum``: no Python per step. Any other
 controller (e.g. one calling IPOPT, or generated C through ctypes) runs in a Python loop around
-the same compiled plant and sensor functions; a controller with ``takes_raw = True`` (generated C
-that contains the sensor filters itself) receives the four raw, noisy channels
-(:data:`studio.sensors.RAW_NAMES`) instead of the five filtered measurements.
+the same compiled plant and sensor functions; a controller that ``reads`` :data:`~studio.controllers.base.RAW`
+(generated C that contains the sensor filters itself) receives the four raw, noisy channels
+(:data:`studio.models.sensors.RAW_NAMES`) instead of the five filtered measurements.
 """
 
 from __future__ import annotations
@@ -21,12 +21,14 @@ import casadi as ca
 import numpy as np
 
 from studio import jit
-from studio.controllers.base import Controller
+from studio.controllers.base import RAW, CasadiController, Controller
+from studio.controllers.loop import sensed_step
+from studio.errors import StudioInputError
 from studio.models.dampers import make_damper
 from studio.models.plant import CoupledPlant
 from studio.models.structure import ShearBuilding
 from studio.problem import Problem
-from studio.sensors import MEASUREMENT_NAMES, N_RAW, SensorModel
+from studio.models.sensors import MEASUREMENT_NAMES, N_RAW, SensorModel
 
 if TYPE_CHECKING:
     from studio.excitation import GroundMotion
@@ -55,12 +57,14 @@ class SimulationResult:
 
 def build_plant(problem: Problem, damper: bool = True, damper_model: str | None = None,
                 damper_params: dict | None = None, with_energy: bool = False) -> CoupledPlant:
-    """The plant for simulation: the problem's damper (or another "truth" model), or none."""
+    """The plant for simulation: the problem's damper (or another "truth" model, with the
+    parameters :meth:`~studio.problem.Problem.damper_params` gives it, then ``damper_params``),
+    or none."""
     structure = ShearBuilding.from_spec(problem.structure)
     model = None
     if damper:
         name = damper_model or problem.damper.model
-        params = dict(problem.damper.params) if name == problem.damper.model else {}
+        params = problem.damper_params(name)
         params.update(damper_params or {})
         model = make_damper(name, params)
     return CoupledPlant(structure, model, with_energy=with_energy)
@@ -87,19 +91,15 @@ def _sample_function(plant: CoupledPlant, sensors: SensorModel, controller, dt: 
     # lasers on the base and the first floor (relative to the table), accelerometers on the base
     # and the top floor (absolute)
     raw = ca.vertcat(x[0], x[1], y_meas[idx["acc_base"]], y_meas[plant.n_dof - 1]) + u[2:]
-    s_next, meas = sensors.step_function()(s, raw)
     if controller is None:
+        s_next, meas = sensors.step_function()(s, raw)
         vin = ca.SX.sym("v")
         sense = ca.Function("loop_sense", [x, s, v_prev, u, theta], [s_next, meas, raw])
         advance = ca.Function("loop_advance", [x, vin, u, theta], [step(x, vin, u[0], u[1]), outputs(x, vin, u[0])])
         return sense, advance
-    sf = controller.step_function
-    xc = ca.SX.sym("xc", sf.size1_in(0))
-    if sf.is_a("SXFunction"):
-        xc_next, v_cmd = sf(xc, meas)
-    else:
-        xc_next, v_cmd = sf.expand()(xc, meas)
-    v = ca.fmin(ca.fmax(v_cmd, 0.0), v_max)
+    loop = sensed_step(controller, sensors, v_max)
+    xc = ca.SX.sym("xc", loop.size1_in(1))
+    s_next, xc_next, _, v, meas = loop(s, xc, raw)
     y = outputs(x, v, u[0])
     out = ca.vertcat(y, v, meas)
     return ca.Function("closed_loop_sample", [ca.vertcat(x, s, xc, v_prev), u, theta],
@@ -134,14 +134,16 @@ def simulate(problem: Problem, motion: "GroundMotion", controller: Controller, *
         noise = np.random.default_rng(noise_seed).standard_normal((N_RAW, N)) * sensors.noise_std()[:, None]
     U = np.vstack([ag, np.append(ag[1:], ag[-1]), noise])
     v_max = problem.damper.v_max
-    if hasattr(controller, "reset"):
-        controller.reset()
-    if getattr(controller, "step_function", None) is not None:
+    if not isinstance(controller, Controller):
+        raise StudioInputError(f"simulate: {controller!r} is not a controller: it needs name, kind, reads, damper, "
+                               "reset() and step() (see studio.controllers.base; PythonController has the defaults)")
+    controller.reset()
+    if isinstance(controller, CasadiController):
         Y, V, MEAS, X = _run_compiled(plant, sensors, controller, dt, substeps, v_max, U, compiled)
     else:
         Y, V, MEAS, X = _run_python_loop(plant, sensors, controller, dt, substeps, v_max, U, compiled)
     outputs = {n: Y[i] for i, n in enumerate(plant.output_names)}
-    return SimulationResult(np.arange(N) * dt, ag, outputs, V, MEAS, X, getattr(controller, "name", "controller"),
+    return SimulationResult(np.arange(N) * dt, ag, outputs, V, MEAS, X, controller.name,
                             record=motion.name, pga_g=pga_g, dt=dt,
                             info={"substeps": plant.substeps_for(substeps), "noise_seed": noise_seed})
 
@@ -186,7 +188,7 @@ def _run_python_loop(plant, sensors, controller, dt, substeps, v_max, U, compile
     ny = len(plant.output_names)
     Y, V = np.empty((ny, N)), np.empty(N)
     MEAS, X = np.empty((len(MEASUREMENT_NAMES), N)), np.empty((plant.nx, N))
-    raw_input = bool(getattr(controller, "takes_raw", False))
+    raw_input = controller.reads == RAW
     for k in range(N):
         # sensors first (they do not depend on the new voltage), then the controller, then the plant
         s_next, meas, raw = sense(x, s, v_prev, U[:, k], theta)

@@ -8,7 +8,8 @@ from pathlib import Path
 
 import numpy as np
 
-from studio import paper
+from studio.paper import published as paper
+from studio.simulation.figures import time_histories
 
 CASE_LABELS = {("el-centro", 0.2): "El Centro (0.2 g)", ("el-centro", 0.6): "El Centro (0.6 g)",
                ("northridge", 0.3): "Northridge (0.3 g)", ("northridge", 0.7): "Northridge (0.7 g)"}
@@ -24,23 +25,35 @@ def _lookup(cases: list[dict], record: str, pga_g: float, controller: str, metri
     return None
 
 
+def case_label(record: str, pga_g: float) -> str:
+    return CASE_LABELS.get((record, round(pga_g, 6)), f"{record} ({pga_g:g} g)")
+
+
+def case_list(cases: list[dict]) -> list[tuple[str, float]]:
+    """The (record, PGA) pairs of the rows, in order of first appearance."""
+    return list(dict.fromkeys((c["record"], c["pga_g"]) for c in cases))
+
+
 def paper_table(cases: list[dict], metrics: tuple[tuple[str, str], ...], ground_metric: str,
                 published_ground: tuple[float, ...]) -> list[list]:
-    """Rows like the paper's table: a section per metric, a row per controller, and for each of
-    the four cases the simulated value and the published one."""
+    """Rows like the paper's table: a section per metric, a row per controller, and for each
+    case the simulated value and the published one (empty where the paper has none)."""
     header = ["quantity", "controller"]
-    for rec, g in paper.CASES:
-        header += [f"{CASE_LABELS[(rec, g)]} sim", f"{CASE_LABELS[(rec, g)]} paper"]
+    pairs = case_list(cases)
+    for rec, g in pairs:
+        header += [f"{case_label(rec, g)} sim", f"{case_label(rec, g)} paper"]
     rows = [header]
     ground = ["Ground acceleration (cm/s^2)", ""]
-    for i, (rec, g) in enumerate(paper.CASES):
-        ground += [_lookup(cases, rec, g, "without", ground_metric), published_ground[i]]
+    for rec, g in pairs:
+        i = paper.case_index(rec, g)
+        ground += [_lookup(cases, rec, g, "without", ground_metric), published_ground[i] if i is not None else None]
     rows.append(ground)
-    controllers = [c for c in CONTROLLER_LABELS if any(x["controller"] == c for x in cases)]
+    kinds = list(dict.fromkeys(x["controller"] for x in cases))
+    controllers = [c for c in CONTROLLER_LABELS if c in kinds] + [c for c in kinds if c not in CONTROLLER_LABELS]
     for metric, label in metrics:
         for ctrl in controllers:
-            row = [label, CONTROLLER_LABELS[ctrl]]
-            for rec, g in paper.CASES:
+            row = [label, CONTROLLER_LABELS.get(ctrl, ctrl)]
+            for rec, g in pairs:
                 row += [_lookup(cases, rec, g, ctrl, metric), paper.value(metric, rec, g, ctrl)]
             rows.append(row)
     return rows
@@ -113,26 +126,8 @@ def figure_passive_sweep(sweep, path: Path) -> None:
 
 
 def figure_time_histories(results: dict, path: Path, title: str = "") -> None:
-    """Paper Figs. 4-5 style: 2nd-floor acceleration, base drift, voltage and rho over time for
-    several controllers (``results``: label -> SimulationResult)."""
-    plt = _plt()
-    fig, axes = plt.subplots(4, 1, figsize=(8, 8), sharex=True)
-    for i, (label, r) in enumerate(results.items()):
-        kw = {"lw": 0.8, "color": f"C{i}", "label": label}
-        axes[0].plot(r.time, r["acc_floor2"] * 100, **kw)
-        axes[1].plot(r.time, r["drift_base"] * 100, **kw)
-        axes[2].plot(r.time, r.voltage, **kw)
-        axes[3].plot(r.time, r.measurements[4], **kw)
-    for ax, lab in zip(axes, ("2nd-floor acc. (cm/s$^2$)", "base drift (cm)", "voltage (V)", r"$\rho$ = base vel. (m/s)")):
-        ax.set_ylabel(lab)
-        ax.grid(alpha=0.3)
-    axes[0].legend(fontsize=8, loc="upper right")
-    axes[-1].set_xlabel("time (s)")
-    if title:
-        axes[0].set_title(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    """Paper Figs. 4-5 style time histories (``results``: label -> SimulationResult)."""
+    time_histories(results, path, title)
 
 
 def figure_time_scale_fit(fit, path: Path) -> None:
@@ -155,15 +150,16 @@ def bar_comparison(cases: list[dict], metric: str, path: Path, ylabel: str) -> N
     controllers = [c for c in CONTROLLER_LABELS if any(x["controller"] == c for x in cases)]
     fig, ax = plt.subplots(figsize=(9, 3.5))
     width = 0.8 / max(1, len(controllers))
-    x = np.arange(len(paper.CASES))
+    pairs = case_list(cases)
+    x = np.arange(len(pairs))
     for i, ctrl in enumerate(controllers):
-        vals = [_lookup(cases, r, g, ctrl, metric) or 0.0 for r, g in paper.CASES]
+        vals = [_lookup(cases, r, g, ctrl, metric) or 0.0 for r, g in pairs]
         ax.bar(x + i * width, vals, width, label=CONTROLLER_LABELS[ctrl], color=f"C{i}")
-        pub = [paper.value(metric, r, g, ctrl) for r, g in paper.CASES]
+        pub = [paper.value(metric, r, g, ctrl) for r, g in pairs]
         for xi, p in zip(x, pub):
             if p is not None:
                 ax.plot([xi + i * width - width / 2, xi + i * width + width / 2], [p, p], "k-", lw=1.5)
-    ax.set_xticks(x + width * (len(controllers) - 1) / 2, [CASE_LABELS[c] for c in paper.CASES], fontsize=8)
+    ax.set_xticks(x + width * (len(controllers) - 1) / 2, [case_label(*c) for c in pairs], fontsize=8)
     ax.set_ylabel(ylabel)
     ax.set_title("simulated (bars) and published (black lines)")
     ax.legend(fontsize=7)

@@ -15,7 +15,7 @@ import sys
 import warnings
 from pathlib import Path
 
-from studio.cli import add_problem_option
+from studio.cli.common import add_problem_option
 from studio.errors import StudioInputError
 
 UNITS = {"f_a": "N", "f_b": "N/V", "c_0": "N s/m", "c_0v": "N s/(m V)", "v_0": "m/s"}
@@ -23,7 +23,7 @@ UNITS = {"f_a": "N", "f_b": "N/V", "c_0": "N s/m", "c_0v": "N s/(m V)", "v_0": "
 
 def register(subparsers) -> None:
     from studio.identification.api import MODELS
-    from studio.identification.experiment import PEAK_ACC_M_S2, TRUTH_MODELS
+    from studio.identification.experiment import TRUTH_MODELS
 
     p = subparsers.add_parser(
         "identify", help="identify MR-damper parameters from a CSV of measured signals or of velocity/voltage/force",
@@ -36,7 +36,8 @@ def register(subparsers) -> None:
     p.add_argument("--figure", metavar="FILE", help="fit figure (PNG); default: --out with .png")
     p.add_argument("--no-figure", action="store_true", help="do not write the fit figure")
     p.add_argument("--drop-nan", action="store_true", help="drop rows with NaN or missing values instead of failing")
-    p.add_argument("--starts", type=int, default=20, help="IPOPT starts (default 20)")
+    p.add_argument("--starts", type=int, default=None,
+                   help="IPOPT starts (default: the problem's [design.identification] starts)")
     p.add_argument("--seed", type=int, default=0, help="seed of the Sobol start sequence (default 0)")
     p.add_argument("--max-iter", type=int, default=None, help="IPOPT iteration limit per start (default 200)")
     p.add_argument("--min-speed", type=float, default=None, metavar="M_S",
@@ -54,9 +55,10 @@ def register(subparsers) -> None:
     q.add_argument("--truth", choices=TRUTH_MODELS, default="modified-bingham", help="damper model inside the plant")
     q.add_argument("--noise-seed", type=int, default=0, help="seed of the sensor noise (default 0)")
     q.add_argument("--noise-free", action="store_true", help="no sensor noise")
-    q.add_argument("--peak-acc", type=float, default=PEAK_ACC_M_S2, metavar="M_S2",
-                   help=f"chirp peak table acceleration (m/s^2, default {PEAK_ACC_M_S2})")
-    q.add_argument("--duration", type=float, default=70.0, metavar="S", help="chirp duration (s, default 70)")
+    q.add_argument("--peak-acc", type=float, default=None, metavar="M_S2",
+                   help="chirp peak table acceleration (m/s^2; default: the problem's [design.identification])")
+    q.add_argument("--duration", type=float, default=None, metavar="S",
+                   help="chirp duration (s; default: the problem's [design.identification])")
     q.add_argument("--with-truth", action="store_true",
                    help="add the plant's true_velocity_m_s and true_force_n columns (ignored by identify)")
     add_problem_option(q)
@@ -81,12 +83,12 @@ def _nan_rows(data) -> int:
 def run_identify(args) -> int:
     from studio.identification.api import compare_models
     from studio.identification.figure import fit_figure
-    from studio.identification.section import second_mode_hz
+    from studio.identification.figure import second_mode_hz
     from studio.identification.signals import load_csv
     from studio.identification.uncertainty import IdentifiabilityWarning
 
     problem = _problem(args)
-    if args.starts < 1:
+    if args.starts is not None and args.starts < 1:
         raise StudioInputError(f"--starts must be >= 1, got {args.starts}")
     if args.max_iter is not None and args.max_iter < 1:
         raise StudioInputError(f"--max-iter must be >= 1, got {args.max_iter}")

@@ -20,6 +20,11 @@ _RMS_DRIFT = {"without": (0.0940, 0.3933, 0.2048, 0.5702), "passive": (0.0242, 0
 PEAK_GROUND = (196.2, 590.5, 295.3, 688.7)
 RMS_GROUND = (26.22, 78.68, 35.33, 82.67)
 
+#: The damper the paper identified (section III, modified Bingham model eq. 1), SI units, and
+#: how much lower its RMS force error is than the standard Bingham model's (%)
+DAMPER_PARAMS = {"f_a": 0.35, "f_b": 0.05, "c_0": 26.7, "c_0v": 3.1, "v_0": 0.50}
+RMS_IMPROVEMENT_PCT = 5.0
+
 #: Fig. 3: the best constant voltage per El Centro intensity (0.2, 0.4, 0.6, 0.8 g)
 BEST_PASSIVE_V = {0.2: 2.0, 0.4: 4.0, 0.6: 4.0, 0.8: 8.0}
 PASSIVE_VOLTAGE_V = 4.0
@@ -29,15 +34,19 @@ _TABLES = {"peak_acc2_cm_s2": _PEAK_ACC2, "peak_drift_cm": _PEAK_DRIFT, "rms_acc
            "rms_drift_cm": _RMS_DRIFT}
 
 
+def case_index(record: str, pga_g: float) -> int | None:
+    """The position of a case in the paper's tables, or ``None`` if the paper has no such case."""
+    for i, (rec, g) in enumerate(CASES):
+        if rec == record and abs(g - pga_g) < 1e-9:
+            return i
+    return None
+
+
 def value(metric: str, record: str, pga_g: float, controller: str) -> float | None:
     """The published value, or ``None`` where the paper has none."""
     table = _TABLES.get(metric, {}).get(controller)
-    if table is None:
-        return None
-    for i, (rec, g) in enumerate(CASES):
-        if rec == record and abs(g - pga_g) < 1e-9:
-            return table[i]
-    return None
+    i = case_index(record, pga_g)
+    return None if table is None or i is None else table[i]
 
 
 def as_dict() -> dict:

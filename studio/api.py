@@ -1,0 +1,100 @@
+"""The designer's API: one way through the studio, from damper data to a controller in C.
+
+Everything here is re-exported by :mod:`studio`; each function is a thin, documented entry
+into the module that owns the concept. A session::
+
+    import studio
+
+    problem = studio.load_problem()                              # the paper's testbed
+    exp = studio.simulate_experiment(problem)                    # or studio.load_csv("lab.csv")
+    fit = studio.identify(exp.signals, problem=problem)          # IPOPT, multi-start
+    problem = fit.into(problem)                                  # design on the identified damper
+    ctl = studio.lpv_controller(problem)                         # synthesis + verification
+    run = studio.run_case(problem, "el-centro", 0.6, ctl)        # one earthquake case
+    run.metrics["peak_acc2_cm_s2"], run.plot("lpv.png")
+    studio.generate_c(ctl, problem, "out/c")                     # C99 for the 500 Hz loop
+    c_run = studio.run_case(problem, "el-centro", 0.6, studio.load_c("out/c", problem))
+
+Heavy layers (code generation, studies, the paper) are imported when first called, so
+``import studio`` stays quick.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from studio.controllers.base import Controller
+from studio.problem import Problem, default_problem
+
+
+def controller(spec: str, problem: Problem | None = None) -> Controller:
+    """A controller from its spec string, designed for ``problem`` (default: the paper's testbed).
+
+    Specs: ``without``, ``passive:V``, ``lpv[:FILE]``, ``lpv_no_aw[:FILE]``,
+    ``clipped_optimal[:FILE]``, ``nmpc_rti[:option=value,...]``, ``nmpc_ipopt``, ``c:DIR``
+    (see :mod:`studio.controllers.registry`).
+
+    Examples
+    --------
+    >>> import studio
+    >>> studio.controller("passive:4").voltage_v
+    4.0
+    """
+    from studio.controllers.registry import resolve
+
+    return resolve(spec, problem if problem is not None else default_problem())
+
+
+def lpv_controller(problem: Problem | None = None, design=None, antiwindup: bool = True):
+    """The runtime LPV controller (Tustin tables, scheduling on the measured base velocity,
+    anti-windup) of ``design``, or of the problem's default design (synthesised and verified on
+    first use, then cached per problem).
+
+    Parameters
+    ----------
+    problem : default the paper's testbed
+    design : an :class:`~studio.synthesis.LPVDesign` (e.g. from :func:`design_lpv`), or a path
+        to a saved design file
+    antiwindup : the observer-based anti-windup for the 0-``v_max`` saturation
+    """
+    from studio.controllers import lpv
+
+    problem = problem if problem is not None else default_problem()
+    if isinstance(design, (str, Path)):
+        design = lpv.load_design(design)
+    return lpv.controller_for(problem, design, antiwindup=antiwindup, name="lpv" if antiwindup else "lpv_no_aw")
+
+
+def generate_c(controller: Controller, problem: Problem, out_dir: str | Path, real: str = "double", name=None):
+    """Generate the C99 of ``controller`` on ``problem``'s sensors into ``out_dir`` (sources,
+    header, Makefile, CMakeLists.txt, example main, ``controller.json``); returns the
+    :class:`~studio.codegen.GeneratedCode`. See :func:`studio.codegen.generate`."""
+    from studio.codegen import generate
+
+    return generate(controller, problem, out_dir, name=name, real=real)
+
+
+def load_c(directory: str | Path, problem: Problem | None = None) -> Controller:
+    """The generated C in ``directory``, built with the strict flags and loaded through ctypes,
+    as a controller interchangeable with the Python one (it reads the raw sensor channels)."""
+    from studio.codegen import load_generated
+
+    return load_generated(directory, problem if problem is not None else default_problem())
+
+
+def run_study(spec, out: str | Path, scheduler: str | None = None, **kwargs):
+    """Run a study (a spec file or a :class:`~studio.study.StudySpec`) on Dask into ``out``;
+    resumable. See :func:`studio.study.run_study`."""
+    from studio.study import load_spec
+    from studio.study import run_study as _run
+
+    spec = load_spec(spec) if isinstance(spec, (str, Path)) else spec
+    return _run(spec, out, scheduler=scheduler, **kwargs)
+
+
+def reproduce(problem=None, out: str | Path = "results", quick: bool = False, design_damper: str = "identified"):
+    """Reproduce the paper end to end on ``problem`` into ``out`` (see
+    :func:`studio.paper.reproduce.reproduce`); returns the contents of ``results.json``."""
+    from studio.paper.reproduce import reproduce as _reproduce
+
+    return _reproduce(problem, out, quick=quick, design_damper=design_damper)

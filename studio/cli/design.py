@@ -1,0 +1,60 @@
+"""``studio design lpv``: design, verify and save the gridded LPV controller."""
+
+from __future__ import annotations
+
+import json
+import sys
+
+
+#: option -> (settings field, help); every default is the problem's ``[design.lpv]``
+LPV_OPTIONS = {
+    "--grid": ("grid_points", int, "design grid points over [-rho_max, rho_max]"),
+    "--rho-max": ("rho_max", float, "range of the base velocity rho (m/s)"),
+    "--rate-bound": ("rate_bound", float, "bound on |d rho/dt| (m/s^2)"),
+    "--eps": ("eps", float, "quasi-LPV eps of sign(rho)/rho -> 1/(|rho|+eps) (m/s)"),
+    "--backoff": ("backoff", float, "relative gamma back-off of the second objective"),
+    "--objective": ("objective", str, "second objective at the backed-off gamma: modal or gamma"),
+    "--basis": ("basis", str, "basis of Y(rho): abs, affine, constant or quadratic"),
+    "--solver": ("solver", str, "SDP solver: CLARABEL or SCS"),
+}
+
+
+def register(subparsers) -> None:
+    from studio.cli.common import add_problem_option
+
+    design = subparsers.add_parser("design", help="controller synthesis")
+    sub = design.add_subparsers(dest="design_command", required=True)
+    p = sub.add_parser("lpv", help="gridded, rate-bounded LPV H-infinity output feedback (LMIs)",
+                       description="Design, verify and save the LPV controller. Every setting not given "
+                                   "here comes from the problem's [design.lpv] table.")
+    add_problem_option(p)
+    p.add_argument("--out", metavar="FILE", default="lpv_design.json", help="design file to write (JSON; "
+                   "default: lpv_design.json)")
+    for option, (field, kind, text) in LPV_OPTIONS.items():
+        p.add_argument(option, dest=field, type=kind, default=None, help=f"{text} (default: the problem's)")
+    p.add_argument("--figure", metavar="PNG", default=None, help="also write frozen-rho frequency responses")
+    p.set_defaults(handler=run_lpv)
+
+
+def run_lpv(args) -> int:
+    from studio.problem import load_problem
+    from studio.synthesis import design_lpv
+
+    problem = load_problem(args.problem)
+    given = {field: getattr(args, field) for field, _, _ in LPV_OPTIONS.values() if getattr(args, field) is not None}
+    design = design_lpv(problem, **given)
+    summary = design.summary()
+    if not design.verified:
+        print(json.dumps(summary, indent=1), file=sys.stdout)
+        print("studio design lpv: error: the design failed verification and is not saved: "
+              + "; ".join(design.verification.messages), file=sys.stderr)
+        return 1
+    design.save(args.out)
+    summary["design_file"] = str(args.out)
+    if args.figure:
+        from studio.synthesis.figures import plot_frozen_responses
+
+        plot_frozen_responses(design, args.figure)
+        summary["figure"] = str(args.figure)
+    print(json.dumps(summary, indent=1))
+    return 0

@@ -1,0 +1,366 @@
+"""Design settings of every stage, as carried by a problem's ``[design.*]`` tables.
+
+Each stage of the pipeline has one frozen settings dataclass, the one place where its defaults
+live: :class:`IdentificationSettings` (``[design.identification]``), :class:`LPVSettings` (``[design.lpv]``), :class:`ClippedOptimalSettings`
+(``[design.clipped_optimal]``) and :class:`NMPCSettings` (``[design.nmpc]``), gathered in
+:class:`DesignSettings` (``problem.design``). The CLI and the API read their defaults from the
+problem. :func:`settings_from_table` parses a table strictly: an unknown key is an error that
+names it and suggests the nearest known one, a value of the wrong type names the field.
+
+All values SI (s, m, m/s, m/s^2, V, Hz) unless the name says otherwise.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import math
+import typing
+from dataclasses import dataclass, field
+
+from studio.errors import StudioInputError
+
+
+def unknown_key_message(key: str, known, where: str, what: str = "field") -> str:
+    """``"<where>: unknown <what> 'tme_scale' (did you mean 'time_scale'?); known: ..."``."""
+    known = sorted(known)
+    close = difflib.get_close_matches(key, known, n=1, cutoff=0.6)
+    hint = f" (did you mean {close[0]!r}?)" if close else ""
+    return f"{where}: unknown {what} {key!r}{hint}; known: {', '.join(known)}"
+
+
+def check_keys(table: dict, known, where: str, what: str = "field") -> None:
+    """Raise :class:`StudioInputError` for the first key of ``table`` not in ``known``."""
+    for key in table:
+        if key not in known:
+            raise StudioInputError(unknown_key_message(key, known, where, what))
+
+
+def _coerce(value, annotation, name: str, where: str):
+    """``value`` as the field's type (``int``, ``float``, ``bool``, ``str``, ``tuple[float, ...]``,
+    optionally ``| None``), or a :class:`StudioInputError` naming the field."""
+    args = typing.get_args(annotation)
+    if type(None) in args:
+        annotation = next(a for a in args if a is not type(None))
+    origin = typing.get_origin(annotation)
+
+    def bad(kind: str):
+        return StudioInputError(f"{where}: field '{name}' must be {kind}, got {value!r}")
+
+    if annotation is bool:
+        if not isinstance(value, bool):
+            raise bad("true or false")
+        return value
+    if annotation is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise bad("an integer")
+        return value
+    if annotation is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            raise bad("a finite number")
+        return float(value)
+    if annotation is str:
+        if not isinstance(value, str):
+            raise bad("a string")
+        return value
+    if origin is tuple:
+        if not isinstance(value, (list, tuple)):
+            raise bad("a list of numbers")
+        return tuple(_coerce(v, float, f"{name}[{i}]", where) for i, v in enumerate(value))
+    raise TypeError(f"settings field {name}: unsupported type {annotation!r}")
+
+
+def settings_from_table(cls, table: dict, where: str):
+    """An instance of the settings dataclass ``cls`` from a TOML table: the defaults, replaced by
+    the table's values (each checked against its field's type), then ``validate()``."""
+    if not isinstance(table, dict):
+        raise StudioInputError(f"{where}: must be a table of settings, got {table!r}")
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    check_keys(table, fields, where)
+    hints = typing.get_type_hints(cls)
+    values = {k: _coerce(v, hints[k], k, where) for k, v in table.items()}
+    out = cls(**values)
+    out.validate(where=where)
+    return out
+
+
+def settings_as_table(settings) -> dict:
+    """The fields that differ from the defaults, as a TOML-ready table (the inverse of
+    :func:`settings_from_table`)."""
+    default = type(settings)()
+    out = {}
+    for f in dataclasses.fields(settings):
+        v = getattr(settings, f.name)
+        if v != getattr(default, f.name) and v is not None:
+            out[f.name] = list(v) if isinstance(v, tuple) else v
+    return out
+
+
+def _check_numbers(settings, where: str, positive=(), nonneg=(), positive_int=()) -> None:
+    for name in positive_int:
+        value = getattr(settings, name)
+        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+            raise StudioInputError(f"{where}: field '{name}' must be a positive integer, got {value!r}")
+    for name in tuple(positive) + tuple(nonneg):
+        value = getattr(settings, name)
+        if value is None:
+            continue
+        ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+        if not ok or (value <= 0 if name in positive else value < 0):
+            kind = "positive" if name in positive else "non-negative"
+            raise StudioInputError(f"{where}: field '{name}' must be a {kind} number, got {value!r}")
+
+
+def _check_choice(settings, name: str, choices, where: str) -> None:
+    value = getattr(settings, name)
+    if value not in choices:
+        raise StudioInputError(f"{where}: field '{name}' is {value!r}; known: {', '.join(choices)}")
+
+
+LPV_OBJECTIVES = ("modal", "gamma")
+LPV_BASES = ("abs", "affine", "constant", "quadratic")
+LPV_SOLVERS = ("CLARABEL", "SCS")
+
+
+@dataclass(frozen=True)
+class LPVSettings:
+    """The gridded, rate-bounded LPV H-infinity design (:func:`studio.synthesis.design_lpv`).
+
+    grid_points : design grid points, uniform in ``[-rho_max, rho_max]``
+    rho_max : range of the scheduling parameter, the base velocity (m/s)
+    rate_bound : ``|d rho/dt| <= rate_bound`` (m/s^2)
+    eps : quasi-LPV ``sign(rho)/rho -> 1/(|rho| + eps)`` (m/s); ``None``: the plant model's
+        :data:`studio.models.plant.LPV_EPS`
+    backoff : relative back-off of ``gamma`` from ``gamma_opt`` for the second objective
+    objective : second objective at the backed-off gamma, ``"modal"`` (per-point bounds of a
+        modal band channel) or ``"gamma"`` (none: the paper's procedure)
+    basis : basis of ``Y(rho)``: ``"affine"`` the paper's ``Y0 + rho Y1``, ``"abs"`` adds
+        ``|rho| Y2``
+    modal_band_hz : band (Hz) of the modal channel of the ``"modal"`` objective
+    sensor_noise : measurement-noise input of the second objective (m/s^2 on ``y`` per m/s^2
+        of ``w``): without it ``D21 = 0`` and the modal objective drives the observer gain to
+        infinity
+    solver : SDP solver, ``"CLARABEL"`` or ``"SCS"``
+    """
+
+    grid_points: int = 21
+    rho_max: float = 0.3
+    rate_bound: float = 5.0
+    eps: float | None = None
+    backoff: float = 0.2
+    objective: str = "modal"
+    basis: str = "abs"
+    modal_band_hz: tuple[float, ...] = (1.5, 10.0)
+    sensor_noise: float = 0.1
+    solver: str = "CLARABEL"
+
+    def replace(self, **changes) -> "LPVSettings":
+        return dataclasses.replace(self, **changes).validate()
+
+    def validate(self, where: str = "LPV settings") -> "LPVSettings":
+        _check_numbers(self, where, positive=("rho_max", "rate_bound", "eps"), nonneg=("backoff", "sensor_noise"),
+                       positive_int=("grid_points",))
+        if self.grid_points < 3:
+            raise StudioInputError(f"{where}: field 'grid_points' must be at least 3, got {self.grid_points}")
+        _check_choice(self, "objective", LPV_OBJECTIVES, where)
+        _check_choice(self, "basis", LPV_BASES, where)
+        _check_choice(self, "solver", LPV_SOLVERS, where)
+        band = self.modal_band_hz
+        if len(band) != 2 or not 0 < band[0] < band[1]:
+            raise StudioInputError(f"{where}: field 'modal_band_hz' must be [low, high] Hz with 0 < low < high, "
+                                   f"got {list(band)}")
+        return self
+
+
+@dataclass(frozen=True)
+class IdentificationSettings:
+    """The damper identification experiment (simulated, :func:`studio.identification.simulate_experiment`)
+    and its fit (:func:`studio.identification.identify`).
+
+    The table plays a chirp from ``chirp_f0_hz`` to ``chirp_f1_hz`` over ``duration_s`` with peak
+    acceleration ``peak_table_acc_m_s2`` while the damper voltage is a sine of
+    ``voltage_freq_hz`` around ``voltage_offset_v`` with amplitude ``voltage_amplitude_v``;
+    ``voltage_noise_v`` is the white noise (1 sigma) on the recorded voltage (a 12-bit DAQ on
+    +-10 V is 5 mV per count). ``starts``: IPOPT multi-start points of the nonlinear fit.
+    """
+
+    chirp_f0_hz: float = 1.0
+    chirp_f1_hz: float = 10.0
+    duration_s: float = 70.0
+    peak_table_acc_m_s2: float = 2.0
+    voltage_freq_hz: float = 2.0
+    voltage_offset_v: float = 2.5
+    voltage_amplitude_v: float = 2.5
+    voltage_noise_v: float = 0.01
+    starts: int = 20
+
+    def replace(self, **changes) -> "IdentificationSettings":
+        return dataclasses.replace(self, **changes).validate()
+
+    def validate(self, where: str = "identification settings") -> "IdentificationSettings":
+        _check_numbers(self, where, positive=("chirp_f0_hz", "chirp_f1_hz", "duration_s", "peak_table_acc_m_s2",
+                                              "voltage_freq_hz"),
+                       nonneg=("voltage_offset_v", "voltage_amplitude_v", "voltage_noise_v"), positive_int=("starts",))
+        if self.chirp_f1_hz <= self.chirp_f0_hz:
+            raise StudioInputError(f"{where}: field 'chirp_f1_hz' ({self.chirp_f1_hz}) must be above 'chirp_f0_hz' "
+                                   f"({self.chirp_f0_hz})")
+        return self
+
+
+CLIPPED_VELOCITY_SOURCES = ("measured", "estimated")
+CLIPPED_FORCE_ESTIMATES = ("model", "corrected")
+
+
+@dataclass(frozen=True)
+class ClippedOptimalSettings:
+    """The clipped-optimal (LQG) design (:func:`studio.controllers.clipped_optimal.design_clipped_optimal`).
+
+    acc_weight, drift_weight, force_weight : dimensionless factors on Bryson's-rule weights of
+        the top-floor acceleration, the base drift and the damper force
+    design_pga_g : PGA (g) of the design ground motion; ``None``: the mean of the problem's
+        cases (0.4 g without cases)
+    ground_band_hz : corner (Hz) of the Gauss-Markov model of the ground acceleration
+    velocity_source : base velocity in the force model, ``"measured"`` or ``"estimated"``
+    force_estimate : ``"model"`` or ``"corrected"`` force in the switching law
+    """
+
+    acc_weight: float = 1.0
+    drift_weight: float = 1.0
+    force_weight: float = 1.0
+    design_pga_g: float | None = None
+    ground_band_hz: float = 20.0
+    velocity_source: str = "measured"
+    force_estimate: str = "model"
+
+    def replace(self, **changes) -> "ClippedOptimalSettings":
+        return dataclasses.replace(self, **changes).validate()
+
+    def validate(self, where: str = "clipped-optimal settings") -> "ClippedOptimalSettings":
+        _check_numbers(self, where, positive=("acc_weight", "force_weight", "ground_band_hz", "design_pga_g"),
+                       nonneg=("drift_weight",))
+        _check_choice(self, "velocity_source", CLIPPED_VELOCITY_SOURCES, where)
+        _check_choice(self, "force_estimate", CLIPPED_FORCE_ESTIMATES, where)
+        return self
+
+
+GROUND_PREDICTIONS = ("decay", "zero", "hold")
+
+
+@dataclass(frozen=True)
+class NMPCSettings:
+    """One NMPC design.
+
+    Prediction model
+    ----------------
+    horizon : number of prediction intervals ``N``
+    interval_samples : prediction interval as a multiple of the 2 ms control sample
+        (``h = interval_samples * dt``); the horizon covers ``N h`` seconds
+    rk4_substeps : classical RK4 steps per prediction interval
+    smooth_delta_m_s : ``sign(xd) -> tanh(xd / delta)`` in the damper model of the optimiser (m/s)
+    ground_prediction : the unknown future ground acceleration over the horizon:
+        ``"decay"`` (the conditional mean of the estimator's Gauss-Markov ground model,
+        ``ag(t) = ag_hat exp(-2 pi ground_band_hz t)``), ``"zero"`` or ``"hold"`` (``ag_hat``)
+    hold_force_error : keep the estimated damper-force model error ``dF`` constant over the
+        horizon (``True``) or drop it from the prediction (``False``)
+
+    Cost (each term summed over the nodes ``t_1 .. t_N`` of the horizon)
+    ----------------------------------------------------------------------
+    ``0.5 sum (a2 / acc_scale)^2 + drift_weight (x_b / drift_scale)^2
+    + stroke_weight (max(0, |x_b| - stroke) / stroke)^2
+    + 0.5 rate_weight sum ((u_j - u_{j-1}) / v_max)^2 + 0.5 terminal_weight * E(x_N) / energy_scale``
+    with ``a2`` the absolute 2nd-floor acceleration (m/s^2), ``x_b`` the base drift (m), the
+    stroke the problem's ``damper.stroke_m`` (soft constraint, squared-hinge penalty), ``u_{-1}``
+    the voltage applied at the previous sample, ``E`` the structure's mechanical energy (J).
+
+    Estimator (constant-gain extended Kalman filter)
+    ------------------------------------------------
+    design_pga_g : design ground motion (g): stationary RMS ``g pga / peak_factor`` of the
+        Gauss-Markov ground-acceleration state with corner ``ground_band_hz``
+    force_error_time_s : the force-model error ``dF`` is a random walk that may move by the
+        damper's force range in this time
+
+    Solvers
+    -------
+    qp_iterations : fixed projected-Newton iterations of the RTI's box-constrained QP
+    qp_tolerance : projected-gradient norm of the scaled QP (voltages in units of ``v_max``)
+        below which the QP counts as solved;
+        above it the RTI falls back to the shifted previous plan (status 1)
+    passive_voltage_v : fallback voltage when no valid plan exists (status 2)
+    ipopt_max_iter, ipopt_budget_s : IPOPT iteration and CPU-time limits per sample; beyond them
+        the IPOPT controller falls back like the RTI
+    """
+
+    horizon: int = 20
+    interval_samples: int = 4
+    rk4_substeps: int = 1
+    smooth_delta_m_s: float = 5.0e-3
+    ground_prediction: str = "decay"
+    hold_force_error: bool = False
+    acc_scale_m_s2: float = 1.0
+    drift_scale_m: float = 0.01
+    drift_weight: float = 1.0
+    stroke_weight: float = 1.0e3
+    rate_weight: float = 0.3
+    terminal_weight: float = 0.0
+    energy_scale_j: float = 1.0e-3
+    design_pga_g: float = 0.45
+    ground_band_hz: float = 20.0
+    peak_factor: float = 3.0
+    force_error_time_s: float = 0.01
+    qp_iterations: int = 6
+    qp_tolerance: float = 1.0e-6
+    passive_voltage_v: float = 4.0
+    ipopt_max_iter: int = 100
+    ipopt_budget_s: float = 1.0
+
+    def replace(self, **changes) -> NMPCSettings:
+        out = dataclasses.replace(self, **changes)
+        out.validate()
+        return out
+
+    def validate(self, v_max: float | None = None, where: str = "NMPC settings") -> NMPCSettings:
+        """Check every field; raise :class:`StudioInputError` naming the first bad one."""
+        for name in ("horizon", "interval_samples", "rk4_substeps", "qp_iterations", "ipopt_max_iter"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise StudioInputError(f"{where}: field '{name}' must be a positive integer, got {value!r}")
+        if self.horizon < 2:
+            raise StudioInputError(f"{where}: field 'horizon' must be at least 2, got {self.horizon}")
+        positive = ("smooth_delta_m_s", "acc_scale_m_s2", "drift_scale_m", "energy_scale_j", "design_pga_g",
+                    "ground_band_hz", "peak_factor", "force_error_time_s", "qp_tolerance", "ipopt_budget_s",
+                    "rate_weight")
+        nonneg = ("drift_weight", "stroke_weight", "terminal_weight", "passive_voltage_v")
+        for name in positive + nonneg:
+            value = getattr(self, name)
+            ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+            if not ok or (value <= 0 if name in positive else value < 0):
+                kind = "positive" if name in positive else "non-negative"
+                raise StudioInputError(f"{where}: field '{name}' must be a {kind} number, got {value!r}")
+        if self.ground_prediction not in GROUND_PREDICTIONS:
+            raise StudioInputError(f"{where}: field 'ground_prediction' is {self.ground_prediction!r}; "
+                                   f"known: {', '.join(GROUND_PREDICTIONS)}")
+        if v_max is not None and self.passive_voltage_v > v_max:
+            raise StudioInputError(f"{where}: field 'passive_voltage_v' is {self.passive_voltage_v} V, "
+                                   f"above the damper's v_max = {v_max} V")
+        return self
+
+
+@dataclass(frozen=True)
+class DesignSettings:
+    """The ``[design.*]`` tables of a problem: one settings object per designed controller."""
+
+    identification: IdentificationSettings = field(default_factory=IdentificationSettings)
+    lpv: LPVSettings = field(default_factory=LPVSettings)
+    clipped_optimal: ClippedOptimalSettings = field(default_factory=ClippedOptimalSettings)
+    nmpc: NMPCSettings = field(default_factory=NMPCSettings)
+
+    @classmethod
+    def from_table(cls, table: dict, source: str) -> "DesignSettings":
+        """Parse the ``[design]`` table of the file ``source`` (sub-tables ``[design.lpv]``,
+        ``[design.clipped_optimal]``, ``[design.nmpc]``, ...)."""
+        if not isinstance(table, dict):
+            raise StudioInputError(f"{source} [design]: must be a table, got {table!r}")
+        kinds = {f.name: f for f in dataclasses.fields(cls)}
+        check_keys(table, kinds, f"{source} [design]", "design table")
+        hints = typing.get_type_hints(cls)
+        return cls(**{k: settings_from_table(hints[k], v, f"{source} [design.{k}]") for k, v in table.items()})
