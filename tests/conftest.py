@@ -12,3 +12,11 @@ def problem():
     from studio.problem import default_problem
 
     return default_problem()
+
+
+@pytest.fixture(scope="session")
+def el_centro():
+    """The packaged El Centro record [m/s^2], read once per session (GroundMotion is immutable)."""
+    from studio.excitation import load_record
+
+    return load_record("el-centro")
