@@ -11,7 +11,7 @@ The experiment is the problem's ``[design.identification]`` settings. Chirp ampl
 range -- peak about 0.25 m/s, 99th percentile about 0.21 m/s with the modified Bingham truth --
 and keeps every limit: table stroke 61 mm (limit 75 mm), table velocity 0.22 m/s (0.838 m/s),
 acceleration 2 m/s^2 (24.5 m/s^2), base drift 18 mm (damper stroke 20 mm). 3 m/s^2 would
-exceed the table stroke (92 mm) and the damper stroke. ``tests/test_identify_experiment.py``
+exceed the table stroke (92 mm) and the damper stroke. ``tests/test_identification_experiment.py``
 checks these figures.
 
 Measured signals are the *raw* plant outputs at the samples (the simulator's causal sensor

@@ -2,6 +2,8 @@
 
 import csv
 import json
+import os
+from pathlib import Path
 
 import pytest
 
@@ -52,3 +54,43 @@ def test_tables_laid_out_like_paper(reproduced):
     assert (out / "table2.csv").exists()
     for fig in ("fig3_passive_sweep.png", "fig4_northridge_0.7g.png", "fig5_el_centro_0.6g.png"):
         assert (out / fig).stat().st_size > 10_000
+
+
+# -- the key figures, kept as a snapshot so that later work sees drift ---------------------------
+SNAPSHOT = Path(__file__).resolve().parent / "snapshots" / "reproduce_quick.json"
+TABLE_METRICS = ("peak_acc2_cm_s2", "rms_acc2_cm_s2", "peak_drift_cm", "rms_drift_cm")
+
+
+def key_figures(res: dict) -> dict:
+    """Tables I-II (every case and controller), the LPV design's gamma, the identification."""
+    ident = res["identification"]
+    return {
+        "tables": {f"{c['record']} {c['pga_g']:g} g {c['controller']}": {m: c[m] for m in TABLE_METRICS}
+                   for c in res["cases"]},
+        "lpv": {"gamma": res["lpv"]["gamma"], "gamma_opt": res["lpv"]["gamma_opt"]},
+        "identification": {"relative_error_pct": ident["modified"]["relative_error_pct"],
+                           "rms_improvement_pct": ident["rms_improvement_pct"],
+                           "modified_rms_n": ident["modified"]["rms_n"]},
+        "design_damper": res["design_damper"]["params"],
+    }
+
+
+def test_key_figures_match_the_snapshot(reproduced):
+    """``STUDIO_UPDATE_SNAPSHOTS=1 pytest tests/test_paper_reproduce.py`` rewrites the snapshot
+    after a deliberate change; the diff of the file then shows what moved."""
+    now = key_figures(reproduced[1])
+    if os.environ.get("STUDIO_UPDATE_SNAPSHOTS"):
+        SNAPSHOT.parent.mkdir(exist_ok=True)
+        SNAPSHOT.write_text(json.dumps(now, indent=1, sort_keys=True) + "\n")
+    kept = json.loads(SNAPSHOT.read_text())
+    assert set(now["tables"]) == set(kept["tables"])
+
+    def compare(a, b, path):
+        if isinstance(b, dict):
+            assert set(a) == set(b), path
+            for k in b:
+                compare(a[k], b[k], f"{path}/{k}")
+        else:
+            assert a == pytest.approx(b, rel=1e-6, abs=1e-9), f"{path}: {a} now, {b} in the snapshot"
+
+    compare(now, kept, "")
