@@ -44,7 +44,7 @@ def numpy_loop(problem, ag: np.ndarray, dt: float, substeps: int, v: float) -> n
         else:
             fr = fc * np.sign(xd)
         F = fr + visc
-        return np.concatenate([qd, Minv @ (f_rest + st.Gamma * F)])
+        return np.concatenate([qd, Minv @ (f_rest + st.Gamma[:, 0] * F)])
 
     x = np.zeros(6)
     h = dt / substeps

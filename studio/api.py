@@ -23,6 +23,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
+
 from studio.controllers.base import Controller
 from studio.problem import Problem, default_problem
 
@@ -65,6 +67,55 @@ def lpv_controller(problem: Problem | None = None, design=None, antiwindup: bool
     return lpv.controller_for(problem, design, antiwindup=antiwindup, name="lpv" if antiwindup else "lpv_no_aw")
 
 
+def check(problem: Problem | str | Path | None = None) -> dict:
+    """What the studio makes of a problem, before anything is designed: the structure (levels,
+    masses, natural frequencies and damping ratios, how the sampled loop resolves it), the
+    dampers (model, the levels each connects, limits, force scale), the sensors (channels with
+    their noise, filter and rate; the velocities derived; what a controller sees) and, for each
+    controller kind, ``"ok"`` or why it would refuse the problem. ``studio check`` prints it.
+
+    Examples
+    --------
+    >>> import studio
+    >>> report = studio.check()
+    >>> [round(f, 2) for f in report["structure"]["frequencies_hz"]], report["controllers"]["lpv"]
+    ([2.08, 5.48, 9.01], 'ok')
+    """
+    from studio.controllers.registry import requirements
+    from studio.models.dampers import force_capacity, make_damper
+    from studio.models.sensors import SensorModel
+    from studio.models.structure import ShearBuilding
+    from studio.problem import load_problem
+
+    problem = problem if isinstance(problem, Problem) else load_problem(problem)
+    st = problem.structure
+    sb = ShearBuilding.from_spec(st)
+    modes = sb.modal()
+    levels = ("ground",) + st.levels
+    sensors = SensorModel(problem.sensors)
+    spec = problem.sensors
+    return {
+        "problem": problem.name, "source": problem.source,
+        "structure": {"kind": st.kind, "levels": list(st.levels), "stories": list(st.stories),
+                      "mass_kg": np.diag(st.mass).tolist(), "frequencies_hz": modes.frequencies_hz.tolist(),
+                      "damping_ratios": modes.damping_ratios.tolist(),
+                      "loop": sb.loop_resolution(spec.sample_rate_hz, problem.simulation.substeps).as_dict()},
+        "dampers": [{"name": d.name, "model": d.model,
+                     "between": [levels[i] for i in d.between] if d.between is not None else None,
+                     "v_max": d.v_max, "stroke_m": d.stroke_m,
+                     "force_capacity_n": force_capacity(make_damper(d.model, d.params), d.v_max, d.stroke_m),
+                     "min_substeps": make_damper(d.model, d.params).min_substeps} for d in problem.dampers],
+        "sensors": {"sample_rate_hz": spec.sample_rate_hz,
+                    "channels": [{"name": c.name, "measure": c.quantity, "noise": spec.noise_level(c),
+                                  "lowpass_hz": spec.cutoff(c), "sample_rate_hz": c.sample_rate_hz or spec.sample_rate_hz}
+                                 for c in sensors.channels],
+                    "velocities": [{"name": v.name, "dampers": [problem.dampers[j].name for j in v.dampers]}
+                                   for v in sensors.layout.velocities],
+                    "measurements": list(sensors.measurement_names)},
+        "controllers": requirements(problem),
+    }
+
+
 def generate_c(controller: Controller, problem: Problem, out_dir: str | Path, real: str = "double", name=None):
     """Generate the C99 of ``controller`` on ``problem``'s sensors into ``out_dir`` (sources,
     header, Makefile, CMakeLists.txt, example main, ``controller.json``); returns the
@@ -92,9 +143,10 @@ def run_study(spec, out: str | Path, scheduler: str | None = None, **kwargs):
     return _run(spec, out, scheduler=scheduler, **kwargs)
 
 
-def reproduce(problem=None, out: str | Path = "results", quick: bool = False, design_damper: str = "identified"):
+def reproduce(problem=None, out: str | Path = "results", quick: bool = False, design_damper: str | None = None):
     """Reproduce the paper end to end on ``problem`` into ``out`` (see
-    :func:`studio.paper.reproduce.reproduce`); returns the contents of ``results.json``."""
+    :func:`studio.paper.reproduce.reproduce`; a problem's ``[reproduce]`` table chooses the
+    controllers, the sections and the published numbers); returns the contents of ``results.json``."""
     from studio.paper.reproduce import reproduce as _reproduce
 
     return _reproduce(problem, out, quick=quick, design_damper=design_damper)

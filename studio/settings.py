@@ -285,7 +285,8 @@ class NMPCSettings:
     qp_tolerance : projected-gradient norm of the scaled QP (voltages in units of ``v_max``)
         below which the QP counts as solved;
         above it the RTI falls back to the shifted previous plan (status 1)
-    passive_voltage_v : fallback voltage when no valid plan exists (status 2)
+    passive_voltage_v : fallback voltage when no valid plan exists (status 2); ``None``: half the
+        (smallest) damper ``v_max`` (4 V on the paper's testbed)
     ipopt_max_iter, ipopt_budget_s : IPOPT iteration and CPU-time limits per sample; beyond them
         the IPOPT controller falls back like the RTI
     """
@@ -309,7 +310,7 @@ class NMPCSettings:
     force_error_time_s: float = 0.01
     qp_iterations: int = 6
     qp_tolerance: float = 1.0e-6
-    passive_voltage_v: float = 4.0
+    passive_voltage_v: float | None = None
     ipopt_max_iter: int = 100
     ipopt_budget_s: float = 1.0
 
@@ -317,6 +318,10 @@ class NMPCSettings:
         out = dataclasses.replace(self, **changes)
         out.validate()
         return out
+
+    def passive_voltage(self, v_max: float) -> float:
+        """The fallback voltage: ``passive_voltage_v``, or half of ``v_max`` when it is ``None``."""
+        return 0.5 * float(v_max) if self.passive_voltage_v is None else float(self.passive_voltage_v)
 
     def validate(self, v_max: float | None = None, where: str = "NMPC settings") -> NMPCSettings:
         """Check every field; raise :class:`StudioInputError` naming the first bad one."""
@@ -332,6 +337,8 @@ class NMPCSettings:
         nonneg = ("drift_weight", "stroke_weight", "terminal_weight", "passive_voltage_v")
         for name in positive + nonneg:
             value = getattr(self, name)
+            if value is None and name == "passive_voltage_v":
+                continue
             ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
             if not ok or (value <= 0 if name in positive else value < 0):
                 kind = "positive" if name in positive else "non-negative"
@@ -339,7 +346,7 @@ class NMPCSettings:
         if self.ground_prediction not in GROUND_PREDICTIONS:
             raise StudioInputError(f"{where}: field 'ground_prediction' is {self.ground_prediction!r}; "
                                    f"known: {', '.join(GROUND_PREDICTIONS)}")
-        if v_max is not None and self.passive_voltage_v > v_max:
+        if v_max is not None and self.passive_voltage_v is not None and self.passive_voltage_v > v_max:
             raise StudioInputError(f"{where}: field 'passive_voltage_v' is {self.passive_voltage_v} V, "
                                    f"above the damper's v_max = {v_max} V")
         return self

@@ -126,9 +126,9 @@ def test_estimator_error_shrinks_with_the_design_noise(problem, el_centro_06):
 def test_switching_law_gives_only_zero_or_vmax(design, el_centro_06):
     result, rep = el_centro_06
     v = result.voltage
-    assert set(np.unique(v)) == {0.0, design.v_max}
+    assert set(np.unique(v)) == {0.0, design.v_max[0]}
     on = (rep["f_c"] - rep["f"]) * rep["f"] > 0
-    assert np.array_equal(v == design.v_max, on)
+    assert np.array_equal(v == design.v_max[0], on)
     assert 0.02 < on.mean() < 0.9
 
 
@@ -194,5 +194,8 @@ def test_bad_design_input(problem):
         design_clipped_optimal(problem, force_weight=-1.0)
     with pytest.raises(StudioInputError, match="velocity_source"):
         design_clipped_optimal(problem, velocity_source="guessed")
-    with pytest.raises(StudioInputError, match="bouc-wen"):
-        design_clipped_optimal(problem.with_damper("bouc-wen"))
+    # no velocity channel for a model-based force: refused with a message naming the damper and the way out
+    no_velocity = dataclasses.replace(problem, sensors=dataclasses.replace(problem.sensors, velocities=()))
+    with pytest.raises(StudioInputError, match="velocity of damper 'damper'.*velocity_source"):
+        design_clipped_optimal(no_velocity)
+    assert design_clipped_optimal(no_velocity, velocity_source="estimated").velocity_inputs == ("",)

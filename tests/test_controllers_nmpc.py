@@ -244,7 +244,7 @@ def test_rti_non_finite_measurement_gives_passive_voltage_then_recovers(problem,
         ctl.step(meas[:, k])
     assert ctl.status == STATUS_OK
     v = ctl.step(meas[:, 300])
-    assert ctl.status == STATUS_PASSIVE and v == ctl.settings.passive_voltage_v
+    assert ctl.status == STATUS_PASSIVE and v == ctl.passive_voltage_v
     assert np.array_equal(ctl._x[ctl.nz:ctl.nz + ctl.model.N], np.full(ctl.model.N, 4.0))  # plan reset
     assert np.all(np.isfinite(ctl._x))  # the estimate restarts from rest instead of carrying the NaN
     later = []
@@ -274,7 +274,7 @@ def test_ipopt_failure_and_budget_overrun_fall_back(problem):
     ctl = NMPCIpopt(problem, NMPCSettings(ipopt_budget_s=1e-7))
     r = simulate(problem, motion, ctl)
     assert set(ctl.log["status"]) == {STATUS_PASSIVE}
-    assert np.all(r.voltage == ctl.settings.passive_voltage_v)
+    assert np.all(r.voltage == ctl.passive_voltage_v)
     # one IPOPT iteration per sample: solves after a success fail, and the shifted plan is used
     ctl = NMPCIpopt(problem, NMPCSettings(ipopt_max_iter=1))
     ok = NMPCIpopt(problem)

@@ -10,10 +10,10 @@ from __future__ import annotations
 import argparse
 import sys
 
-from studio.cli import codegen, core, design, identify, sweep
+from studio.cli import check, codegen, core, design, identify, sweep
 from studio.errors import StudioError
 
-COMMAND_MODULES = (core, identify, design, codegen, sweep)
+COMMAND_MODULES = (core, check, identify, design, codegen, sweep)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -18,8 +18,9 @@ def register(sub) -> None:
     add_problem_option(p)
     p.add_argument("--out", default="results", metavar="DIR", help="output directory (default: results)")
     p.add_argument("--quick", action="store_true", help="coarser grids and fewer starts, for a fast check")
-    p.add_argument("--design-damper", choices=("identified", "nominal"), default="identified",
-                   help="design the controllers on the identified damper (default) or on the problem's own")
+    p.add_argument("--design-damper", choices=("identified", "nominal"), default=None,
+                   help="design the controllers on the identified damper or on the problem's own (default: the "
+                        "problem's [reproduce] design_damper; identified when the identification runs)")
     p.set_defaults(handler=cmd_reproduce)
 
     p = sub.add_parser("simulate", help="simulate one earthquake case")
@@ -65,22 +66,37 @@ def cmd_reproduce(args) -> int:
 
 
 def cmd_simulate(args) -> int:
+    from studio.metrics import benchmark_indices
     from studio.simulation.case import run_case
 
     problem = load_problem(args.problem)
     run = run_case(problem, args.record, args.pga, args.controller, time_scale=args.time_scale,
                    noise_seed=args.noise_seed)
     row = dict(run.row)
+    if row["controller"] != "without":  # the benchmark indices are ratios to the structure without damper
+        ref = run_case(problem, args.record, args.pga, "without", time_scale=args.time_scale,
+                       noise_seed=args.noise_seed).row
+        row["j_indices"] = benchmark_indices(row, ref)
     if row.get("shaker_exceeded"):
         print(f"warning: {row['shaker_message']}", file=sys.stderr)
     if args.plot:
         run.plot(Path(args.plot), f"{args.record} {args.pga:g} g")
     if args.json:
         print(json.dumps(row))
-    else:
-        width = max(len(k) for k in row)
-        for k, v in row.items():
-            print(f"{k:<{width}}  {v:.4g}" if isinstance(v, float) else f"{k:<{width}}  {v}")
+        return 0
+    nested = {k: row.pop(k) for k in ("per_floor", "per_damper", "j_indices") if k in row}
+    width = max(len(k) for k in row)
+    for k, v in row.items():
+        print(f"{k:<{width}}  {v:.4g}" if isinstance(v, float) else f"{k:<{width}}  {v}")
+    for key, names in (("per_floor", "levels"), ("per_damper", "dampers")):
+        table = nested[key]
+        print(f"\n  {key.replace('_', ' '):<26}" + "  ".join(f"{x:>10}" for x in table[names]))
+        for metric, values in table.items():
+            if isinstance(values, list) and values and not isinstance(values[0], str):
+                print(f"  {metric:<26}" + "  ".join(f"{x:10.4g}" for x in values))
+    if "j_indices" in nested:
+        print("\nbenchmark indices (ratios to the structure without damper; J6, J9 within the run)")
+        print("  " + "  ".join(f"{k}={v:.3f}" for k, v in nested["j_indices"].items()))
     return 0
 
 

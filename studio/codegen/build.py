@@ -149,7 +149,8 @@ class GeneratedController:
     """Generated C loaded through ctypes, as a studio controller.
 
     It ``reads`` :data:`~studio.controllers.base.RAW`: :meth:`step` takes the raw channels in the order of the manifest's
-    inputs (:data:`studio.models.sensors.RAW_NAMES`), SI units, and returns the voltage (V). After each
+    inputs (the problem's raw channels; the paper's :data:`studio.models.sensors.RAW_NAMES`), SI units, and returns
+    the voltage (V). After each
     step ``fault_code`` holds the sample's fault bits; ``fault`` is True once any sample since
     :meth:`reset` was faulty (``fault_latched`` its bits, ``fault_count`` how many).
     """

@@ -2,10 +2,11 @@
 velocity estimator, the controller step, saturation and the safety logic; its Python twin; and
 controller files (JSON) to hand a controller to ``studio codegen``.
 
-The generated step takes the four raw channels (:data:`studio.models.sensors.RAW_NAMES`), runs
-``SensorModel(problem.sensors).step_function()`` (raw -> the five filtered measurements) and the
-controller's ``step_function`` ``(xc, meas) -> (xc_next, v)``, then saturates ``v`` to
-``[0, v_max]``. :class:`ReferenceController` is the same step evaluated by CasADi in Python, with
+The generated step takes the problem's raw channels (the paper's four,
+:data:`studio.models.sensors.RAW_NAMES`), runs ``SensorModel(problem.sensors).step_function()``
+(raw -> the filtered measurements and velocities; the paper's five) and the controller's
+``step_function`` on the measurements it reads (:func:`studio.controllers.loop.bound_step`),
+then saturates ``v`` to ``[0, v_max]``. :class:`ReferenceController` is the same step evaluated by CasADi in Python, with
 the same fault logic: the equality tests and ``codegen_report`` compare the two.
 """
 
@@ -21,12 +22,12 @@ import numpy as np
 
 from studio.codegen.core import Call, Channel, GeneratedCode, Program, StateBlock, c_identifier, emit_program
 from studio.controllers.base import RAW, CasadiController
-from studio.controllers.loop import sensed_step
+from studio.controllers.loop import bound_step, sensed_step
 from studio.fileio import read_json
 from studio.errors import StudioInputError
 from studio.excitation import G_ACC
 from studio.problem import Problem
-from studio.models.sensors import N_MEAS, N_RAW, RAW_NAMES, SensorModel
+from studio.models.sensors import SensorModel
 
 #: full scale of the accelerometers (ADXL203: +-1.7 g)
 ACCELEROMETER_RANGE_G = 1.7
@@ -38,64 +39,72 @@ CONTROLLER_FORMAT_VERSION = 1
 
 FAULT_NONFINITE, FAULT_RANGE, FAULT_NUMERIC, FAULT_EVAL = 1, 2, 4, 8
 
-_CHANNEL_DOCS = {
-    "base_disp_m": "laser: base displacement relative to the table (m)",
-    "floor1_disp_m": "laser: first-floor displacement relative to the table (m)",
-    "base_acc_m_s2": "accelerometer: absolute base acceleration (m/s^2)",
-    "floor2_acc_m_s2": "accelerometer: absolute top-floor acceleration (m/s^2)",
-}
-
-
 @dataclass(frozen=True)
 class SafetyLimits:
-    """Largest valid absolute raw readings: displacements (m) and accelerations (m/s^2)."""
+    """Largest valid absolute raw readings: displacements (m), accelerations (m/s^2) and damper
+    forces (N; no limit by default)."""
 
     disp_m: float
     acc_m_s2: float
+    force_n: float = math.inf
 
     @classmethod
     def from_problem(cls, problem: Problem) -> "SafetyLimits":
-        """Stroke plus :data:`DISPLACEMENT_MARGIN`, and the accelerometers' 1.7 g full scale."""
-        return cls(problem.damper.stroke_m * (1.0 + DISPLACEMENT_MARGIN), ACCELEROMETER_RANGE_G * G_ACC)
+        """Largest stroke plus :data:`DISPLACEMENT_MARGIN`, and the accelerometers' 1.7 g full scale."""
+        stroke = max(d.stroke_m for d in problem.dampers)
+        return cls(stroke * (1.0 + DISPLACEMENT_MARGIN), ACCELEROMETER_RANGE_G * G_ACC)
 
-    def channel_limits(self) -> np.ndarray:
-        """Per raw channel, in :data:`studio.models.sensors.RAW_NAMES` order."""
-        return np.array([self.disp_m, self.disp_m, self.acc_m_s2, self.acc_m_s2])
+    def channel_limits(self, problem: Problem | None = None) -> np.ndarray:
+        """Per raw channel of ``problem``'s sensors (default: the paper's four), in their order."""
+        from studio.models.sensors import SensorSpec
+
+        channels = SensorModel(problem.sensors if problem is not None else SensorSpec()).channels
+        by_kind = {"displacement": self.disp_m, "damper-displacement": self.disp_m, "acceleration": self.acc_m_s2,
+                   "damper-force": self.force_n}
+        return np.array([by_kind[c.quantity] for c in channels])
 
 
-def _check_controller(controller) -> None:
+def _check_controller(controller, problem: Problem | None = None) -> None:
     sf = getattr(controller, "step_function", None)
     if not isinstance(sf, ca.Function):
         raise StudioInputError(f"controller {getattr(controller, 'name', controller)!r} has no CasADi step_function: "
                                "only CasadiControllers can be generated to C")
-    if sf.n_in() != 2 or sf.n_out() != 2 or sf.size1_in(1) != N_MEAS or sf.numel_out(1) != 1:
-        raise StudioInputError(f"controller {controller.name!r}: step_function must be (xc, meas[{N_MEAS}]) -> "
-                               f"(xc_next, v), got {sf}")
+    if sf.n_in() != 2 or sf.n_out() != 2:
+        raise StudioInputError(f"controller {controller.name!r}: step_function must be (xc, meas) -> (xc_next, v), "
+                               f"got {sf}")
+    if problem is not None:
+        bound_step(controller, SensorModel(problem.sensors))  # refuses a problem lacking the controller's inputs
+        if sf.numel_out(1) != problem.n_dampers:
+            raise StudioInputError(f"controller {controller.name!r} commands {sf.numel_out(1)} damper(s), the problem "
+                                   f"{problem.name!r} has {problem.n_dampers}")
 
 
 def controller_program(controller: CasadiController, problem: Problem, name: str | None = None,
                        limits: SafetyLimits | None = None) -> Program:
     """The :class:`Program` of ``controller`` on ``problem``'s sensors: two calls, sensors then
     the controller step; state blocks ``sensors`` and ``controller``."""
-    _check_controller(controller)
+    _check_controller(controller, problem)
     name = c_identifier(name or controller.name)
     limits = limits or SafetyLimits.from_problem(problem)
     sensors = SensorModel(problem.sensors)
-    lim = limits.channel_limits()
-    inputs = tuple(Channel(ch, float(lim[i]), f"{_CHANNEL_DOCS[ch]}, |x| <= {lim[i]:g}")
-                   for i, ch in enumerate(RAW_NAMES))
+    lim = limits.channel_limits(problem)
+    inputs = tuple(Channel(ch.name, float(lim[i]), f"{ch.doc}, |x| <= {lim[i]:g}")
+                   for i, ch in enumerate(sensors.channels))
+    s = problem.sensors
+    cutoffs = sorted({s.cutoff(c) for c in sensors.channels})
+    filters = " and ".join("no filter" if f == 0 else f"{f:g} Hz low-pass" for f in cutoffs)
     states = (StateBlock("sensors", sensors.initial_state(),
-                         f"{N_RAW} second-order {problem.sensors.lowpass_hz:g} Hz low-pass filters, "
-                         "previous filtered x_b"),
+                         f"sensor filters ({filters}) and the previous filtered displacements of "
+                         + ", ".join(v.name for v in sensors.layout.velocities)),
               StateBlock("controller", np.asarray(controller.x0, dtype=float), f"state of {controller.name}"))
     calls = (Call(sensors.step_function(), ("sensors", "raw"), ("sensors_next", "meas"), "sensors"),
-             Call(controller.step_function, ("controller", "meas"), ("controller_next", "v"), "controller"))
-    s = problem.sensors
+             Call(bound_step(controller, sensors), ("controller", "meas"), ("controller_next", "v"), "controller"))
     desc = (f"Controller {controller.name!r} ({type(controller).__name__}) for problem {problem.name!r}.",
-            f"Inputs: the raw sensor channels {', '.join(RAW_NAMES)}; each passes a",
-            f"second-order Butterworth low-pass ({s.lowpass_hz:g} Hz at {s.sample_rate_hz:g} Hz); the base velocity",
-            "is the backward difference of the filtered base displacement. The controller step",
-            f"({controller.step_function.name()}, {controller.x0.size} states) maps the five filtered measurements",
+            f"Inputs: the raw sensor channels {', '.join(sensors.raw_names)}; each passes",
+            f"its filter ({filters}, second-order Butterworth at {s.sample_rate_hz:g} Hz); the velocities",
+            f"{', '.join(v.name for v in sensors.layout.velocities) or '(none)'} are backward differences of filtered",
+            f"displacements. The controller step ({controller.step_function.name()}, {controller.x0.size} states) maps",
+            f"the measurements it reads ({', '.join(controller.inputs) if controller.inputs is not None else 'all'})",
             f"to the damper voltage, saturated to [0, {problem.damper.v_max:g}] V.")
     return Program(name=name, inputs=inputs, states=states, calls=calls, output="v",
                    output_range=(0.0, float(problem.damper.v_max)),
@@ -110,7 +119,7 @@ def problem_summary(problem: Problem) -> dict:
     """What the generated C depends on in a problem: checked when the C is used on a problem."""
     s = problem.sensors
     return {"name": problem.name, "sample_rate_hz": s.sample_rate_hz, "lowpass_hz": s.lowpass_hz,
-            "v_max": problem.damper.v_max, "stroke_m": problem.damper.stroke_m}
+            "v_max": problem.damper.v_max, "stroke_m": problem.damper.stroke_m, "raw_channels": list(s.raw_names)}
 
 
 def check_problem(summary: dict, problem: Problem, source: str) -> None:
@@ -122,6 +131,9 @@ def check_problem(summary: dict, problem: Problem, source: str) -> None:
         if abs(float(summary[key]) - float(here[key])) > 1e-12 * max(1.0, abs(here[key])):
             raise StudioInputError(f"{source}: field 'problem.{key}' is {summary[key]}, the problem "
                                    f"{problem.name!r} has {here[key]}")
+    if "raw_channels" in summary and list(summary["raw_channels"]) != here["raw_channels"]:
+        raise StudioInputError(f"{source}: field 'problem.raw_channels' is {summary['raw_channels']}, the problem "
+                               f"{problem.name!r} measures {here['raw_channels']}")
 
 
 def generate(controller: CasadiController, problem: Problem, out_dir: str | Path, name: str | None = None,
@@ -147,15 +159,16 @@ class ReferenceController:
     damper = True
 
     def __init__(self, controller: CasadiController, problem: Problem, limits: SafetyLimits | None = None):
-        _check_controller(controller)
+        _check_controller(controller, problem)
         self.name = f"reference_{controller.name}"
         self.kind = controller.kind
         self.sensors = SensorModel(problem.sensors)
         self.v_max = float(problem.damper.v_max)
-        self._loop = sensed_step(controller, self.sensors, self.v_max)
+        self._n_out = problem.n_dampers
+        self._loop = sensed_step(controller, self.sensors, problem.v_max)
         self._x0s = self.sensors.initial_state()
         self._x0c = np.asarray(controller.x0, dtype=float)
-        self.limits = (limits or SafetyLimits.from_problem(problem)).channel_limits()
+        self.limits = (limits or SafetyLimits.from_problem(problem)).channel_limits(problem)
         self.reset()
 
     def reset(self) -> None:
@@ -179,16 +192,17 @@ class ReferenceController:
             fault |= FAULT_RANGE
         if not fault:
             s_next, xc_next, v_cmd, v, _ = self._loop(self._s, self._xc, raw)
-            s_next, xc_next, v_cmd, v = np.asarray(s_next).ravel(), np.asarray(xc_next).ravel(), float(v_cmd), float(v)
-            if not (np.all(np.isfinite(s_next)) and np.all(np.isfinite(xc_next)) and math.isfinite(v_cmd)):
+            s_next, xc_next = np.asarray(s_next).ravel(), np.asarray(xc_next).ravel()
+            v_cmd, v = np.asarray(v_cmd).ravel(), np.asarray(v).ravel()
+            if not (np.all(np.isfinite(s_next)) and np.all(np.isfinite(xc_next)) and np.all(np.isfinite(v_cmd))):
                 fault |= FAULT_NUMERIC
         self.fault_code = fault
         if fault:
             self.fault_latched |= fault
             self.fault_count += 1
-            return 0.0
+            return 0.0 if self._n_out == 1 else np.zeros(self._n_out)
         self._s, self._xc = s_next, xc_next
-        return v
+        return float(v[0]) if v.size == 1 else v
 
 
 # -- controller files -------------------------------------------------------------------------
@@ -197,9 +211,12 @@ def save_controller(controller: CasadiController, path: str | Path, problem: Pro
     """Write any :class:`CasadiController` as JSON: its name, ``x0`` and the serialised CasADi
     ``step_function`` (plus, if given, the problem's sampling/filter/voltage settings, checked
     when the file is used on a problem)."""
-    _check_controller(controller)
+    _check_controller(controller, problem)
+    inputs = getattr(controller, "inputs", None)
     data = {"format": CONTROLLER_FORMAT, "format_version": CONTROLLER_FORMAT_VERSION, "kind": "casadi",
-            "name": controller.name, "class": type(controller).__name__, "n_meas": N_MEAS,
+            "name": controller.name, "class": type(controller).__name__,
+            "n_meas": controller.step_function.size1_in(1), "inputs": list(inputs) if inputs is not None else None,
+            "measurements": list(getattr(controller, "measurements", ()) or ()),
             "x0": np.asarray(controller.x0, dtype=float).tolist(),
             "step_function": controller.step_function.serialize(),
             "problem": problem_summary(problem) if problem is not None else None, "meta": meta or {}}
@@ -233,12 +250,15 @@ def read_controller_file(path: str | Path) -> tuple[CasadiController, dict]:
     except RuntimeError as exc:
         raise StudioInputError(f"{path}: field 'step_function' is not a serialised CasADi Function "
                                f"({str(exc).splitlines()[-1][:200]})") from None
-    if f.n_in() != 2 or f.n_out() != 2 or f.size1_in(1) != N_MEAS or f.numel_out(1) != 1:
-        raise StudioInputError(f"{path}: field 'step_function' must be (xc, meas[{N_MEAS}]) -> (xc_next, v), got {f}")
+    inputs = data.get("inputs")
+    n_meas = len(inputs) if inputs is not None else int(data.get("n_meas", 5))
+    if f.n_in() != 2 or f.n_out() != 2 or f.size1_in(1) != n_meas:
+        raise StudioInputError(f"{path}: field 'step_function' must be (xc, meas[{n_meas}]) -> (xc_next, v), got {f}")
     if f.size1_in(0) != x0.size:
         raise StudioInputError(f"{path}: field 'x0' has {x0.size} entries, the step function's state has "
                                f"{f.size1_in(0)}")
-    return CasadiController(str(data["name"]), f, x0), data
+    return CasadiController(str(data["name"]), f, x0, inputs=inputs, measurements=data.get("measurements") or None), \
+        data
 
 
 def load_controller(path: str | Path, problem: Problem | None = None) -> CasadiController:

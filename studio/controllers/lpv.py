@@ -4,8 +4,11 @@ From a synthesised design (:class:`studio.synthesis.LPVDesign`, continuous-time 
 matrices ``A_K(rho), B_K(rho), C_K(rho), D_K(rho)`` from ``y = -(absolute 2nd-floor
 acceleration)`` in m/s^2 to the voltage in V) to a discrete controller:
 
-* **Scheduling.** ``rho`` is the measured base velocity (filtered differentiation of the laser
-  base displacement, :mod:`studio.models.sensors`), clipped to the design range.
+* **Scheduling.** ``rho`` is the measured damper velocity (the paper's: filtered differentiation
+  of the laser base displacement, :mod:`studio.models.sensors`), clipped to the design range.
+  The controller reads two measurements (``inputs``): the top-floor acceleration and ``rho``;
+  it is for one damper (several would need one scheduling velocity and one voltage each: a
+  multi-parameter, multi-input LPV synthesis, see ``docs/synthesis.md``).
 * **Discretisation.** Each grid point's controller is discretised with the bilinear (Tustin)
   transform at the sampling period, which maps stable to stable and keeps the frequency
   response within ``(omega T)^2 / 12`` below the Nyquist frequency (1.3 % at the third mode,
@@ -39,13 +42,16 @@ import scipy.linalg
 
 from studio.controllers.base import CasadiController
 from studio.errors import StudioInputError
-from studio.models.sensors import MEASUREMENT_NAMES, N_MEAS
+from studio.models.sensors import MEASUREMENT_NAMES
 
 ZERO_VELOCITY_THRESHOLD = 2.0e-3  # m/s
 #: Runtime table: 41 points a side, dense near rho = 0 (spacing 0.19 mm/s there, 15 mm/s at the ends)
 RUNTIME_GRID_POINTS = 41
-ACC2 = MEASUREMENT_NAMES.index("floor2_acc_m_s2")
-RHO = MEASUREMENT_NAMES.index("base_vel_m_s")
+#: the step's inputs, in order: the measured output (absolute top-floor acceleration) and the
+#: scheduling parameter (the damper velocity)
+ACC2, RHO = 0, 1
+#: the paper's names of those two measurements
+PAPER_INPUTS = ("floor2_acc_m_s2", "base_vel_m_s")
 
 
 def tustin(A, B, C, D, dt):
@@ -152,10 +158,12 @@ def interpolated(runtime: LPVRuntime, rho):
 
 
 def step_function(runtime: LPVRuntime, name: str = "lpv_step") -> ca.Function:
-    """``(xc, meas) -> (xc_next, v)``: schedule, output, saturation, zero-velocity rule, anti-windup."""
+    """``(xc, [a_top, rho]) -> (xc_next, v)``: schedule, output, saturation, zero-velocity rule,
+    anti-windup; its inputs are the absolute top-floor acceleration (m/s^2) and the measured
+    damper velocity (m/s)."""
     n = runtime.n_states
     xc = ca.SX.sym("xc", n)
-    meas = ca.SX.sym("meas", N_MEAS)
+    meas = ca.SX.sym("meas", 2)
     rho = meas[RHO]
     y = -meas[ACC2]  # the design's measured output: minus the absolute 2nd-floor acceleration
     Ad, Bd, Cd, Dd, L = interpolated(runtime, rho)
@@ -166,11 +174,15 @@ def step_function(runtime: LPVRuntime, name: str = "lpv_step") -> ca.Function:
 
 
 class LPVController(CasadiController):
-    """The gain-scheduled LPV controller as a compiled-simulator controller."""
+    """The gain-scheduled LPV controller as a compiled-simulator controller.
 
-    def __init__(self, runtime: LPVRuntime, name: str = "lpv"):
+    ``inputs``: the names of its two measurements, the absolute top-floor acceleration and the
+    damper velocity (default: the paper's); ``measurements``: the problem's measurement names."""
+
+    def __init__(self, runtime: LPVRuntime, name: str = "lpv", inputs=PAPER_INPUTS, measurements=None):
         self.runtime = runtime
-        super().__init__(name, step_function(runtime, f"{name}_step"), np.zeros(runtime.n_states))
+        super().__init__(name, step_function(runtime, f"{name}_step"), np.zeros(runtime.n_states), inputs=inputs,
+                         measurements=measurements if measurements is not None else MEASUREMENT_NAMES)
 
     def save(self, path: str | Path) -> None:
         Path(path).write_text(json.dumps({"kind": "lpv-runtime", "name": self.name, **self.runtime.to_dict()}))
@@ -214,12 +226,34 @@ def default_design(problem):
     return _DESIGNS[key]
 
 
+def required_inputs(problem, who: str = "lpv") -> tuple[str, str]:
+    """The names of the LPV controller's two measurements in ``problem``: the absolute
+    acceleration of the top level and the velocity of the (one) damper; a clear error when the
+    problem has several dampers or lacks either channel."""
+    damper = problem.single_damper(f"the LPV controller {who!r}")
+    top = problem.structure.n_dof - 1
+    acc = problem.sensors.channel("acceleration", top)
+    vel = problem.sensors.velocity_of(0)
+    missing = []
+    if acc is None:
+        missing.append(f"the absolute acceleration of the top level {problem.structure.levels[top]!r} (a channel "
+                       f"measure = \"acceleration\", at = \"{problem.structure.levels[top]}\")")
+    if vel is None:
+        missing.append(f"the velocity of damper {damper.name!r} (a displacement channel at each end it does not share "
+                       "with the ground, or a damper-displacement channel)")
+    if missing:
+        raise StudioInputError(f"{problem.source or 'problem'} [sensors]: controller {who!r} needs "
+                               + " and ".join(missing))
+    return acc, vel
+
+
 def controller_for(problem, design=None, antiwindup: bool = True, name: str = "lpv") -> LPVController:
+    inputs = required_inputs(problem, name)
     design = design if design is not None else default_design(problem)
     if not getattr(design.verification, "verified", False):
         raise StudioInputError("the LPV design is not verified: refusing to run it")
     rt = runtime_from_design(design, problem.sensors.dt, problem.damper.v_max, antiwindup=antiwindup)
-    return LPVController(rt, name)
+    return LPVController(rt, name, inputs=inputs, measurements=problem.sensors.measurement_names)
 
 
 def from_spec(problem, arg: str | None) -> LPVController:

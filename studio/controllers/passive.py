@@ -4,20 +4,28 @@ structure without its damper (the "without" rows)."""
 from __future__ import annotations
 
 import casadi as ca
+import numpy as np
 
 from studio.controllers.base import CasadiController
-from studio.models.sensors import N_MEAS
 
 
 class Passive(CasadiController):
-    """Constant voltage ``voltage_v`` (V) whatever the measurements."""
+    """Constant voltage ``voltage_v`` (V) whatever the measurements: one voltage for every damper,
+    or one per damper (``voltage_v`` a sequence); ``n_dampers`` repeats a single voltage."""
 
-    def __init__(self, voltage_v: float):
-        self.voltage_v = float(voltage_v)
+    def __init__(self, voltage_v, n_dampers: int = 1):
+        volts = np.atleast_1d(np.asarray(voltage_v, dtype=float)).ravel()
+        if volts.size == 1:
+            volts = np.repeat(volts, n_dampers)
+        #: the voltage of every damper (V)
+        self.voltages_v = tuple(float(v) for v in volts)
+        self.voltage_v = self.voltages_v[0]
         xc = ca.SX.sym("xc", 0)
-        meas = ca.SX.sym("meas", N_MEAS)
-        f = ca.Function("passive_step", [xc, meas], [xc, ca.SX(self.voltage_v)], ["xc", "meas"], ["xc_next", "v"])
-        super().__init__(f"passive:{self.voltage_v:g}", f, [], kind="passive")
+        meas = ca.SX.sym("meas", 0)
+        out = ca.SX(self.voltage_v) if volts.size == 1 else ca.SX(ca.DM(volts))
+        f = ca.Function("passive_step", [xc, meas], [xc, out], ["xc", "meas"], ["xc_next", "v"])
+        label = f"{self.voltage_v:g}" if len(set(self.voltages_v)) == 1 else ",".join(f"{v:g}" for v in volts)
+        super().__init__(f"passive:{label}", f, [], kind="passive", inputs=())
 
 
 class Without(Passive):
@@ -25,6 +33,6 @@ class Without(Passive):
 
     damper = False
 
-    def __init__(self):
-        super().__init__(0.0)
+    def __init__(self, n_dampers: int = 1):
+        super().__init__(0.0, n_dampers)
         self.name = self.kind = "without"

@@ -29,19 +29,25 @@ Factory = Callable[[object, str | None], Controller]  # (problem, argument after
 def _without(problem, arg) -> Controller:
     if arg:
         raise StudioInputError(f"controller 'without' takes no argument, got {arg!r}")
-    return Without()
+    return Without(problem.n_dampers)
 
 
 def _passive(problem, arg) -> Controller:
     if arg is None:
-        raise StudioInputError("controller 'passive' needs a voltage: passive:V, e.g. passive:4")
+        raise StudioInputError("controller 'passive' needs a voltage: passive:V, e.g. passive:4 (passive:V1,V2,... "
+                               "gives each damper its own)")
     try:
-        v = float(arg)
+        volts = [float(x) for x in arg.split(",")]
     except ValueError:
         raise StudioInputError(f"controller 'passive:{arg}': the voltage must be a number") from None
-    if not 0 <= v <= problem.damper.v_max:
-        raise StudioInputError(f"controller 'passive:{arg}': voltage must be in [0, {problem.damper.v_max:g}] V")
-    return Passive(v)
+    if len(volts) not in (1, problem.n_dampers):
+        raise StudioInputError(f"controller 'passive:{arg}': {len(volts)} voltages for {problem.n_dampers} dampers")
+    volts = volts * problem.n_dampers if len(volts) == 1 else volts
+    for v, d in zip(volts, problem.dampers):
+        if not 0 <= v <= d.v_max:
+            raise StudioInputError(f"controller 'passive:{arg}': voltage must be in [0, {d.v_max:g}] V"
+                                   + (f" for damper {d.name!r}" if problem.n_dampers > 1 else ""))
+    return Passive(volts if problem.n_dampers > 1 else volts[0], problem.n_dampers)
 
 
 def _generated_c(problem, arg) -> Controller:
@@ -64,6 +70,47 @@ _FACTORIES: dict[str, Factory] = {
     "nmpc_ipopt": nmpc.ipopt_from_spec,
     "c": _generated_c,
 }
+
+
+def _lpv_check(problem) -> None:
+    from studio.models.dampers import BinghamType, make_damper
+
+    d = problem.single_damper("the LPV controller")
+    if not isinstance(make_damper(d.model, d.params), BinghamType):
+        raise StudioInputError(f"damper {d.name!r} is {d.model!r}; the quasi-LPV model needs a Bingham-type damper "
+                               "(modified-bingham or bingham)")
+    lpv.required_inputs(problem)
+
+
+def _nmpc_check(problem) -> None:
+    from studio.controllers.estimation import channel_model
+    from studio.controllers.nmpc.model import check_dampers
+    from studio.models.structure import ShearBuilding
+
+    check_dampers(problem)
+    channel_model(ShearBuilding.from_spec(problem.structure), problem.sensors, "the NMPC estimator")
+
+
+#: what each kind needs of a problem, checked without designing anything
+_CHECKS = {"lpv": _lpv_check, "lpv_no_aw": _lpv_check, "clipped_optimal": lambda p: clipped_optimal.required_inputs(p),
+           "nmpc_rti": _nmpc_check, "nmpc_ipopt": _nmpc_check}
+
+
+def requirements(problem) -> dict[str, str]:
+    """For each registered kind, ``"ok"`` if ``problem`` has what it needs (dampers, channels),
+    else the reason it would be refused (without designing anything; ``c`` is not checked)."""
+    out = {}
+    for kind in known_kinds():
+        if kind == "c":
+            continue
+        try:
+            check = _CHECKS.get(kind)
+            if check is not None:
+                check(problem)
+            out[kind] = "ok"
+        except StudioInputError as exc:
+            out[kind] = str(exc)
+    return out
 
 
 def register(kind: str, factory: Factory) -> None:

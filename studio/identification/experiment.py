@@ -96,6 +96,11 @@ def simulate_experiment(problem: Problem, truth: str = "modified-bingham", truth
 
     if truth not in TRUTH_MODELS:
         raise StudioInputError(f"unknown truth damper model {truth!r}; known: {', '.join(TRUTH_MODELS)}")
+    damper = problem.single_damper("the identification experiment")
+    if damper.between != (0, 1):
+        raise StudioInputError(f"{problem.source or 'problem'}: the identification experiment records the lowest "
+                               "level (the damper's) and the one above: the damper must connect the ground and level 1, "
+                               f"not {damper.between}")
     dt = problem.sensors.dt
     noise = NoiseLevels.realistic(problem) if noise is None else noise
     ex = problem.design.identification
@@ -121,7 +126,7 @@ def simulate_experiment(problem: Problem, truth: str = "modified-bingham", truth
     info = {"shaker": shaker.message(), "shaker_ok": shaker.ok,
             "peak_base_velocity_m_s": float(np.max(np.abs(res["damper_velocity"]))),
             "p99_base_velocity_m_s": float(np.percentile(np.abs(res["damper_velocity"]), 99)),
-            "peak_base_drift_m": float(np.max(np.abs(res["drift_base"]))),
+            "peak_base_drift_m": float(np.max(np.abs(res[f"drift_{problem.structure.stories[0]}"]))),
             "damper_stroke_m": problem.damper.stroke_m, "substeps": res.info.get("substeps"),
             "motion": motion.source}
     return Experiment(signals, true, truth, dict(plant.damper.params), noise, noise_seed, float(peak_acc_m_s2), info)

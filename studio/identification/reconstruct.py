@@ -62,7 +62,11 @@ def zero_phase_lowpass(x: np.ndarray, cutoff_hz: float, fs_hz: float, order: int
 def base_row(structure: StructureSpec) -> dict:
     """The base's equation-of-motion coefficients, checked against what the sensors measure."""
     M, C, K = structure.mass, structure.damping, structure.stiffness
-    gam, lam = structure.damper_location, structure.ground_influence
+    gam, lam = np.asarray(structure.damper_location), structure.ground_influence
+    if gam.ndim == 2:
+        if gam.shape[1] != 1:
+            raise StudioInputError(f"force reconstruction handles one damper; the structure has {gam.shape[1]}")
+        gam = gam[:, 0]
     n = M.shape[0]
     if gam[0] == 0 or np.any(gam[1:] != 0):
         raise StudioInputError(f"force reconstruction needs the damper on the base only (damper_location "

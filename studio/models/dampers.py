@@ -43,9 +43,10 @@ PARAMETERS = {
     "bingham": ("f_a", "f_b", "c_0", "c_0v"),
 }
 
-#: Spencer et al. (1997) identified parameters, converted to SI (N, m, s, V): the defaults of
-#: :class:`BoucWen` (with ``force_scale = voltage_scale = 1``). The published device produced
-#: about 1.5 kN at 2.25 V; a problem's ``[truth_damper]`` table rescales it to its own device.
+#: Spencer et al. (1997) identified parameters, the 14 of the published model converted to SI
+#: (N, m, s, V): the defaults of :class:`BoucWen` (with ``force_scale = voltage_scale = 1``). The
+#: published device produced about 1.5 kN at 2.25 V; a problem's ``[truth_damper]`` table
+#: rescales it to its own device.
 SPENCER_1997_SI = {
     "c0a": 2100.0,   # N s/m      (21.0 N s/cm)
     "c0b": 350.0,    # N s/(m V)  (3.50 N s/(cm V))
@@ -53,6 +54,7 @@ SPENCER_1997_SI = {
     "c1a": 28300.0,  # N s/m      (283 N s/cm)
     "c1b": 295.0,    # N s/(m V)  (2.95 N s/(cm V))
     "k1": 500.0,     # N/m        (5.00 N/cm)
+    "x0": 0.143,     # m          (14.3 cm), accumulator preload k1 x0 (see BoucWen)
     "alpha_a": 14000.0,  # N/m    (140 N/cm)
     "alpha_b": 69500.0,  # N/(m V) (695 N/(cm V))
     "gamma": 3.63e6,  # 1/m^2     (363 cm^-2)
@@ -63,6 +65,47 @@ SPENCER_1997_SI = {
 }
 BOUC_WEN_DEFAULTS = {**SPENCER_1997_SI, "force_scale": 1.0, "voltage_scale": 1.0}
 PARAMETERS["bouc-wen"] = tuple(BOUC_WEN_DEFAULTS)
+
+
+#: Units a problem file may state its damper parameters in (``units = "N-cm"``): the force unit
+#: in N and the number of length units in a metre. Times are in s, voltages in V in every unit
+#: system. "N-cm" is the unit system of Spencer et al. (1997) and Dyke et al. (1996).
+UNIT_SYSTEMS = {"SI": (1.0, 1.0), "N-m": (1.0, 1.0), "N-cm": (1.0, 100.0), "N-mm": (1.0, 1000.0),
+                "kN-m": (1000.0, 1.0), "kN-cm": (1000.0, 100.0), "kN-mm": (1000.0, 1000.0)}
+
+#: The dimension of every parameter as (exponent of force, exponent of length); ``"-n"`` is the
+#: length exponent ``-n`` of the Bouc-Wen ``gamma`` and ``beta`` (``z`` is a length, so
+#: ``gamma |xd| z |z|^(n-1)`` is a velocity when ``gamma`` is in 1/length^n).
+DIMENSIONS = {
+    "modified-bingham": {"f_a": (1, 0), "f_b": (1, 0), "c_0": (1, -1), "c_0v": (1, -1), "v_0": (0, 1)},
+    "bingham": {"f_a": (1, 0), "f_b": (1, 0), "c_0": (1, -1), "c_0v": (1, -1)},
+    "bouc-wen": {"c0a": (1, -1), "c0b": (1, -1), "k0": (1, -1), "c1a": (1, -1), "c1b": (1, -1), "k1": (1, -1),
+                 "x0": (0, 1), "alpha_a": (1, -1), "alpha_b": (1, -1), "gamma": (0, "-n"), "beta": (0, "-n"),
+                 "A": (0, 0), "n": (0, 0), "eta": (0, 0), "force_scale": (0, 0), "voltage_scale": (0, 0)},
+}
+
+
+def unit_system(units: str, where: str = "damper") -> tuple[float, float]:
+    """``(force unit in N, length units per metre)`` of a name of :data:`UNIT_SYSTEMS` (any case)."""
+    for name, factors in UNIT_SYSTEMS.items():
+        if name.lower() == str(units).lower():
+            return factors
+    raise StudioInputError(f"{where}: field 'units' is {units!r}; known: {', '.join(UNIT_SYSTEMS)} "
+                           "(force-length; times in s, voltages in V)")
+
+
+def to_si(model: str, params: dict[str, float], units: str = "SI", where: str = "damper") -> dict[str, float]:
+    """The parameters of ``model`` given in ``units`` (:data:`UNIT_SYSTEMS`), converted to SI."""
+    force, per_metre = unit_system(units, where)
+    dims = DIMENSIONS[model] if model in DIMENSIONS else {}
+    n = float(params.get("n", BOUC_WEN_DEFAULTS["n"])) if model == "bouc-wen" else 0.0
+    out = {}
+    for key, value in params.items():
+        fe, le = dims.get(key, (0, 0))
+        le = -n if le == "-n" else le
+        v = float(value) * force ** fe
+        out[key] = v / per_metre ** le if le > 0 else v * per_metre ** (-le)
+    return out
 
 
 def default_params(model: str) -> dict[str, float]:
@@ -224,11 +267,15 @@ class Bingham(BinghamType):
 class BoucWen(DamperModel):
     """Spencer's modified Bouc-Wen model, states ``s = [z (m), y (m), u (V, Spencer scale)]``.
 
-    ``F = c1 ydot + k1 x``, ``ydot = (alpha z + c0 xd + k0 (x - y)) / (c0 + c1)``,
+    The published model has 14 parameters (``c0a, c0b, k0, c1a, c1b, k1, x0, alpha_a, alpha_b,
+    gamma, beta, A, n, eta``), ``F = c1 ydot + k1 (x - x0)``,
+    ``ydot = (alpha z + c0 xd + k0 (x - y)) / (c0 + c1)``,
     ``zdot = -gamma |xd - ydot| z |z|^(n-1) - beta (xd - ydot) |z|^n + A (xd - ydot)``,
-    ``udot = -eta (u - voltage_scale v)``, with ``alpha, c0, c1`` affine in ``u``. The accumulator
-    preload ``k1 x0`` of the published model is dropped (a constant force that would only shift
-    the structure's equilibrium). The hysteretic variable's fastest rate, about
+    ``udot = -eta (u - voltage_scale v)`` (first-order voltage dynamics, the current driver), with
+    ``alpha, c0, c1`` affine in ``u``. The accumulator preload ``-k1 x0`` (:meth:`preload_force`)
+    is a constant force: the structure is simulated about its static equilibrium with it, so the
+    force this model gives (the plant's and a zeroed load cell's) is ``c1 ydot + k1 x``, as Dyke
+    et al. (1996) report their forces. The hysteretic variable's fastest rate, about
     ``2 gamma |xd| |z|`` (1/s), makes 4 RK4 substeps per 2 ms unstable above about 0.1 m/s;
     ``min_substeps = 32`` keeps ``h * rate < 1`` up to 0.3 m/s.
     """
@@ -254,6 +301,12 @@ class BoucWen(DamperModel):
         q, alpha, c0, c1, k0, k1 = self._coefficients(s[2], p)
         return c1 * self._ydot(xd, x, s, p) + k1 * x
 
+    def preload_force(self) -> float:
+        """The constant force of the accumulator, ``-force_scale k1 x0`` (N), left out of
+        :meth:`force_expr` (it only shifts the static equilibrium)."""
+        q = self.params
+        return -q["force_scale"] * q["k1"] * q["x0"]
+
     def state_rate_expr(self, xd, x, v, s, p=None):
         z, u = s[0], s[2]
         q = self._p(p)
@@ -266,6 +319,43 @@ class BoucWen(DamperModel):
 
 
 MODELS = {"modified-bingham": ModifiedBingham, "bingham": Bingham, "bouc-wen": BoucWen}
+
+#: The displacement cycle on which :func:`force_capacity` measures a damper with internal
+#: states: a sinusoid of the damper's stroke at this frequency (Hz), two periods, the second
+#: one measured.
+CAPACITY_CYCLE_HZ = 1.0
+
+
+def force_capacity(damper: DamperModel, v_max: float, stroke_m: float, v_range_m_s: float = 2.0) -> float:
+    """The damper's force scale (N): the largest force it gives at ``v_max``.
+
+    A static (Bingham-type) model: the largest ``|F(xd, v_max)|`` for velocities up to
+    ``v_range_m_s``. A model with internal states (Bouc-Wen): the peak force over the second
+    period of a displacement ``stroke_m sin(2 pi f t)`` at ``f =`` :data:`CAPACITY_CYCLE_HZ`, the
+    voltage held at ``v_max`` (its filtered voltage starting there), by RK4 at 20 us.
+    """
+    if damper.n_states == 0:
+        xd = np.linspace(0.0, v_range_m_s, 2001)[1:]
+        return float(np.max(np.abs(damper.force(xd, np.full_like(xd, v_max)))))
+    w = 2.0 * np.pi * CAPACITY_CYCLE_HZ
+    h = 2.0e-5
+    steps = int(round(2.0 / CAPACITY_CYCLE_HZ / h))
+    xd_s, x_s, s_s, t_s = ca.SX.sym("xd"), ca.SX.sym("x"), ca.SX.sym("s", damper.n_states), ca.SX.sym("t")
+    def rate(t, s):
+        return damper.state_rate_expr(stroke_m * w * ca.cos(w * t), stroke_m * ca.sin(w * t), v_max, s)
+    k1 = rate(t_s, s_s)
+    k2 = rate(t_s + h / 2, s_s + h / 2 * k1)
+    k3 = rate(t_s + h / 2, s_s + h / 2 * k2)
+    k4 = rate(t_s + h, s_s + h * k3)
+    s_next = s_s + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    force = damper.force_expr(stroke_m * w * ca.cos(w * t_s), stroke_m * ca.sin(w * t_s), v_max, s_s)
+    step = ca.Function("capacity_step", [ca.vertcat(t_s, s_s)], [ca.vertcat(t_s + h, s_next), force])
+    s0 = damper.initial_state()
+    if isinstance(damper, BoucWen):
+        s0[2] = damper.params["voltage_scale"] * v_max
+    _, forces = step.mapaccum(steps)(np.concatenate([[0.0], s0]))
+    forces = np.asarray(forces).ravel()
+    return float(np.max(np.abs(forces[steps // 2:])))
 
 
 def make_damper(model: str, params: dict[str, float] | None = None) -> DamperModel:

@@ -244,7 +244,8 @@ def reproduce_section(problem: Problem, out_dir: Path, quick: bool, design_probl
             section_left_out[spec] = f"{type(exc).__name__}: {exc}"
             continue
         setups[setup.kind if setup.kind != "passive" else "passive_4v"] = setup
-    section = {"settings": {**dataclasses.asdict(settings), "interval_s": rti.model.h,
+    section = {"settings": {**dataclasses.asdict(settings), "passive_voltage_v": rti.passive_voltage_v,
+                            "interval_s": rti.model.h,
                             "horizon_s": rti.model.h * rti.model.N, "v_max": rti.model.v_max,
                             "stroke_m": rti.model.stroke},
                "quick": quick, "controllers": list(setups) + ["nmpc_ipopt"], "left_out": section_left_out}

@@ -4,8 +4,13 @@ Sections run in data-flow order: damper identification (the identified damper fl
 every design), the LPV design, the time-scale fit (where the problem has the paper's cases), the
 passive voltage sweep (Fig. 3), the problem's ``[[cases]]`` for every controller of the tables
 (Tables I-II, Figs. 4-5), then sections that build on those (robustness, code generation,
-NMPC). Writes ``results.json``, ``table1.csv``, ``table2.csv`` (and ``.txt``),
-and PNG figures into the output directory.
+NMPC). Writes ``results.json``, ``table1.csv``, ``table2.csv`` (and ``.txt``), the per-floor
+tables ``table_floors.csv`` (and ``.txt``) and PNG figures into the output directory.
+
+A problem's ``[reproduce]`` table chooses the controllers (with labels), the sections and the
+published numbers to compare with: ``problems/dyke1996_three_story.toml`` runs Dyke et al.
+(1996)'s four rows (uncontrolled, passive-off, passive-on, clipped-optimal) on its cases only,
+and sets the per-floor peaks beside the paper's Table 2 (:mod:`studio.paper.floors`).
 """
 
 from __future__ import annotations
@@ -20,12 +25,12 @@ import numpy as np
 from studio import __version__
 from studio.controllers.registry import resolve
 from studio.errors import StudioInputError
-from studio.paper import baselines, codegen, identification, lpv, nmpc, report, robustness
+from studio.paper import baselines, codegen, floors, identification, lpv, nmpc, report, robustness
 from studio.paper import published as paper
 from studio.paper.controllers import table_controllers
 from studio.fileio import json_default
-from studio.metrics import j_indices
-from studio.problem import Problem, load_problem
+from studio.metrics import benchmark_indices, j_indices
+from studio.problem import REPRODUCE_SECTIONS, Problem, load_problem
 from studio.simulation.case import run_case
 
 #: where the controllers' damper comes from (see :func:`reproduce`)
@@ -46,18 +51,26 @@ def _timed(key: str, timings: dict, fn, *args, **kw):
 
 
 def reproduce(problem: Problem | str | Path | None = None, out: str | Path = "results", quick: bool = False,
-              design_damper: str = "identified") -> dict:
+              design_damper: str | None = None) -> dict:
     """Run the paper's pipeline on ``problem`` (default: the paper's testbed) and write the
-    results into ``out``: ``results.json``, ``table1.csv``/``table2.csv`` (and ``.txt``), figures.
+    results into ``out``: ``results.json``, ``table1.csv``/``table2.csv`` (and ``.txt``), the
+    per-floor tables ``table_floors.csv``/``.txt``, figures.
+
+    What runs comes from the problem's ``[reproduce]`` table (:class:`~studio.problem.ReproduceSpec`):
+    its controllers (default: the paper's Tables I-II), its sections (default: all of
+    :data:`~studio.problem.REPRODUCE_SECTIONS`) and the published numbers the per-floor tables
+    are set beside.
 
     Parameters
     ----------
     problem : a :class:`~studio.problem.Problem`, a problem file, or ``None`` for the paper's testbed
     out : output folder
     quick : coarser grids, fewer starts and samples, no IPOPT-in-the-loop NMPC (a fast check)
-    design_damper : ``"identified"`` (default): the controllers are designed on the damper the
+    design_damper : ``"identified"``: the controllers are designed on the damper the
         identification section identifies (the problem with ``fit.into(problem)``), while every
-        closed loop runs on the problem's own damper; ``"nominal"``: designed on the problem's damper
+        closed loop runs on the problem's own damper; ``"nominal"``: designed on the problem's
+        damper; ``None`` (default): the problem's ``[reproduce] design_damper``, else
+        ``"identified"`` when the identification section runs
 
     Returns
     -------
@@ -65,29 +78,43 @@ def reproduce(problem: Problem | str | Path | None = None, out: str | Path = "re
         The contents of ``results.json``.
     """
     problem = problem if isinstance(problem, Problem) else load_problem(problem)
+    spec = problem.reproduce
+    sections = spec.sections or REPRODUCE_SECTIONS
+    design_damper = design_damper or spec.design_damper or ("identified" if "identification" in sections
+                                                            else "nominal")
     if design_damper not in DESIGN_DAMPERS:
         raise StudioInputError(f"design_damper must be one of {', '.join(DESIGN_DAMPERS)}, got {design_damper!r}")
+    if design_damper == "identified" and "identification" not in sections:
+        raise StudioInputError(f"{problem.source}: design_damper = 'identified' needs the 'identification' section")
     if not problem.cases:
         raise StudioInputError(f"{problem.source}: the problem has no [[cases]] to reproduce")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     t_start = time.perf_counter()
     results: dict = {"studio_version": __version__, "problem": problem.name, "problem_source": problem.source,
-                     "quick": quick, "time_scale": problem.simulation.time_scale, "skipped": []}
+                     "quick": quick, "time_scale": problem.simulation.time_scale, "skipped": [],
+                     "sections": [sec for sec in REPRODUCE_SECTIONS if sec in sections]}
     timings: dict[str, float] = {}
 
-    results["identification"], fit = _timed("identification", timings, identification.identify_testbed,
-                                            problem, out, quick)
+    fit = None
+    if "identification" in sections:
+        results["identification"], fit = _timed("identification", timings, identification.identify_testbed,
+                                                problem, out, quick)
+    else:
+        results["skipped"].append("identification")
     design_problem = fit.into(problem) if design_damper == "identified" else problem
     results["design_damper"] = {"source": design_damper, "model": design_problem.damper.model,
                                 "params": dict(design_problem.damper.params)}
     log(f"controllers are designed on the {design_damper} damper ({design_problem.damper.model}: "
         + ", ".join(f"{k} = {v:.4g}" for k, v in design_problem.damper.params.items())
         + "); every closed loop runs on the problem's own damper")
-    results["lpv"] = _timed("lpv", timings, lpv.reproduce_section, problem, out, quick, design_problem)
+    if "lpv" in sections:
+        results["lpv"] = _timed("lpv", timings, lpv.reproduce_section, problem, out, quick, design_problem)
+    else:
+        results["skipped"].append("lpv")
 
     pairs = [(c.record, c.pga_g) for c in problem.cases]
-    if set(paper.CASES) <= set(pairs):  # the fit is to the paper's without-damper rows
+    if "time_scale_fit" in sections and set(paper.CASES) <= set(pairs):  # the fit is to the paper's without-damper rows
         log("time-scale fit of the without-damper rows ...")
         t0 = time.perf_counter()
         candidates = np.arange(3.0, 7.01, 0.5 if quick else 0.25)
@@ -100,53 +127,73 @@ def reproduce(problem: Problem | str | Path | None = None, out: str | Path = "re
     else:
         results["skipped"].append("time_scale_fit")
 
-    log("passive voltage sweep (Fig. 3) ...")
-    t0 = time.perf_counter()
-    voltages = (0, 2, 4, 6, 8) if quick else None
-    sweep = baselines.passive_sweep(problem, voltages=voltages, progress=True)
-    results["passive_sweep"] = sweep.as_dict()
-    report.figure_passive_sweep(sweep, out / "fig3_passive_sweep.png")
-    timings["passive_sweep"] = round(time.perf_counter() - t0, 3)
+    if "passive_sweep" in sections:
+        log("passive voltage sweep (Fig. 3) ...")
+        t0 = time.perf_counter()
+        voltages = (0, 2, 4, 6, 8) if quick and not spec.controllers else None
+        sweep = baselines.passive_sweep(problem, voltages=voltages, progress=True)
+        results["passive_sweep"] = sweep.as_dict()
+        report.figure_passive_sweep(sweep, out / "fig3_passive_sweep.png")
+        timings["passive_sweep"] = round(time.perf_counter() - t0, 3)
+    else:
+        results["skipped"].append("passive_sweep")
 
-    specs = table_controllers(out, quick)
-    log(f"earthquake cases: {len(pairs)} cases x {len(specs)} controllers ({', '.join(specs)})")
+    labelled = list(spec.controllers) or [(None, s) for s in table_controllers(out, quick)]
+    log(f"earthquake cases: {len(pairs)} cases x {len(labelled)} controllers ({', '.join(s for _, s in labelled)})")
     t0 = time.perf_counter()
-    controllers = {spec: resolve(spec, design_problem) for spec in specs}
+    controllers = [(label, sp, resolve(sp, design_problem)) for label, sp in labelled]
     cases, runs = [], {}
     for record, g in pairs:
-        for spec, controller in controllers.items():
+        for label, sp, controller in controllers:
             run = run_case(problem, record, g, controller)
-            run.row["controller_spec"] = spec
+            run.row["controller_spec"] = sp
+            if label is not None:
+                run.row["label"] = label
             cases.append(run.row)
-            runs[(record, g, run.row["controller"])] = run.result
-            log(f"  {record} {g:g} g {run.row['controller']:>16}: peak acc2 {run.row['peak_acc2_cm_s2']:7.1f} cm/s^2, "
-                f"peak drift {run.row['peak_drift_cm']:.3f} cm")
+            runs[(record, g, label or run.row["controller"])] = run.result
+            log(f"  {record} {g:g} g {label or run.row['controller']:>16}: peak acc2 {run.row['peak_acc2_cm_s2']:7.1f} "
+                f"cm/s^2, peak drift {run.row['peak_drift_cm']:.3f} cm")
     mass = problem.structure.mass
+    without = next((label or c.kind for label, _, c in controllers if c.kind == "without"), None)
+    by_case = {(r["record"], r["pga_g"]): r for r in cases if r["controller"] == "without"}
     for row in cases:
-        ref = runs.get((row["record"], row["pga_g"], "without"))
+        key = (row["record"], row["pga_g"], row.get("label", row["controller"]))
+        ref = runs.get((row["record"], row["pga_g"], without)) if without is not None else None
         if ref is not None and row["controller"] != "without":
-            row["j_indices"] = j_indices(runs[(row["record"], row["pga_g"], row["controller"])], ref, mass)
+            row["j_indices"] = {**j_indices(runs[key], ref, mass),
+                                **benchmark_indices(row, by_case[(row["record"], row["pga_g"])])}
     results["cases"] = cases
     timings["cases"] = round(time.perf_counter() - t0, 3)
-    results["paper"] = paper.as_dict()
+    if not spec.controllers:
+        results["paper"] = paper.as_dict()
+    if spec.published:
+        results["published"] = {"source": spec.source, "comparison": floors.comparison(cases, spec.published)}
 
     for key, section in (("robustness", robustness.reproduce_section), ("codegen", codegen.reproduce_section),
                          ("nmpc", nmpc.reproduce_section)):
-        results[key] = _timed(key, timings, section, problem, out, quick, design_problem)
+        if key in sections:
+            results[key] = _timed(key, timings, section, problem, out, quick, design_problem)
+        else:
+            results["skipped"].append(key)
 
-    t1, t2 = report.table1(cases), report.table2(cases)
-    report.write_csv(t1, out / "table1.csv")
-    report.write_csv(t2, out / "table2.csv")
-    (out / "table1.txt").write_text("TABLE I: maximum responses (simulated vs paper)\n" + report.text_table(t1) + "\n")
-    (out / "table2.txt").write_text(
-        "TABLE II: RMS responses (simulated vs paper)\n" + report.text_table(t2) + "\n"
-        "Simulated RMS values are over the record itself; the paper's ground row implies a longer averaging window\n"
-        "(0.87x the record RMS for El Centro, 0.61x for Northridge): see docs/baselines.md.\n")
-    _figures(problem, runs, cases, out)
+    floors.write_tables(problem, cases, out)
+    if spec.controllers:
+        floors.figures(problem, runs, cases, out)
+    else:
+        t1, t2 = report.table1(cases), report.table2(cases)
+        report.write_csv(t1, out / "table1.csv")
+        report.write_csv(t2, out / "table2.csv")
+        (out / "table1.txt").write_text("TABLE I: maximum responses (simulated vs paper)\n" + report.text_table(t1)
+                                        + "\n")
+        (out / "table2.txt").write_text(
+            "TABLE II: RMS responses (simulated vs paper)\n" + report.text_table(t2) + "\n"
+            "Simulated RMS values are over the record itself; the paper's ground row implies a longer averaging window\n"
+            "(0.87x the record RMS for El Centro, 0.61x for Northridge): see docs/baselines.md.\n")
+        _figures(problem, runs, cases, out)
     timings["total"] = round(time.perf_counter() - t_start, 3)
     results["timings_s"] = timings
     (out / "results.json").write_text(json.dumps(results, indent=2, default=json_default))
-    log(f"wrote {out / 'results.json'}, table1.csv, table2.csv and figures in {timings['total']:.1f} s")
+    log(f"wrote {out / 'results.json'}, the tables and figures in {timings['total']:.1f} s")
     return results
 
 

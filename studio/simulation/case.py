@@ -15,7 +15,7 @@ from studio.controllers.base import Controller
 from studio.controllers.registry import resolve
 from studio.errors import StudioInputError
 from studio.excitation import GroundMotion, ShakerLimits, check_shaker, load_record
-from studio.metrics import METRICS, case_metrics
+from studio.metrics import METRICS, case_metrics, floor_metrics
 from studio.problem import Problem
 from studio.simulation.simulate import SimulationResult, build_plant, simulate
 
@@ -43,6 +43,16 @@ class CaseRun:
     def metrics(self) -> dict[str, float]:
         """The case's metrics (:data:`studio.metrics.METRICS`), units in the names."""
         return {k: self.row[k] for k in METRICS}
+
+    @property
+    def per_floor(self) -> dict:
+        """Per-level arrays (:data:`studio.metrics.FLOOR_METRICS`) with the ``levels`` and ``stories`` names."""
+        return self.row["per_floor"]
+
+    @property
+    def per_damper(self) -> dict:
+        """Per-damper arrays (:data:`studio.metrics.DAMPER_METRICS`) with the ``dampers`` names."""
+        return self.row["per_damper"]
 
     def plot(self, path=None, title: str | None = None):
         """Time histories of the case (top-floor acceleration, base drift, voltage, force); saved
@@ -72,7 +82,9 @@ def run_case(problem: Problem, record: str | GroundMotion, pga_g: float, control
     Returns
     -------
     CaseRun
-        ``result`` (the simulation) and ``row`` (the results.json case keys and more metrics).
+        ``result`` (the simulation) and ``row`` (the results.json case keys: identification,
+        :data:`studio.metrics.METRICS`, and the per-level and per-damper arrays under
+        ``per_floor`` and ``per_damper``).
 
     Examples
     --------
@@ -92,7 +104,8 @@ def run_case(problem: Problem, record: str | GroundMotion, pga_g: float, control
     row = {"record": name, "pga_g": float(pga_g), "controller": ctl.kind,
            "controller_spec": controller if isinstance(controller, str) else ctl.name,
            "time_scale": float(problem.simulation.time_scale if time_scale is None else time_scale)}
-    row.update(case_metrics(result))
+    row.update(case_metrics(result, problem.structure.mass, [d.between for d in problem.dampers]))
+    row.update(floor_metrics(result))
     shaker = check_shaker(motion, ShakerLimits(**problem.shaker) if problem.shaker else ShakerLimits())
     row["shaker_exceeded"] = list(shaker.exceeded)
     if not shaker.ok:

@@ -7,9 +7,24 @@ from pathlib import Path
 from matplotlib.figure import Figure
 
 
+def _series(r):
+    """(top-floor acceleration, lowest drift, damper velocity as measured) of a result and their labels."""
+    levels = list(getattr(r, "levels", ("base", "floor1", "floor2")))
+    stories = list(getattr(r, "stories", ("base", "story1", "story2")))
+    dampers = list(getattr(r, "damper_names", ("damper",)))
+    names = list(getattr(r, "measurement_names", ()))
+    vel = next((n for n in names if n.endswith("_vel_m_s")), None)
+    rho = r.measurements[names.index(vel)] if vel is not None else r.outputs[f"{dampers[0]}_velocity"]
+    volts = r.voltage if getattr(r.voltage, "ndim", 1) == 1 else r.voltage[0]
+    return (r.outputs[f"acc_{levels[-1]}"], r.outputs[f"drift_{stories[0]}"], volts, rho), \
+        (f"{levels[-1]} acc. (cm/s$^2$)", f"{stories[0]} drift (cm)",
+         "voltage (V)" + (f", {dampers[0]}" if len(dampers) > 1 else ""),
+         (rf"$\rho$ = {vel[:-len('_vel_m_s')]} velocity (m/s)" if vel else f"{dampers[0]} velocity (m/s)"))
+
+
 def time_histories(results: dict, path: str | Path | None = None, title: str = "") -> Figure:
-    """Top-floor absolute acceleration, base drift, voltage and rho (the base velocity measured)
-    over time, one colour per controller (paper Figs. 4-5 style).
+    """Top-floor absolute acceleration, base (lowest) drift, voltage and rho (the damper velocity
+    measured) over time, one colour per controller (paper Figs. 4-5 style).
 
     Parameters
     ----------
@@ -19,13 +34,17 @@ def time_histories(results: dict, path: str | Path | None = None, title: str = "
     """
     fig = Figure(figsize=(8, 8))
     axes = fig.subplots(4, 1, sharex=True)
+    labels = ("2nd-floor acc. (cm/s$^2$)", "base drift (cm)", "voltage (V)", r"$\rho$ = base vel. (m/s)")
     for i, (label, r) in enumerate(results.items()):
         kw = {"lw": 0.8, "color": f"C{i}", "label": label}
-        axes[0].plot(r.time, r["acc_floor2"] * 100, **kw)
-        axes[1].plot(r.time, r["drift_base"] * 100, **kw)
-        axes[2].plot(r.time, r.voltage, **kw)
-        axes[3].plot(r.time, r.measurements[4], **kw)
-    for ax, lab in zip(axes, ("2nd-floor acc. (cm/s$^2$)", "base drift (cm)", "voltage (V)", r"$\rho$ = base vel. (m/s)")):
+        (acc, drift, volts, rho), names = _series(r)
+        if names[0] != "floor2 acc. (cm/s$^2$)" or names[1] != "base drift (cm)":
+            labels = names
+        axes[0].plot(r.time, acc * 100, **kw)
+        axes[1].plot(r.time, drift * 100, **kw)
+        axes[2].plot(r.time, volts, **kw)
+        axes[3].plot(r.time, rho, **kw)
+    for ax, lab in zip(axes, labels):
         ax.set_ylabel(lab)
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=8, loc="upper right")

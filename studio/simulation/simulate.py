@@ -1,15 +1,16 @@
 """Closed-loop simulation at the sampling rate, compiled.
 
 One sample (2 ms at 500 Hz) is: read the sensors at ``t_k`` (accelerations with the voltage
-held from the previous sample), filter them, run the controller, saturate its command to
+held from the previous sample), filter them, run the controller, saturate each damper's command to
 ``[0, v_max]``, and integrate the plant over the sample with ``substeps`` RK4 steps (voltage
 held, ground acceleration linear between samples). For controllers with a CasADi
 ``step_function`` the whole sample is one CasADi Function, compiled to native code
 (:mod:`studio.jit`) and rolled over the record with ``mapaccum``: no Python per step. Any other
 controller (e.g. one calling IPOPT, or generated C through ctypes) runs in a Python loop around
 the same compiled plant and sensor functions; a controller that ``reads`` :data:`~studio.controllers.base.RAW`
-(generated C that contains the sensor filters itself) receives the four raw, noisy channels
-(:data:`studio.models.sensors.RAW_NAMES`) instead of the five filtered measurements.
+(generated C that contains the sensor filters itself) receives the raw, noisy channels of the
+problem's sensors (the paper's four, :data:`studio.models.sensors.RAW_NAMES`) instead of the
+filtered measurements (the paper's five).
 """
 
 from __future__ import annotations
@@ -28,7 +29,7 @@ from studio.models.dampers import make_damper
 from studio.models.plant import CoupledPlant
 from studio.models.structure import ShearBuilding
 from studio.problem import Problem
-from studio.models.sensors import MEASUREMENT_NAMES, N_RAW, SensorModel
+from studio.models.sensors import MEASUREMENT_NAMES, SensorModel
 
 if TYPE_CHECKING:
     from studio.excitation import GroundMotion
@@ -37,7 +38,9 @@ if TYPE_CHECKING:
 @dataclass
 class SimulationResult:
     """Sampled closed-loop response, SI units. ``outputs`` maps the plant's output names
-    (``acc_floor2`` m/s^2 absolute, ``drift_base`` m, ``damper_force`` N, ...) to arrays."""
+    (``acc_floor2`` m/s^2 absolute, ``drift_base`` m, ``damper_force`` N, ...) to arrays;
+    ``voltage`` is (N,) for one damper, (n_dampers, N) for several (:attr:`voltages` is always
+    2-D); ``measurements`` has one row per :attr:`measurement_names` entry."""
 
     time: np.ndarray
     ground_acc: np.ndarray
@@ -50,50 +53,72 @@ class SimulationResult:
     pga_g: float = float("nan")
     dt: float = 0.002
     info: dict = field(default_factory=dict)
+    measurement_names: tuple[str, ...] = MEASUREMENT_NAMES
+    levels: tuple[str, ...] = ("base", "floor1", "floor2")
+    stories: tuple[str, ...] = ("base", "story1", "story2")
+    damper_names: tuple[str, ...] = ("damper",)
 
     def __getitem__(self, name: str) -> np.ndarray:
         return self.outputs[name]
 
+    @property
+    def voltages(self) -> np.ndarray:
+        """The applied voltages, one row per damper (V)."""
+        return np.atleast_2d(self.voltage)
+
+    def measurement(self, name: str) -> np.ndarray:
+        """One measurement row by name (e.g. ``"base_vel_m_s"``)."""
+        return self.measurements[list(self.measurement_names).index(name)]
+
 
 def build_plant(problem: Problem, damper: bool = True, damper_model: str | None = None,
-                damper_params: dict | None = None, with_energy: bool = False) -> CoupledPlant:
-    """The plant for simulation: the problem's damper (or another "truth" model, with the
-    parameters :meth:`~studio.problem.Problem.damper_params` gives it, then ``damper_params``),
-    or none."""
+                damper_params=None, with_energy: bool = False) -> CoupledPlant:
+    """The plant for simulation: the problem's dampers (or another "truth" model for each, with
+    the parameters :meth:`~studio.problem.Problem.damper_params` gives it, then
+    ``damper_params``: one dict for every damper or one per damper), or none."""
     structure = ShearBuilding.from_spec(problem.structure)
-    model = None
+    models = [None] * problem.n_dampers
     if damper:
-        name = damper_model or problem.damper.model
-        params = problem.damper_params(name)
-        params.update(damper_params or {})
-        model = make_damper(name, params)
-    return CoupledPlant(structure, model, with_energy=with_energy)
+        per = damper_params if isinstance(damper_params, (list, tuple)) else [damper_params] * problem.n_dampers
+        for j, spec in enumerate(problem.dampers):
+            name = damper_model or spec.model
+            params = problem.damper_params(name, j)
+            params.update(per[j] or {})
+            models[j] = make_damper(name, params)
+    return CoupledPlant(structure, models, with_energy=with_energy, damper_names=[d.name for d in problem.dampers])
+
+
+def _raw_channels(plant: CoupledPlant, sensors: SensorModel, x, y):
+    """The raw sensor channels (noise-free) from the plant state and outputs."""
+    n, nd = plant.n_dof, plant.n_v
+    E = plant.structure.damper_selector
+    q = x[:n]
+    disp = [ca.mtimes(ca.DM(E[j:j + 1, :]), q) for j in range(nd)]
+    force = [y[2 * n + 2 * j] for j in range(nd)]
+    return sensors.raw_channels(q, y[:n], disp, force)
 
 
 def _sample_function(plant: CoupledPlant, sensors: SensorModel, controller, dt: float, substeps: int,
-                     v_max: float):
+                     v_max):
     """One sample ``(carry, u_k, theta) -> (carry', out_k)``, ``carry = [x, s, xc, v_prev]``,
-    ``u_k = [ag_k, ag_k+1, noise(4)]``, ``theta`` the plant's parameter vector (so one compiled
-    function serves every parameter sample). Without a controller: the two halves of a sample
-    for Python-loop controllers, ``sense(x, s, v_prev, u, theta) -> (s', meas, raw)`` and
+    ``u_k = [ag_k, ag_k+1, noise(n_raw)]``, ``theta`` the plant's parameter vector (so one
+    compiled function serves every parameter sample). Without a controller: the two halves of a
+    sample for Python-loop controllers, ``sense(x, s, v_prev, u, theta) -> (s', meas, raw)`` and
     ``advance(x, v, u, theta) -> (x', y)``."""
+    nv = plant.n_v
     x = ca.SX.sym("x", plant.nx)
     s = ca.SX.sym("s", sensors.n_states)
-    v_prev = ca.SX.sym("v_prev")
-    u = ca.SX.sym("u", 2 + N_RAW)
+    v_prev = ca.SX.sym("v_prev", nv)
+    u = ca.SX.sym("u", 2 + sensors.n_raw)
     theta = ca.SX.sym("theta", plant.theta.numel())
     step_p = plant.rk4_step(dt, plant.substeps_for(substeps), parametric=True)
     step = lambda xx, vv, a0, a1: step_p(xx, vv, a0, a1, theta)  # noqa: E731
     outputs = lambda xx, vv, a: plant.outputs_p(xx, vv, a, theta)  # noqa: E731
-    names = plant.output_names
-    idx = {n: i for i, n in enumerate(names)}
-    y_meas = outputs(x, v_prev, u[0])
-    # lasers on the base and the first floor (relative to the table), accelerometers on the base
-    # and the top floor (absolute)
-    raw = ca.vertcat(x[0], x[1], y_meas[idx["acc_base"]], y_meas[plant.n_dof - 1]) + u[2:]
+    # the sensors see the accelerations at t_k with the voltage held from the previous sample
+    raw = _raw_channels(plant, sensors, x, outputs(x, v_prev, u[0])) + u[2:]
     if controller is None:
         s_next, meas = sensors.step_function()(s, raw)
-        vin = ca.SX.sym("v")
+        vin = ca.SX.sym("v", nv)
         sense = ca.Function("loop_sense", [x, s, v_prev, u, theta], [s_next, meas, raw])
         advance = ca.Function("loop_advance", [x, vin, u, theta], [step(x, vin, u[0], u[1]), outputs(x, vin, u[0])])
         return sense, advance
@@ -107,6 +132,13 @@ def _sample_function(plant: CoupledPlant, sensors: SensorModel, controller, dt: 
                        ["carry_next", "out"])
 
 
+def _check_commands(controller, n_dampers: int) -> None:
+    n = getattr(controller, "n_outputs", None)
+    if n is not None and n != n_dampers:
+        raise StudioInputError(f"controller {controller.name!r} commands {n} damper(s), the problem has {n_dampers} "
+                               "(make it for this problem, e.g. from its spec string)")
+
+
 def simulate(problem: Problem, motion: "GroundMotion", controller: Controller, *, plant: CoupledPlant | None = None,
              noise_seed: int | None = None, substeps: int | None = None, compiled: bool = True,
              pga_g: float = float("nan")) -> SimulationResult:
@@ -114,38 +146,44 @@ def simulate(problem: Problem, motion: "GroundMotion", controller: Controller, *
 
     Parameters
     ----------
-    problem : the design problem (sensors, sampling, voltage limit, default plant)
+    problem : the design problem (sensors, sampling, voltage limits, default plant)
     motion : table acceleration; resampled to the controller rate by linear interpolation
     controller : any :class:`~studio.controllers.base.Controller`
     plant : the "truth" plant; default the problem's (see :func:`build_plant`)
     noise_seed : seeded white sensor noise at the problem's levels; ``None`` for none
-    substeps : RK4 substeps per sample (default the problem's; raised to the damper's minimum)
+    substeps : RK4 substeps per sample (default the problem's; raised to the dampers' minimum)
     compiled : native code (default) or CasADi's virtual machine
     """
+    if not isinstance(controller, Controller):
+        raise StudioInputError(f"simulate: {controller!r} is not a controller: it needs name, kind, reads, damper, "
+                               "reset() and step() (see studio.controllers.base; PythonController has the defaults)")
     plant = plant or build_plant(problem)
+    if plant.n_v != problem.n_dampers:
+        raise StudioInputError(f"simulate: the plant has {plant.n_v} damper(s), the problem {problem.n_dampers}")
+    _check_commands(controller, problem.n_dampers)
     sensors = SensorModel(problem.sensors)
     dt = problem.sensors.dt
     substeps = substeps or problem.simulation.substeps
     m = motion.resampled(dt) if abs(motion.dt - dt) > 1e-12 else motion
     ag = np.asarray(m.acc, dtype=float)
     N = ag.size
-    noise = np.zeros((N_RAW, N))
+    noise = np.zeros((sensors.n_raw, N))
     if noise_seed is not None:
-        noise = np.random.default_rng(noise_seed).standard_normal((N_RAW, N)) * sensors.noise_std()[:, None]
+        noise = np.random.default_rng(noise_seed).standard_normal((sensors.n_raw, N)) * sensors.noise_std()[:, None]
     U = np.vstack([ag, np.append(ag[1:], ag[-1]), noise])
-    v_max = problem.damper.v_max
-    if not isinstance(controller, Controller):
-        raise StudioInputError(f"simulate: {controller!r} is not a controller: it needs name, kind, reads, damper, "
-                               "reset() and step() (see studio.controllers.base; PythonController has the defaults)")
+    v_max = problem.v_max
     controller.reset()
     if isinstance(controller, CasadiController):
         Y, V, MEAS, X = _run_compiled(plant, sensors, controller, dt, substeps, v_max, U, compiled)
     else:
         Y, V, MEAS, X = _run_python_loop(plant, sensors, controller, dt, substeps, v_max, U, compiled)
     outputs = {n: Y[i] for i, n in enumerate(plant.output_names)}
-    return SimulationResult(np.arange(N) * dt, ag, outputs, V, MEAS, X, controller.name,
+    st = problem.structure
+    return SimulationResult(np.arange(N) * dt, ag, outputs, V[0] if V.shape[0] == 1 else V, MEAS, X, controller.name,
                             record=motion.name, pga_g=pga_g, dt=dt,
-                            info={"substeps": plant.substeps_for(substeps), "noise_seed": noise_seed})
+                            info={"substeps": plant.substeps_for(substeps), "noise_seed": noise_seed},
+                            measurement_names=sensors.measurement_names, levels=st.levels, stories=st.stories,
+                            damper_names=tuple(d.name for d in problem.dampers))
 
 
 _ROLLOUTS: dict[tuple, tuple] = {}
@@ -153,20 +191,22 @@ _ROLLOUTS: dict[tuple, tuple] = {}
 
 def _plant_signature(plant: CoupledPlant) -> tuple:
     """What the compiled closed loop depends on besides the plant's parameter vector."""
-    d = plant.damper
-    return (plant.nx, plant.n_dof, type(d).__name__ if d is not None else None, plant.smooth, plant.delta,
-            plant.with_energy, plant.stiction_band, plant.stick_tau, tuple(plant.structure.damper_selector.ravel()))
+    return (plant.nx, plant.n_dof, tuple(type(d).__name__ if d is not None else None for d in plant.dampers),
+            plant.smooth, plant.delta, plant.with_energy, plant.stiction_band, plant.stick_tau,
+            tuple(plant.structure.damper_selector.ravel()), plant.structure.kind)
 
 
 def _run_compiled(plant, sensors, controller, dt, substeps, v_max, U, compiled):
     # the roll-out is memoised per plant structure and controller object, so that studies
     # running many cases skip rebuilding and hashing the sample function
-    key = (_plant_signature(plant), id(controller.step_function), sensors.spec, dt, substeps, v_max, compiled)
+    key = (_plant_signature(plant), id(controller.step_function), controller.inputs, sensors.spec, dt, substeps,
+           tuple(np.ravel(v_max)), compiled)
     if key not in _ROLLOUTS:
         F = _sample_function(plant, sensors, controller, dt, substeps, v_max)
         _ROLLOUTS[key] = (controller.step_function, F, jit.rollout(F) if compiled else None)
     _, F, run = _ROLLOUTS[key]
-    carry0 = np.concatenate([plant.initial_state(), sensors.initial_state(), controller.x0, [0.0]])
+    nv = plant.n_v
+    carry0 = np.concatenate([plant.initial_state(), sensors.initial_state(), controller.x0, np.zeros(nv)])
     theta = plant.parameter_vector()
     if compiled:
         carry, out = run(carry0, U, theta)
@@ -175,7 +215,7 @@ def _run_compiled(plant, sensors, controller, dt, substeps, v_max, U, compiled):
         carry, out = (np.asarray(a) for a in F.mapaccum("closed_loop", N)(carry0, U, np.repeat(theta[:, None], N, axis=1)))
     ny = len(plant.output_names)
     X = np.hstack([plant.initial_state()[:, None], carry[:plant.nx, :-1]])
-    return out[:ny], out[ny], out[ny + 1:], X
+    return out[:ny], out[ny:ny + nv], out[ny + nv:], X
 
 
 def _run_python_loop(plant, sensors, controller, dt, substeps, v_max, U, compiled):
@@ -183,21 +223,26 @@ def _run_python_loop(plant, sensors, controller, dt, substeps, v_max, U, compile
     if compiled:
         sense, advance = jit.compiled(sense), jit.compiled(advance)
     N = U.shape[1]
+    nv = plant.n_v
     theta = plant.parameter_vector()
-    x, s, v_prev = plant.initial_state(), sensors.initial_state(), 0.0
+    x, s, v_prev = plant.initial_state(), sensors.initial_state(), np.zeros(nv)
     ny = len(plant.output_names)
-    Y, V = np.empty((ny, N)), np.empty(N)
-    MEAS, X = np.empty((len(MEASUREMENT_NAMES), N)), np.empty((plant.nx, N))
+    Y, V = np.empty((ny, N)), np.empty((nv, N))
+    MEAS, X = np.empty((sensors.n_meas, N)), np.empty((plant.nx, N))
     raw_input = controller.reads == RAW
+    vmax = np.asarray(v_max, dtype=float).ravel()
     for k in range(N):
         # sensors first (they do not depend on the new voltage), then the controller, then the plant
         s_next, meas, raw = sense(x, s, v_prev, U[:, k], theta)
         meas = np.asarray(meas).ravel()
-        v = float(np.clip(controller.step(np.asarray(raw).ravel() if raw_input else meas), 0.0, v_max))
-        if not np.isfinite(v):
-            v = 0.0
+        cmd = np.asarray(controller.step(np.asarray(raw).ravel() if raw_input else meas), dtype=float).ravel()
+        if cmd.size != nv:
+            raise StudioInputError(f"controller {controller.name!r} commanded {cmd.size} voltage(s), the problem has "
+                                   f"{nv} damper(s)")
+        v = np.clip(cmd, 0.0, vmax)
+        v[~np.isfinite(v)] = 0.0
         x_next, y = advance(x, v, U[:, k], theta)
         X[:, k] = x
-        Y[:, k], V[k], MEAS[:, k] = np.asarray(y).ravel(), v, meas
+        Y[:, k], V[:, k], MEAS[:, k] = np.asarray(y).ravel(), v, meas
         x, s, v_prev = np.asarray(x_next).ravel(), np.asarray(s_next).ravel(), v
     return Y, V, MEAS, X

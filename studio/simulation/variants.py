@@ -15,6 +15,7 @@ import numpy as np
 
 from studio.errors import StudioInputError
 from studio.models.plant import CoupledPlant
+from studio.models.structure import chain_stiffness, story_stiffnesses
 from studio.problem import Problem
 from studio.simulation.simulate import build_plant
 
@@ -25,8 +26,8 @@ class PlantVariant:
 
     ``mass_factors`` per floor, ``stiffness_factors`` per story (or one factor for the whole
     stiffness matrix when it is not a shear-building chain), ``damper_factors`` as
-    ``(parameter, factor)`` pairs; ``damper_model`` another damper model as the "truth" (its
-    default parameters, then the factors), ``None`` for the problem's.
+    ``(parameter, factor)`` pairs (every damper alike); ``damper_model`` another damper model as
+    the "truth" (its default parameters, then the factors), ``None`` for the problem's.
     """
 
     mass_factors: tuple[float, ...] = ()
@@ -49,35 +50,9 @@ class PlantVariant:
         return cols
 
 
-def story_stiffnesses(K: np.ndarray) -> np.ndarray | None:
-    """Story stiffnesses ``k`` of a shear-building chain (``K[i,i+1] = -k[i+1]``, ``K[i,i] = k[i] +
-    k[i+1]``, last ``K[n-1,n-1] = k[n-1]``), or ``None`` if ``K`` is not one."""
-    n = K.shape[0]
-    k = np.empty(n)
-    for i in range(1, n):
-        k[i] = -K[i - 1, i]
-    k[0] = K[0, 0] - (k[1] if n > 1 else 0.0)
-    if np.any(k <= 0):
-        return None
-    rebuilt = chain_stiffness(k)
-    return k if np.allclose(rebuilt, K, rtol=1e-12, atol=1e-12 * np.abs(K).max()) else None
-
-
-def chain_stiffness(k: np.ndarray) -> np.ndarray:
-    """Stiffness matrix of a shear-building chain from story stiffnesses (N/m)."""
-    n = k.size
-    K = np.zeros((n, n))
-    for i in range(n):
-        K[i, i] += k[i]
-        if i > 0:
-            K[i - 1, i - 1] += k[i]
-            K[i - 1, i] -= k[i]
-            K[i, i - 1] -= k[i]
-    return K
-
-
-def apply_variant(problem: Problem, variant: PlantVariant) -> tuple[Problem, dict[str, float]]:
-    """The perturbed problem (masses, stiffness) and the perturbed damper parameters."""
+def apply_variant(problem: Problem, variant: PlantVariant) -> tuple[Problem, dict[str, float] | list[dict]]:
+    """The perturbed problem (masses, stiffness) and the perturbed damper parameters (a dict for
+    one damper, one dict per damper for several: the factors apply to every damper)."""
     p = problem
     if variant.mass_factors and any(f != 1.0 for f in variant.mass_factors):
         p = p.with_masses_scaled(variant.mass_factors)
@@ -93,9 +68,11 @@ def apply_variant(problem: Problem, variant: PlantVariant) -> tuple[Problem, dic
             K_new = chain_stiffness(k * f)
         p = dataclasses.replace(p, structure=dataclasses.replace(p.structure, stiffness=K_new))
     factors = dict(variant.damper_factors)
-    base = problem.damper_params(variant.damper_model or problem.damper.model)
-    params = {k: v * factors.get(k, 1.0) for k, v in base.items()}
-    return p, params
+    params = []
+    for j, d in enumerate(problem.dampers):
+        base = problem.damper_params(variant.damper_model or d.model, j)
+        params.append({k: v * factors.get(k, 1.0) for k, v in base.items()})
+    return p, params[0] if len(params) == 1 else params
 
 
 def variant_plant(problem: Problem, variant: PlantVariant, damper: bool = True) -> CoupledPlant:

@@ -37,7 +37,7 @@ from studio.study.progress import ProgressBar
 from studio.study.runner import case_row, run_batch
 from studio.study.spec import StudySpec
 from studio.study.store import CaseStore
-from studio.study.summary import format_summary, summarise
+from studio.study.summary import format_summary, summarise, with_benchmark_indices
 
 #: cases per task never exceed this (so progress, load balance and lost work stay fine-grained)
 MAX_BATCH = 32
@@ -198,7 +198,9 @@ def run_study(spec: StudySpec | StudyPlan, out_dir: str | Path, *, problem=None,
     -------
     StudyResult
 
-    Files in ``out_dir``: ``cases.csv``, ``cases.parquet`` (one row per case), ``summary.csv``
+    Files in ``out_dir``: ``cases.csv``, ``cases.parquet`` (one row per case: the metrics, the
+    per-level and per-damper columns ``<metric>[<level>]`` and the benchmark indices J1-J9
+    against the study's "without" controller), ``summary.csv``
     (per controller), ``summary_by_pga.csv``, ``summary.txt``, ``figures/*.png``,
     ``study.json`` (what was run), and ``cases/<case_id>.json`` (one per finished case).
     """
@@ -269,7 +271,7 @@ def write_outputs(plan: StudyPlan, out: Path, computed: int = 0, reused: int = 0
     """Tables, text summary and figures from the stored cases of ``plan``."""
     spec = plan.spec
     store = CaseStore(out)
-    rows = collect_rows(plan, store)
+    rows = with_benchmark_indices(collect_rows(plan, store), plan.without_reference)
     metrics, controllers = list(spec.metrics), list(spec.controllers)
     summary = summarise(rows, metrics, controllers, plan.passive_reference, plan.without_reference)
     by_pga = summarise(rows, metrics, controllers, plan.passive_reference, plan.without_reference,

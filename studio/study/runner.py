@@ -18,13 +18,15 @@ from studio.controllers.base import Controller
 from studio.controllers.registry import resolve
 from studio.errors import StudioError
 from studio.excitation import GroundMotion
-from studio.metrics import METRICS
+from studio.metrics import METRICS, flat_floor_columns
 from studio.problem import Problem
 from studio.simulation.case import run_case
 from studio.simulation.variants import variant_plant
 from studio.study.cases import StudyCase
 
 _local = threading.local()
+#: metrics that may be NaN in a healthy run (a ratio whose denominator is zero)
+OPTIONAL_METRICS = ("damper_force_ratio", "damper_energy_ratio")
 
 
 def _resolved(spec: str, problem: Problem) -> Controller:
@@ -48,7 +50,8 @@ def case_row(case: StudyCase) -> dict:
 
 
 def run_study_case(problem: Problem, motion: GroundMotion, case: StudyCase, controller: Controller) -> dict:
-    """Simulate one case of a study and return its row (identifying columns, metrics, status, timing).
+    """Simulate one case of a study and return its row (identifying columns, metrics, the
+    per-level and per-damper columns ``<metric>[<level>]``, status, timing).
 
     ``motion`` is the raw record; :func:`studio.simulation.run_case` scales it to the case's PGA
     (g), plays it ``time_scale`` times faster and runs ``controller`` on the case's plant variant.
@@ -62,8 +65,9 @@ def run_study_case(problem: Problem, motion: GroundMotion, case: StudyCase, cont
         run = run_case(problem, motion, case.pga_g, controller, time_scale=case.time_scale,
                        noise_seed=case.noise_seed, plant=plant)
         metrics = run.metrics
-        finite = all(np.isfinite(v) for v in metrics.values())
+        finite = all(np.isfinite(v) for k, v in metrics.items() if k not in OPTIONAL_METRICS)
         row.update(metrics)
+        row.update(flat_floor_columns(run.row))
         t = run.result.time
         row.update(status="ok" if finite else "diverged", error="" if finite else "non-finite response",
                    controller_name=controller.kind, duration_s=float(t[-1]) if t.size else 0.0)

@@ -13,7 +13,30 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from studio.metrics import BENCHMARK_INDICES, benchmark_indices
+
 PAIR_COLUMNS = ["record", "pga_g", "time_scale", "sample"]
+
+
+def with_benchmark_indices(rows: pd.DataFrame, without: str | None) -> pd.DataFrame:
+    """``rows`` with the benchmark indices J1-J9 (:func:`studio.metrics.benchmark_indices`) as
+    columns, each case paired with the structure without damper (the ``without`` controller) on
+    the same record, PGA, time scale and uncertainty sample; NaN where there is no such case."""
+    out = rows.copy()
+    for name in BENCHMARK_INDICES:
+        out[name] = np.nan
+    if without is None or "controller" not in rows or not (rows["controller"] == without).any():
+        return out
+    needed = [m for m, _ in BENCHMARK_INDICES.values() if m is not None]
+    ref = {tuple(r[c] for c in PAIR_COLUMNS): r for _, r in rows[(rows["controller"] == without)
+                                                                  & (rows["status"] == "ok")].iterrows()}
+    for i, r in rows.iterrows():
+        w = ref.get(tuple(r[c] for c in PAIR_COLUMNS))
+        if w is None or r.get("status") != "ok" or not all(m in r for m in needed):
+            continue
+        for name, value in benchmark_indices(r.to_dict(), w.to_dict()).items():
+            out.at[i, name] = value
+    return out
 
 
 def _ratios(ok: pd.DataFrame, metrics: list[str], reference: str | None, suffix: str) -> pd.DataFrame:

@@ -326,6 +326,7 @@ def design_lpv(problem=None, settings: LPVSettings | None = None, **options) -> 
     from studio.problem import default_problem
 
     problem = problem if problem is not None else default_problem()
+    problem.single_damper("LPV synthesis (docs/synthesis.md says what several dampers would need)")
     settings = settings if settings is not None else problem.design.lpv
     fields = settings.__dataclass_fields__
     chosen = {k: v for k, v in options.items() if k in fields}

@@ -1,10 +1,11 @@
 """State estimation for the NMPC: a constant-gain extended Kalman filter on the paper's sensors.
 
-Estimator state ``z = [q (n), q' (n), ag, dF, filter states (4 x 2)]``: the structure relative
+Estimator state ``z = [q (n), q' (n), ag, dF (n_d), filter states]``: the structure relative
 to the table (m, m/s), the ground acceleration ``ag`` (m/s^2, a first-order Gauss-Markov
-process), an additive error ``dF`` (N) of the damper-force model (a random walk: stiction, the
-smoothing of ``sign``, a different truth damper), and the states of the sensors' discrete 18 Hz
-low-pass filters, so that the estimate is not delayed by them.
+process), an additive error ``dF`` (N) of each damper's force model (a random walk: stiction, the
+smoothing of ``sign``, a different truth damper), and the states of the sensors' discrete
+low-pass filters (the paper's: 18 Hz, two states per channel), so that the estimate is not
+delayed by them.
 
 It is *extended* in the model: prediction and measurement use the nonlinear smoothed plant of
 :class:`~studio.controllers.nmpc.model.PredictionModel` (one RK4 step per 2 ms sample, the
@@ -15,9 +16,10 @@ Riccati equation), computed once at design time. That keeps the 500 Hz step free
 covariance updates (a 16-state EKF covariance update would cost more than the QP), and the
 force law's nonlinearity stays in the prediction, where the NMPC needs it.
 
-Measurements: the four filtered channels (base and first-floor displacement, base and top-floor
-absolute acceleration). The fifth channel, the base velocity, is the backward difference of the
-filtered base displacement and carries nothing new.
+Measurements: the problem's displacement, acceleration and damper-displacement channels
+(:mod:`studio.controllers.estimation`; the paper's four filtered channels: base and first-floor
+displacement, base and top-floor absolute acceleration). The velocities are backward differences
+of filtered displacements and carry nothing new; a damper-force channel is not used.
 """
 
 from __future__ import annotations
@@ -28,14 +30,14 @@ import casadi as ca
 import numpy as np
 import scipy.linalg
 
+from studio.controllers.estimation import MIN_NOISE, channel_model
 from studio.controllers.nmpc.model import PredictionModel
 from studio.errors import SolverError
-from studio.models.sensors import MEASUREMENT_NAMES, N_MEAS, N_RAW, SensorModel
 
 #: lower bounds of the noise levels (1 um, 1e-4 m/s^2): the filter needs R > 0 when a
 #: problem switches the sensor noise off
-MIN_NOISE_DISP_M = 1.0e-6
-MIN_NOISE_ACC_M_S2 = 1.0e-4
+MIN_NOISE_DISP_M = MIN_NOISE["displacement"]
+MIN_NOISE_ACC_M_S2 = MIN_NOISE["acceleration"]
 
 
 @dataclass(frozen=True)
@@ -56,6 +58,7 @@ class EstimatorDesign:
     ground_decay: float
     force_capacity_n: float
     state_names: tuple[str, ...]
+    inputs: tuple[str, ...] = ("base_disp_m", "floor1_disp_m", "base_acc_m_s2", "floor2_acc_m_s2")
 
     @property
     def nz(self) -> int:
@@ -80,9 +83,15 @@ def _van_loan(A, W, dt):
 
 
 def force_capacity(model: PredictionModel) -> float:
-    """Largest model force (N) at ``v_max`` for damper velocities up to 2 m/s."""
+    """Largest model force (N) of the first damper at ``v_max`` for velocities up to 2 m/s."""
+    return force_capacities(model)[0]
+
+
+def force_capacities(model: PredictionModel) -> np.ndarray:
+    """Largest model force (N) of each damper at its ``v_max`` for velocities up to 2 m/s."""
     xd = np.linspace(0.0, 2.0, 2001)[1:]
-    return float(np.max(np.abs(model.damper.force(xd, np.full_like(xd, model.v_max)))))
+    return np.array([float(np.max(np.abs(dm.force(xd, np.full_like(xd, vm)))))
+                     for dm, vm in zip(model.dampers, model.v_maxes)])
 
 
 def design_estimator(model: PredictionModel) -> EstimatorDesign:
@@ -90,42 +99,35 @@ def design_estimator(model: PredictionModel) -> EstimatorDesign:
     from studio.excitation import G_ACC
 
     s, st, problem = model.settings, model.structure, model.problem
-    n = st.n_dof
+    n, nd = st.n_dof, model.nd
     A, BF, Bw = st.state_space()
     dt = model.dt
-    top = n - 1
-    acc_rows = A[n:, :]
-    C_raw = np.vstack([np.eye(2 * n)[0], np.eye(2 * n)[1], acc_rows[0], acc_rows[top]])
-    D_raw = np.array([[0.0], [0.0], [BF[n, 0]], [BF[n + top, 0]]])
+    channels = channel_model(st, problem.sensors, f"{problem.source or 'problem'}: the NMPC estimator")
 
     sigma_ag = G_ACC * s.design_pga_g / s.peak_factor
     w_g = 2.0 * np.pi * s.ground_band_hz
-    f_cap = force_capacity(model)
-    q_g, q_f = 2.0 * w_g * sigma_ag**2, f_cap**2 / s.force_error_time_s
-    ns, na = 2 * n, 2 * n + 2
+    f_caps = force_capacities(model)
+    q_g, q_f = 2.0 * w_g * sigma_ag**2, f_caps**2 / s.force_error_time_s
+    ns, na = 2 * n, 2 * n + 1 + nd
     Aa = np.zeros((na, na))
-    Aa[:ns, :ns], Aa[:ns, ns], Aa[:ns, ns + 1] = A, Bw[:, 0], BF[:, 0]
+    Aa[:ns, :ns], Aa[:ns, ns], Aa[:ns, ns + 1:] = A, Bw[:, 0], BF
     Aa[ns, ns] = -w_g
-    Ga = np.zeros((na, 2))
-    Ga[ns, 0] = Ga[ns + 1, 1] = 1.0
-    Ad, _ = _zoh(Aa, np.vstack([BF, [[0.0], [0.0]]]), dt)
-    Qa = _van_loan(Aa, Ga @ np.diag([q_g, q_f]) @ Ga.T, dt)
-    C_raw_a = np.hstack([C_raw, np.zeros((N_RAW, 1)), D_raw])
+    Ga = np.zeros((na, 1 + nd))
+    Ga[ns, 0] = 1.0
+    Ga[ns + 1:, 1:] = np.eye(nd)
+    Ad, _ = _zoh(Aa, np.vstack([BF, np.zeros((1 + nd, nd))]), dt)
+    Qa = _van_loan(Aa, Ga @ np.diag([q_g, *q_f]) @ Ga.T, dt)
+    m = channels.m
+    C_raw_a = np.hstack([channels.C, np.zeros((m, 1)), channels.D])
 
-    Af, Bf, Cf, Df = SensorModel(problem.sensors).filter
-    nf = Af.shape[0]
-    I4 = np.eye(N_RAW)
-    Afb, Bfb, Cfb, Dfb = np.kron(I4, Af), np.kron(I4, Bf), np.kron(I4, Cf), np.kron(I4, Df)
-    Az = np.block([[Ad, np.zeros((na, N_RAW * nf))], [Bfb @ C_raw_a, Afb]])
+    Afb, Bfb, Cfb, Dfb = channels.filter_blocks()
+    nfb = Afb.shape[0]
+    Az = np.block([[Ad, np.zeros((na, nfb))], [Bfb @ C_raw_a, Afb]])
     H = np.hstack([Dfb @ C_raw_a, Cfb])
     # raw white noise seen through the filter, taken as white on the filtered channels with the
     # filtered variance (exact modelling puts the filter's zeros at z = -1 into the Riccati pencil)
-    Pn = scipy.linalg.solve_discrete_lyapunov(Af, Bf @ Bf.T)
-    gain = float((Cf @ Pn @ Cf.T + Df @ Df.T)[0, 0])
-    sd = max(problem.sensors.noise_disp_m, MIN_NOISE_DISP_M)
-    sa = max(problem.sensors.noise_acc_m_s2, MIN_NOISE_ACC_M_S2)
-    R = np.diag([sd**2, sd**2, sa**2, sa**2]) * gain
-    Q = scipy.linalg.block_diag(Qa, np.zeros((N_RAW * nf, N_RAW * nf)))
+    R = channels.covariance()
+    Q = scipy.linalg.block_diag(Qa, np.zeros((nfb, nfb)))
     try:
         P = scipy.linalg.solve_discrete_are(Az.T, H.T, Q, R)
     except (np.linalg.LinAlgError, ValueError) as exc:
@@ -133,9 +135,13 @@ def design_estimator(model: PredictionModel) -> EstimatorDesign:
     if not np.all(np.isfinite(P)):
         raise SolverError("NMPC estimator: the Kalman Riccati solution is not finite")
     M = np.linalg.solve(H @ P @ H.T + R, H @ P).T
-    names = tuple([f"q{i}" for i in range(n)] + [f"qd{i}" for i in range(n)] + ["ground_acc", "force_error"]
-                  + [f"filter_{ch}_{j}" for ch in MEASUREMENT_NAMES[:N_RAW] for j in range(nf)])
-    design = EstimatorDesign(dt, Az, H, M, Q, R, float(np.exp(-w_g * dt)), f_cap, names)
+    filter_names = [f"filter_{ch}_{j}" for ch, f in zip(channels.names, channels.filters)
+                    for j in range(f[0].shape[0] if f is not None else 0)]
+    force_names = ["force_error"] if nd == 1 else [f"force_error_{d.name}" for d in problem.dampers]
+    names = tuple([f"q{i}" for i in range(n)] + [f"qd{i}" for i in range(n)] + ["ground_acc"] + force_names
+                  + filter_names)
+    design = EstimatorDesign(dt, Az, H, M, Q, R, float(np.exp(-w_g * dt)), float(f_caps[0]), names,
+                             channels.names)
     rho = design.predictor_spectral_radius()
     if not rho < 1:
         raise SolverError(f"NMPC estimator: the Kalman predictor is not stable (spectral radius {rho:.6f})")
@@ -145,54 +151,84 @@ def design_estimator(model: PredictionModel) -> EstimatorDesign:
 class Estimator:
     """The estimator's two half-steps as CasADi functions of one sample.
 
-    ``update(z_pred, meas[5], v_prev) -> z_filt`` and ``predict(z_filt, v, v_prev) -> z_pred``
-    (``v`` the voltage applied over the coming sample, ``v_prev`` the one the sensors saw).
+    ``update(z_pred, y, v_prev) -> z_filt`` (``y`` the estimator's channels,
+    :attr:`EstimatorDesign.inputs`) and ``predict(z_filt, v, v_prev) -> z_pred`` (``v`` the
+    voltages applied over the coming sample, ``v_prev`` the ones the sensors saw).
     """
 
     def __init__(self, model: PredictionModel, design: EstimatorDesign | None = None):
         self.model = model
         self.design = design or design_estimator(model)
-        n, nx = model.n_dof, model.nx
+        n, nx, nd = model.n_dof, model.nx, model.nd
         d = self.design
-        Af, Bf, Cf, Df = SensorModel(model.problem.sensors).filter
-        I4 = np.eye(N_RAW)
-        Afb, Bfb, Cfb, Dfb = (ca.DM(np.kron(I4, a)) for a in (Af, Bf, Cf, Df))
+        channels = channel_model(model.structure, model.problem.sensors, "the NMPC estimator")
+        Afb, Bfb, Cfb, Dfb = (ca.DM(a) for a in channels.filter_blocks())
         nz = d.nz
         self.nz = nz
         self.i_ag, self.i_dF = nx, nx + 1
+        m = channels.m
         z = ca.SX.sym("z", nz)
-        meas = ca.SX.sym("meas", N_MEAS)
-        v, v_prev = ca.SX.sym("v"), ca.SX.sym("v_prev")
+        y = ca.SX.sym("y", m)
+        v, v_prev = ca.SX.sym("v", nd), ca.SX.sym("v_prev", nd)
         step = model.rk4(model.dt, 1, "nmpc_estimator_rk4")
+        plant_y = model.plant.outputs
 
         def raw(zz):
-            x, ag, dF = zz[:nx], zz[nx], zz[nx + 1]
+            x, ag, dF = zz[:nx], zz[nx], zz[nx + 1:nx + 1 + nd]
+            dF = dF[0] if nd == 1 else dF
             acc = model.accelerations(x, v_prev, ag, dF)
-            return ca.vertcat(x[0], x[1], acc[0], acc[n - 1])
+            disp = None
+            out = []
+            for q, c in zip(channels.quantities, model.problem.sensors.layout.channels_for(channels.names)):
+                if q == "displacement":
+                    out.append(x[c.index])
+                elif q == "acceleration":
+                    out.append(acc[c.index])
+                else:
+                    disp = disp if disp is not None else model.damper_displacements(x, plant_y(x, v_prev, ag))
+                    out.append(disp[c.index])
+            return ca.vertcat(*out)
 
-        fz = z[nx + 2:]
+        fz = z[nx + 1 + nd:]
         y_pred = ca.mtimes(Cfb, fz) + ca.mtimes(Dfb, raw(z))
-        z_filt = z + ca.mtimes(ca.DM(d.M), meas[:N_RAW] - y_pred)
-        self.update = ca.Function("nmpc_ekf_update", [z, meas, v_prev], [z_filt], ["z_pred", "meas", "v_prev"],
+        z_filt = z + ca.mtimes(ca.DM(d.M), y - y_pred)
+        self.update = ca.Function("nmpc_ekf_update", [z, y, v_prev], [z_filt], ["z_pred", "meas", "v_prev"],
                                   ["z_filt"])
-        x, ag, dF = z[:nx], z[nx], z[nx + 1]
+        x, ag, dF = z[:nx], z[nx], z[nx + 1:nx + 1 + nd]
+        dF = dF[0] if nd == 1 else dF
         ag_next = d.ground_decay * ag
         z_next = ca.vertcat(step(x, v, ag, ag_next, dF), ag_next, dF, ca.mtimes(Afb, fz) + ca.mtimes(Bfb, raw(z)))
         self.predict = ca.Function("nmpc_ekf_predict", [z, v, v_prev], [z_next], ["z_filt", "v", "v_prev"],
                                    ["z_pred"])
         self.measurement = ca.Function("nmpc_ekf_output", [z, v_prev], [y_pred], ["z_pred", "v_prev"], ["y"])
 
+    @property
+    def inputs(self) -> tuple[str, ...]:
+        """The measurement names of :meth:`update`'s ``y`` (the estimator's channels)."""
+        return self.design.inputs
+
     def initial_state(self) -> np.ndarray:
         return np.zeros(self.nz)
 
+    def _channels(self, measurements: np.ndarray) -> np.ndarray:
+        """The estimator's channel rows out of the problem's measurement rows (or the rows themselves)."""
+        names = list(self.model.problem.sensors.measurement_names)
+        if measurements.shape[0] == len(self.inputs) and len(names) != len(self.inputs):
+            return measurements
+        if measurements.shape[0] != len(names):
+            raise ValueError(f"{measurements.shape[0]} measurement rows, expected {len(names)} ({', '.join(names)})")
+        return measurements[[names.index(x) for x in self.inputs]]
+
     def run(self, measurements: np.ndarray, voltages: np.ndarray) -> np.ndarray:
-        """Filtered estimates (nz x N) from rest over recorded measurements (5 x N) and the
-        voltages applied at the same samples (V; the sensors at sample k saw voltage k-1)."""
-        meas = np.asarray(measurements, dtype=float)
-        v = np.asarray(voltages, dtype=float).ravel()
-        z, u = ca.SX.sym("z", self.nz), ca.SX.sym("u", N_MEAS + 2)
-        zf = self.update(z, u[:N_MEAS], u[N_MEAS])
-        step = ca.Function("nmpc_ekf_sample", [z, u], [self.predict(zf, u[N_MEAS + 1], u[N_MEAS]), zf])
-        U = np.vstack([meas, np.concatenate([[0.0], v[:-1]]), v])
+        """Filtered estimates (nz x N) from rest over recorded measurements (the problem's
+        measurement rows x N) and the voltages applied at the same samples (V, one row per
+        damper; the sensors at sample k saw voltage k-1)."""
+        meas = self._channels(np.asarray(measurements, dtype=float))
+        v = np.atleast_2d(np.asarray(voltages, dtype=float))
+        nd, m = self.model.nd, meas.shape[0]
+        z, u = ca.SX.sym("z", self.nz), ca.SX.sym("u", m + 2 * nd)
+        zf = self.update(z, u[:m], u[m:m + nd])
+        step = ca.Function("nmpc_ekf_sample", [z, u], [self.predict(zf, u[m + nd:], u[m:m + nd]), zf])
+        U = np.vstack([meas, np.hstack([np.zeros((nd, 1)), v[:, :-1]]), v])
         _, Z = step.mapaccum("nmpc_ekf_run", U.shape[1])(self.initial_state(), U)
         return np.asarray(Z)

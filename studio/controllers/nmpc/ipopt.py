@@ -41,12 +41,19 @@ class NMPCIpopt:
     def __init__(self, problem, settings: NMPCSettings | None = None, name: str = "nmpc_ipopt"):
         self.settings = settings if settings is not None else problem.design.nmpc
         self.model = PredictionModel(problem, self.settings)
+        #: the fallback voltage of every damper (V, :meth:`NMPCSettings.passive_voltage`)
+        self.passive_voltage_v = self.settings.passive_voltage(min(self.model.v_maxes))
         self.estimator = Estimator(self.model)
         self.name = self.kind = name
-        m, N = self.model, self.model.N
-        u = ca.SX.sym("u", N)
-        p = ca.SX.sym("p", m.nx + 3)  # x0, ag0, dF, v_prev
-        J = m.objective(p[:m.nx], p[m.nx], p[m.nx + 1], u, p[m.nx + 2])
+        m, nd = self.model, self.model.nd
+        #: the estimator's channels: the measurement names :meth:`step` reads out of the problem's
+        self.inputs = self.estimator.inputs
+        self.measurements = problem.sensors.measurement_names
+        self._index = [list(self.measurements).index(x) for x in self.inputs]
+        u = ca.SX.sym("u", m.n_u)
+        p = ca.SX.sym("p", m.nx + 1 + 2 * nd)  # x0, ag0, dF, v_prev
+        dF, v_prev = p[m.nx + 1:m.nx + 1 + nd], p[m.nx + 1 + nd:]
+        J = m.objective(p[:m.nx], p[m.nx], dF[0] if nd == 1 else dF, u, v_prev[0] if nd == 1 else v_prev)
         opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
                 "ipopt.max_iter": self.settings.ipopt_max_iter, "ipopt.max_cpu_time": self.settings.ipopt_budget_s,
                 "ipopt.tol": 1e-8, "ipopt.mu_strategy": "adaptive",
@@ -58,13 +65,21 @@ class NMPCIpopt:
         self._predict = self.estimator.predict
         self.reset()
 
+    @property
+    def n_outputs(self) -> int:
+        return self.model.nd
+
+    @property
+    def _ub(self) -> np.ndarray:
+        return np.tile(self.model.v_maxes, self.model.N)
+
     def reset(self) -> None:
         m = self.model
         self._z = self.estimator.initial_state()
-        self._plan = np.full(m.N, self.settings.passive_voltage_v)
-        self._lam = np.zeros(m.N)
+        self._plan = np.full(m.n_u, self.passive_voltage_v)
+        self._lam = np.zeros(m.n_u)
         self._plan_valid = False
-        self._v_prev = 0.0
+        self._v_prev = 0.0 if m.nd == 1 else np.zeros(m.nd)
         self.log: dict[str, list] = {"status": [], "iterations": [], "solve_s": [], "cost": [], "return_status": []}
 
     def solve(self, z_filt: np.ndarray, v_prev: float, u0: np.ndarray, lam0: np.ndarray | None = None):
@@ -72,32 +87,36 @@ class NMPCIpopt:
         warm-started from the voltages ``u0`` (and bound multipliers ``lam0``); returns
         ``(u, lam, stats, seconds, cost)``."""
         m = self.model
-        p = np.concatenate([z_filt[:m.nx], [z_filt[m.nx], z_filt[m.nx + 1], v_prev]])
+        p = np.concatenate([z_filt[:m.nx], [z_filt[m.nx]], z_filt[m.nx + 1:m.nx + 1 + m.nd], np.ravel(v_prev)])
         t0 = time.perf_counter()
-        sol = self.solver(x0=u0, p=p, lbx=0.0, ubx=m.v_max, lam_x0=lam0 if lam0 is not None else 0.0)
+        ubx = m.v_max if m.nd == 1 else self._ub
+        sol = self.solver(x0=u0, p=p, lbx=0.0, ubx=ubx, lam_x0=lam0 if lam0 is not None else 0.0)
         elapsed = time.perf_counter() - t0
         return np.asarray(sol["x"]).ravel(), np.asarray(sol["lam_x"]).ravel(), self.solver.stats(), elapsed, \
             float(sol["f"])
 
-    def step(self, measurements) -> float:
+    def step(self, measurements) -> float | np.ndarray:
         meas = np.asarray(measurements, dtype=float).ravel()
+        if meas.size == len(self.measurements) and meas.size != len(self.inputs):
+            meas = meas[self._index]
         z_filt = np.asarray(self._update(self._z, meas, self._v_prev)).ravel()
-        warm = np.clip(self.S @ self._plan, 0.0, self.model.v_max)
+        vmax = self.model.v_max if self.model.nd == 1 else self._ub
+        warm = np.clip(self.S @ self._plan, 0.0, vmax)
         status, iters, elapsed, cost, ret = STATUS_PASSIVE, 0, 0.0, float("nan"), "estimate not finite"
         if np.all(np.isfinite(z_filt)):
             u, lam, stats, elapsed, cost = self.solve(z_filt, self._v_prev, warm, self._lam)
             iters, ret = int(stats.get("iter_count", 0)), str(stats.get("return_status", ""))
             ok = bool(stats.get("success")) and elapsed <= self.settings.ipopt_budget_s and np.all(np.isfinite(u))
             if ok:
-                status, self._plan, self._lam, self._plan_valid = STATUS_OK, np.clip(u, 0, self.model.v_max), lam, True
+                status, self._plan, self._lam, self._plan_valid = STATUS_OK, np.clip(u, 0, vmax), lam, True
             elif self._plan_valid:
                 status, self._plan = STATUS_SHIFTED, warm
         else:
             z_filt = self.estimator.initial_state()
         if status == STATUS_PASSIVE:
-            self._plan = np.full(self.model.N, self.settings.passive_voltage_v)
+            self._plan = np.full(self.model.n_u, self.passive_voltage_v)
             self._plan_valid = False
-        v = float(self._plan[0])
+        v = float(self._plan[0]) if self.model.nd == 1 else self._plan[:self.model.nd].copy()
         self._z = np.asarray(self._predict(z_filt, v, self._v_prev)).ravel()
         self._v_prev = v
         for key, val in (("status", status), ("iterations", iters), ("solve_s", elapsed), ("cost", cost),

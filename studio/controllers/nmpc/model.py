@@ -9,11 +9,13 @@ acceleration linear between the nodes).
 Residuals at a node (the cost is ``0.5 |r|^2`` summed over the nodes ``t_1 .. t_N``)::
 
     r = [a2 / acc_scale,
-         sqrt(2 drift_weight) x_b / drift_scale,
-         sqrt(2 stroke_weight) max(0, |x_b| - stroke) / stroke]
+         sqrt(2 drift_weight) d_k / drift_scale                      (each damper k),
+         sqrt(2 stroke_weight) max(0, |d_k| - stroke_k) / stroke_k]   (each damper k)
 
-``a2`` the absolute top-floor acceleration (m/s^2), ``x_b`` the base drift (m). The same
-residuals give IPOPT's exact objective and the RTI's Gauss-Newton Hessian.
+``a2`` the absolute top-floor acceleration (m/s^2), ``d_k`` damper k's displacement (m; the
+paper's one damper: the base drift). The same residuals give IPOPT's exact objective and the RTI's
+Gauss-Newton Hessian. With several dampers the decision vector holds, interval by interval, one
+voltage per damper (``u[j * n_d + k]``).
 """
 
 from __future__ import annotations
@@ -27,7 +29,21 @@ from studio.models.dampers import BinghamType, make_damper
 from studio.models.plant import CoupledPlant
 from studio.models.structure import ShearBuilding
 
-N_RESIDUALS = 3
+N_RESIDUALS = 3  # of one damper: 1 + 2 n_d in general (PredictionModel.n_residuals)
+
+
+def check_dampers(problem) -> list[BinghamType]:
+    """The problem's damper models, each static and Bingham-type as the NMPC's prediction needs;
+    a clear error otherwise."""
+    dampers = [make_damper(d.model, d.params) for d in problem.dampers]
+    for d, dm in zip(problem.dampers, dampers):
+        if not isinstance(dm, BinghamType):
+            raise StudioInputError(
+                f"{problem.source or 'problem'}: damper {d.name!r} is {d.model!r}; the NMPC prediction model "
+                "needs static Bingham-type dampers (modified-bingham or bingham): its 8 ms intervals cannot "
+                "integrate a Bouc-Wen model's stiff hysteresis. Fit a Bingham model to it (studio identify) "
+                "and design the NMPC on that")
+    return dampers
 
 
 class PredictionModel:
@@ -35,53 +51,85 @@ class PredictionModel:
 
     Parameters
     ----------
-    problem : :class:`studio.problem.Problem` (structure, Bingham-type damper, sampling)
+    problem : :class:`studio.problem.Problem` (structure, Bingham-type dampers, sampling)
     settings : :class:`NMPCSettings`
     """
 
     def __init__(self, problem, settings: NMPCSettings):
-        settings.validate(problem.damper.v_max)
-        damper = make_damper(problem.damper.model, problem.damper.params)
-        if not isinstance(damper, BinghamType):
-            raise StudioInputError(
-                f"{problem.source or 'problem'} [damper]: field 'model' is {problem.damper.model!r}; the NMPC "
-                "prediction model needs a static Bingham-type damper (modified-bingham or bingham)")
+        settings.validate(float(min(problem.v_max)))
+        dampers = check_dampers(problem)
         self.problem = problem
         self.settings = settings
         self.structure = ShearBuilding.from_spec(problem.structure)
-        self.damper = damper
-        self.plant = CoupledPlant(self.structure, damper, smooth=True, delta=settings.smooth_delta_m_s)
+        self.dampers = dampers
+        self.damper = dampers[0]
+        self.nd = len(dampers)
+        self.plant = CoupledPlant(self.structure, dampers, smooth=True, delta=settings.smooth_delta_m_s,
+                                  damper_names=[d.name for d in problem.dampers])
         self.n_dof = self.structure.n_dof
         self.nx = 2 * self.n_dof
         self.dt = problem.sensors.dt
         self.h = settings.interval_samples * self.dt
         self.N = settings.horizon
-        self.v_max = float(problem.damper.v_max)
-        self.stroke = float(problem.damper.stroke_m)
+        self.v_maxes = np.array([d.v_max for d in problem.dampers], dtype=float)
+        self.strokes = np.array([d.stroke_m for d in problem.dampers], dtype=float)
+        self.v_max = float(self.v_maxes[0])
+        self.stroke = float(self.strokes[0])
+        self.between = [d.between for d in problem.dampers]
         _, B_F, _ = self.structure.state_space()
-        self.B_F = B_F.ravel()
+        self.B_F_matrix = B_F
+        self.B_F = B_F.ravel() if self.nd == 1 else B_F
         names = self.plant.output_names
-        self.i_acc2 = names.index(f"acc_floor{self.n_dof - 1}") if self.n_dof > 1 else 0
-        self.i_acc_base = names.index("acc_base")
-        self.i_drift = names.index("drift_base")
+        self.i_acc2 = self.n_dof - 1
+        self.i_acc_base = 0
+        self.i_drift = names.index(f"drift_{self.structure_stories[0]}")
         self._build()
+
+    @property
+    def structure_stories(self) -> tuple[str, ...]:
+        return self.problem.structure.stories
+
+    @property
+    def n_residuals(self) -> int:
+        return 1 + 2 * self.nd
+
+    @property
+    def n_u(self) -> int:
+        """Decision variables: one voltage per damper and interval."""
+        return self.N * self.nd
+
+    def _force_term(self, B, dF):
+        return ca.DM(B) * dF if self.nd == 1 else ca.mtimes(ca.DM(B), dF)
+
+    def damper_displacements(self, x, y) -> list:
+        """Each damper's displacement from the state ``x`` or (adjacent levels) the drifts in ``y``."""
+        n, E = self.n_dof, self.structure.damper_selector + 0.0
+        out = []
+        for k, b in enumerate(self.between):
+            if b is not None:
+                out.append(y[n + b[1] - 1])
+            else:
+                out.append(ca.mtimes(ca.DM(E[k:k + 1]), x[:n]))
+        return out
 
     # -- symbolic pieces ----------------------------------------------------------------
     def _build(self):
-        nx, s = self.nx, self.settings
+        nx, s, nd = self.nx, self.settings, self.nd
         x = ca.SX.sym("x", nx)
-        v, ag, dF = ca.SX.sym("v"), ca.SX.sym("ag"), ca.SX.sym("dF")
-        xdot = self.plant.ode(x, v, ag) + ca.DM(self.B_F) * dF
+        v, ag, dF = ca.SX.sym("v", nd), ca.SX.sym("ag"), ca.SX.sym("dF", nd)
+        xdot = self.plant.ode(x, v, ag) + self._force_term(self.B_F, dF)
         self.ode = ca.Function("nmpc_ode", [x, v, ag, dF], [xdot], ["x", "v", "ag", "dF"], ["xdot"])
         y = self.plant.outputs(x, v, ag)
         # absolute accelerations see the force error like the damper force
-        acc = ca.vertcat(*[y[i] for i in range(self.n_dof)]) + ca.DM(self.B_F[self.n_dof:]) * dF
+        B_acc = self.B_F[self.n_dof:] if nd == 1 else self.B_F_matrix[self.n_dof:]
+        acc = ca.vertcat(*[y[i] for i in range(self.n_dof)]) + self._force_term(B_acc, dF)
         self.accelerations = ca.Function("nmpc_acc", [x, v, ag, dF], [acc], ["x", "v", "ag", "dF"], ["acc"])
         a2 = acc[self.n_dof - 1]
-        xb = y[self.i_drift]
-        r = ca.vertcat(a2 / s.acc_scale_m_s2,
-                       np.sqrt(2 * s.drift_weight) * xb / s.drift_scale_m,
-                       np.sqrt(2 * s.stroke_weight) * ca.fmax(0.0, ca.fabs(xb) - self.stroke) / self.stroke)
+        res = [a2 / s.acc_scale_m_s2]
+        disps = self.damper_displacements(x, y)
+        res += [np.sqrt(2 * s.drift_weight) * d / s.drift_scale_m for d in disps]
+        res += [np.sqrt(2 * s.stroke_weight) * ca.fmax(0.0, ca.fabs(d) - st) / st for d, st in zip(disps, self.strokes)]
+        r = ca.vertcat(*res)
         self.residual = ca.Function("nmpc_residual", [x, v, ag, dF], [r], ["x", "v", "ag", "dF"], ["r"])
         # terminal cost 0.5 w E(x)/E_s = 0.5 |L' x|^2 scaled, E = 0.5 (q' K q + q'' M q'')
         P = np.zeros((nx, nx))
@@ -94,7 +142,7 @@ class PredictionModel:
     def rk4(self, length: float, substeps: int, name: str) -> ca.Function:
         """``(x, v, ag0, ag1, dF) -> x_next`` over ``length`` seconds, ``ag`` linear in time."""
         x = ca.SX.sym("x", self.nx)
-        v, ag0, ag1, dF = ca.SX.sym("v"), ca.SX.sym("ag0"), ca.SX.sym("ag1"), ca.SX.sym("dF")
+        v, ag0, ag1, dF = ca.SX.sym("v", self.nd), ca.SX.sym("ag0"), ca.SX.sym("ag1"), ca.SX.sym("dF", self.nd)
         hh = length / substeps
         xk = x
         for i in range(substeps):
@@ -122,36 +170,54 @@ class PredictionModel:
 
     def warm_start_matrix(self) -> np.ndarray:
         """``S`` with ``u_warm = S u_plan``: the previous plan shifted by one control sample
-        (``dt``) on the grid of intervals ``h``, by linear interpolation; the last value held."""
+        (``dt``) on the grid of intervals ``h``, by linear interpolation; the last value held
+        (each damper's voltages alike)."""
         N, phi = self.N, 1.0 / self.settings.interval_samples
         S = np.zeros((N, N))
         for j in range(N):
             S[j, j] += 1.0 - phi
             S[j, min(j + 1, N - 1)] += phi
-        return S
+        return S if self.nd == 1 else np.kron(S, np.eye(self.nd))
 
     def rate_matrices(self) -> tuple[np.ndarray, np.ndarray]:
-        """``(R, e0)``: the rate penalty ``0.5 w sum ((u_j - u_{j-1}) / v_max)^2`` with
-        ``u_{-1} = v_prev`` is ``0.5 u' R u - v_prev e0' u + const``."""
+        """``(R, e0)``: the rate penalty ``0.5 w sum_k sum_j ((u_jk - u_{j-1}k) / v_max,k)^2`` with
+        ``u_{-1} = v_prev`` is ``0.5 u' R u - e0 v_prev + const`` (``e0``: a vector for one damper,
+        N n_d x n_d for several)."""
         N = self.N
         D = np.eye(N) - np.eye(N, k=-1)
-        w = self.settings.rate_weight / self.v_max**2
-        e0 = np.zeros(N)
-        e0[0] = w
-        return w * D.T @ D, e0
+        if self.nd == 1:
+            w = self.settings.rate_weight / self.v_max**2
+            e0 = np.zeros(N)
+            e0[0] = w
+            return w * D.T @ D, e0
+        w = np.diag(self.settings.rate_weight / self.v_maxes**2)
+        e0 = np.zeros((N * self.nd, self.nd))
+        e0[:self.nd] = w
+        return np.kron(D.T @ D, w), e0
+
+    def rate_constant(self, v_prev):
+        """The constant ``0.5 w sum_k (v_prev,k / v_max,k)^2`` of the rate penalty."""
+        if self.nd == 1:
+            return 0.5 * self.settings.rate_weight * (v_prev / self.v_max) ** 2
+        return 0.5 * self.settings.rate_weight * ca.sumsqr(v_prev / ca.DM(self.v_maxes))
+
+    def voltages_at(self, u, j):
+        """The voltages of interval ``j`` in a decision vector ``u``."""
+        return u[j] if self.nd == 1 else u[j * self.nd:(j + 1) * self.nd]
 
     # -- the whole objective (single shooting), for IPOPT and for checks ------------------
     def trajectory(self, x0, ag0, dF, u):
-        """States ``x_1..x_N`` (nx x N) and stacked residuals (3 x N) for voltages ``u`` (N),
-        symbolic or numeric."""
+        """States ``x_1..x_N`` (nx x N) and stacked residuals (n_residuals x N) for voltages
+        ``u`` (N n_d), symbolic or numeric."""
         fac = self.ground_factors()
-        dFp = dF if self.settings.hold_force_error else 0.0
+        dFp = dF if self.settings.hold_force_error else (0.0 if self.nd == 1 else np.zeros(self.nd))
         xs, rs = [], []
         xk = x0
         for j in range(self.N):
-            xk = self.step(xk, u[j], fac[j] * ag0, fac[j + 1] * ag0, dFp)
+            uj = self.voltages_at(u, j)
+            xk = self.step(xk, uj, fac[j] * ag0, fac[j + 1] * ag0, dFp)
             xs.append(xk)
-            rs.append(self.residual(xk, u[j], fac[j + 1] * ag0, dFp))
+            rs.append(self.residual(xk, uj, fac[j + 1] * ag0, dFp))
         return ca.horzcat(*xs), ca.horzcat(*rs)
 
     def objective(self, x0, ag0, dF, u, v_prev):
@@ -159,7 +225,7 @@ class PredictionModel:
         X, Rr = self.trajectory(x0, ag0, dF, u)
         R, e0 = self.rate_matrices()
         uu = ca.vec(u) if isinstance(u, (ca.SX, ca.MX)) else ca.DM(np.asarray(u, float))
-        rate = 0.5 * ca.mtimes([uu.T, ca.DM(R), uu]) - v_prev * ca.dot(ca.DM(e0), uu) \
-            + 0.5 * self.settings.rate_weight * (v_prev / self.v_max) ** 2
+        lin = v_prev * ca.dot(ca.DM(e0), uu) if self.nd == 1 else ca.dot(ca.mtimes(ca.DM(e0), v_prev), uu)
+        rate = 0.5 * ca.mtimes([uu.T, ca.DM(R), uu]) - lin + self.rate_constant(v_prev)
         rT = ca.mtimes(ca.DM(self.terminal_matrix), X[:, -1])
         return 0.5 * ca.sumsqr(Rr) + rate + 0.5 * ca.sumsqr(rT)

@@ -40,11 +40,10 @@ import numpy as np
 
 from studio.controllers.base import CasadiController
 from studio.controllers.nmpc.estimator import Estimator
-from studio.controllers.nmpc.model import N_RESIDUALS, PredictionModel
+from studio.controllers.nmpc.model import PredictionModel
 from studio.controllers.nmpc.qp import BoxQP
 from studio.settings import NMPCSettings
 from studio.errors import StudioInputError
-from studio.models.sensors import N_MEAS
 
 STATUS_OK, STATUS_SHIFTED, STATUS_PASSIVE = 0, 1, 2
 
@@ -66,14 +65,15 @@ class RTIFunctions:
     def __init__(self, model: PredictionModel, estimator: Estimator, inline: bool = False):
         self.model, self.estimator = model, estimator
         s = model.settings
-        N, nx, nr = model.N, model.nx, N_RESIDUALS
+        nd = model.nd
+        N, nx, nr, nu = model.N, model.nx, model.n_residuals, model.n_u
         opts = {} if inline else {"never_inline": True}
 
         # one interval: propagate, linearise, condense into (H, g)
-        x, u, ag0, ag1, dF = (ca.SX.sym(n, k) for n, k in (("x", nx), ("u", 1), ("ag0", 1), ("ag1", 1), ("dF", 1)))
-        Gam = ca.SX.sym("G", nx, N)
-        e = ca.SX.sym("e", N)
-        Hacc, gacc = ca.SX.sym("H", N, N), ca.SX.sym("g", N)
+        x, u, ag0, ag1, dF = (ca.SX.sym(n, k) for n, k in (("x", nx), ("u", nd), ("ag0", 1), ("ag1", 1), ("dF", nd)))
+        Gam = ca.SX.sym("G", nx, nu)
+        e = ca.SX.sym("e", nu) if nd == 1 else ca.SX.sym("e", nu, nd)
+        Hacc, gacc = ca.SX.sym("H", nu, nu), ca.SX.sym("g", nu)
         x_next = model.step(x, u, ag0, ag1, dF)
         A, B = ca.jacobian(x_next, x), ca.jacobian(x_next, u)
         xn = ca.SX.sym("xn", nx)
@@ -86,7 +86,7 @@ class RTIFunctions:
             "nmpc_rti_interval", [x, u, ag0, ag1, dF, Gam, e, Hacc, gacc],
             [x_next, Gam_next, Hacc + _sym_outer(J), gacc + ca.mtimes(J.T, r), 0.5 * ca.sumsqr(r)],
             ["x", "u", "ag0", "ag1", "dF", "G", "e", "H", "g"], ["x_next", "G_next", "H_next", "g_next", "cost"], opts)
-        self.qp = BoxQP(N, s.qp_iterations, inline=inline)
+        self.qp = BoxQP(nu, s.qp_iterations, inline=inline)
         self.nr = nr
 
     def condense(self, x0, ag0, dF, u_bar, v_prev):
@@ -94,17 +94,23 @@ class RTIFunctions:
         MX; with MX every interval is a call): the QP in ``d = u - u_bar`` is
         ``min 0.5 d' H d + g' d``, ``cost`` the NMPC cost at ``u_bar``."""
         m = self.model
-        N, nx = m.N, m.nx
+        N, nx, nu = m.N, m.nx, m.n_u
         fac = m.ground_factors()
-        dFp = dF if m.settings.hold_force_error else 0.0
+        dFp = dF if m.settings.hold_force_error else (0.0 if m.nd == 1 else np.zeros(m.nd))
         Z = ca.MX if isinstance(x0, ca.MX) else ca.SX if isinstance(x0, ca.SX) else ca.DM
-        Gam, H, g, cost = Z.zeros(nx, N), Z.zeros(N, N), Z.zeros(N, 1), 0.0
+        Gam, H, g, cost = Z.zeros(nx, nu), Z.zeros(nu, nu), Z.zeros(nu, 1), 0.0
         xk = x0
-        eye = np.eye(N)
         for j in range(N):
-            xk, Gam, H, g, c = self.interval(xk, u_bar[j], fac[j] * ag0, fac[j + 1] * ag0, dFp, Gam, eye[:, j], H, g)
+            xk, Gam, H, g, c = self.interval(xk, m.voltages_at(u_bar, j), fac[j] * ag0, fac[j + 1] * ag0, dFp, Gam,
+                                             self.unit(j), H, g)
             cost = cost + c
         return self.add_quadratic_terms(H, g, cost, Gam, xk, u_bar, v_prev)
+
+    def unit(self, j: int) -> np.ndarray:
+        """The columns of the identity that pick interval ``j``'s voltages from the decision vector."""
+        m = self.model
+        eye = np.eye(m.n_u)
+        return eye[:, j] if m.nd == 1 else eye[:, j * m.nd:(j + 1) * m.nd]
 
     def add_quadratic_terms(self, H, g, cost, Gam, xN, u_bar, v_prev):
         """Add the terms that are exactly quadratic: the terminal energy and the rate penalty."""
@@ -116,9 +122,11 @@ class RTIFunctions:
         R, e0 = (ca.DM(a) for a in m.rate_matrices())
         ub = u_bar if isinstance(u_bar, (ca.SX, ca.MX)) else ca.DM(np.asarray(u_bar, float))
         H = H + R
-        g = g + ca.mtimes(R, ub) - v_prev * e0
-        cost = cost + 0.5 * ca.dot(ub, ca.mtimes(R, ub)) - v_prev * ca.dot(e0, ub) \
-            + 0.5 * m.settings.rate_weight * (v_prev / m.v_max) ** 2
+        lin = v_prev * e0 if m.nd == 1 else ca.mtimes(e0, v_prev)
+        g = g + ca.mtimes(R, ub) - lin
+        cost = cost + 0.5 * ca.dot(ub, ca.mtimes(R, ub)) - ca.dot(lin, ub) if m.nd > 1 else \
+            cost + 0.5 * ca.dot(ub, ca.mtimes(R, ub)) - v_prev * ca.dot(e0, ub)
+        cost = cost + m.rate_constant(v_prev)
         return H, g, cost
 
 
@@ -150,54 +158,63 @@ class NMPCRTI(CasadiController):
                  inline: bool = False):
         self.settings = settings if settings is not None else problem.design.nmpc
         self.model = PredictionModel(problem, self.settings)
+        #: the fallback voltage of every damper (V, :meth:`NMPCSettings.passive_voltage`)
+        self.passive_voltage_v = self.settings.passive_voltage(min(self.model.v_maxes))
         self.estimator = Estimator(self.model)
         self.functions = RTIFunctions(self.model, self.estimator, inline=inline)
         m, est, fn = self.model, self.estimator, self.functions
-        N, nz, nx, vm = m.N, est.nz, m.nx, m.v_max
+        N, nz, nx, nd, nu = m.N, est.nz, m.nx, m.nd, m.n_u
+        # voltage scale: one number for one damper, one per decision variable for several
+        vm = m.v_max if nd == 1 else ca.DM(np.tile(m.v_maxes, N))
+        vm_now = m.v_max if nd == 1 else ca.DM(m.v_maxes)
         self.nz = nz
-        nxc = nz + N + 2
+        nxc = nz + nu + nd + 1
+        n_in = len(est.inputs)
 
         # glue as SX Functions (inlined wherever the step is expanded); the intervals and the QP
         # iterations stay calls
-        xc, meas = ca.SX.sym("xc", nxc), ca.SX.sym("meas", N_MEAS)
-        z_pred, plan, v_prev = xc[:nz], xc[nz:nz + N], xc[nz + N]
+        xc, meas = ca.SX.sym("xc", nxc), ca.SX.sym("meas", n_in)
+        z_pred, plan, v_prev = xc[:nz], xc[nz:nz + nu], (xc[nz + nu] if nd == 1 else xc[nz + nu:nz + nu + nd])
         z_filt = est.update(z_pred, meas, v_prev)
         u_bar = ca.fmin(ca.fmax(ca.mtimes(ca.DM(m.warm_start_matrix()), plan), 0.0), vm)
         prepare = ca.Function("nmpc_rti_prepare", [xc, meas], [z_filt, u_bar, v_prev])
-        Hs, gs, cs = ca.SX.sym("H", N, N), ca.SX.sym("g", N), ca.SX.sym("c")
-        G_N, x_N, ub_s, vp_s = ca.SX.sym("G", nx, N), ca.SX.sym("xN", nx), ca.SX.sym("u_bar", N), ca.SX.sym("vp")
+        Hs, gs, cs = ca.SX.sym("H", nu, nu), ca.SX.sym("g", nu), ca.SX.sym("c")
+        G_N, x_N, ub_s = ca.SX.sym("G", nx, nu), ca.SX.sym("xN", nx), ca.SX.sym("u_bar", nu)
+        vp_s = ca.SX.sym("vp", nd)
         H2, g2, c2 = fn.add_quadratic_terms(Hs, gs, cs, G_N, x_N, ub_s, vp_s)
+        H_scale = vm**2 if nd == 1 else ca.mtimes(vm, vm.T)
         qp_setup = ca.Function("nmpc_rti_qp_setup", [Hs, gs, cs, G_N, x_N, ub_s, vp_s],
-                               [H2 * vm**2, g2 * vm, -ub_s / vm, (vm - ub_s) / vm, c2])
-        zf_s, d_s, pg_s = ca.SX.sym("z_filt", nz), ca.SX.sym("d", N), ca.SX.sym("pg")
+                               [H2 * H_scale, g2 * vm, -ub_s / vm, (vm - ub_s) / vm, c2])
+        zf_s, d_s, pg_s = ca.SX.sym("z_filt", nz), ca.SX.sym("d", nu), ca.SX.sym("pg")
         u_new = ca.fmin(ca.fmax(ub_s + vm * d_s, 0.0), vm)
         z_ok = _all_finite(zf_s)
         ok = ca.logic_and(z_ok, _all_finite(u_new, pg_s))
         converged = pg_s <= self.settings.qp_tolerance
         status = ca.if_else(ok, ca.if_else(converged, STATUS_OK, STATUS_SHIFTED), STATUS_PASSIVE)
-        plan_next = ca.if_else(ok, ca.if_else(converged, u_new, ub_s), ca.DM.ones(N) * self.settings.passive_voltage_v)
-        v = ca.fmin(ca.fmax(plan_next[0], 0.0), vm)
+        plan_next = ca.if_else(ok, ca.if_else(converged, u_new, ub_s), ca.DM.ones(nu) * self.passive_voltage_v)
+        v = ca.fmin(ca.fmax(plan_next[0] if nd == 1 else plan_next[:nd], 0.0), vm_now)
         z_next = est.predict(ca.if_else(z_ok, zf_s, ca.DM.zeros(nz)), v, vp_s)
         finish = ca.Function("nmpc_rti_finish", [zf_s, ub_s, d_s, pg_s, vp_s],
                              [ca.vertcat(z_next, plan_next, v, status), v, status])
 
         # the step as an MX graph of those pieces
-        xc, meas = ca.MX.sym("xc", nxc), ca.MX.sym("meas", N_MEAS)
+        xc, meas = ca.MX.sym("xc", nxc), ca.MX.sym("meas", n_in)
         z_filt, u_bar, v_prev = prepare(xc, meas)
-        ag0, dF = z_filt[est.i_ag], z_filt[est.i_dF]
-        dFp = dF if self.settings.hold_force_error else 0.0
+        ag0 = z_filt[est.i_ag]
+        dF = z_filt[est.i_dF] if nd == 1 else z_filt[est.i_dF:est.i_dF + nd]
+        dFp = dF if self.settings.hold_force_error else (0.0 if nd == 1 else ca.MX.zeros(nd))
         fac = m.ground_factors()
-        Gam, H, g, cost = ca.MX.zeros(nx, N), ca.MX.zeros(N, N), ca.MX.zeros(N, 1), 0.0
+        Gam, H, g, cost = ca.MX.zeros(nx, nu), ca.MX.zeros(nu, nu), ca.MX.zeros(nu, 1), 0.0
         xk = z_filt[:nx]
-        eye = np.eye(N)
         for j in range(N):
-            xk, Gam, H, g, c = fn.interval(xk, u_bar[j], fac[j] * ag0, fac[j + 1] * ag0, dFp, Gam, eye[:, j], H, g)
+            xk, Gam, H, g, c = fn.interval(xk, m.voltages_at(u_bar, j), fac[j] * ag0, fac[j + 1] * ag0, dFp, Gam,
+                                           fn.unit(j), H, g)
             cost = cost + c
         Hq, gq, lb, ub, cost = qp_setup(H, g, cost, Gam, xk, u_bar, v_prev)
         #: (xc, meas) -> (H, g, lb, ub, u_bar) of the scaled QP in d = (u - u_bar) / v_max
         self.qp_data_function = ca.Function("nmpc_rti_qp_data", [xc, meas], [Hq, gq, lb, ub, u_bar],
                                             ["xc", "meas"], ["H", "g", "lb", "ub", "u_bar"])
-        d = ca.MX.zeros(N)
+        d = ca.MX.zeros(nu)
         for _ in range(self.settings.qp_iterations):
             d = fn.qp.iteration(Hq, gq, lb, ub, d)
         pg = fn.qp.pg_function(Hq, gq, lb, ub, d)
@@ -207,13 +224,13 @@ class NMPCRTI(CasadiController):
         # (pointers into the work vector, no element-wise copies of the matrices between calls)
         core = ca.Function("nmpc_rti_core", [xc, meas], [xc_next, v], ["xc", "meas"], ["xc_next", "v"],
                            {"never_inline": True})
-        xs, ms = ca.SX.sym("xc", nxc), ca.SX.sym("meas", N_MEAS)
+        xs, ms = ca.SX.sym("xc", nxc), ca.SX.sym("meas", n_in)
         f = ca.Function("nmpc_rti_step", [xs, ms], core(xs, ms), ["xc", "meas"], ["xc_next", "v"])
         self.diagnostics_function = ca.Function(
             "nmpc_rti_diagnostics", [xc, meas], [xc_next, ca.vertcat(v, status, pg, cost, z_filt)],
             ["xc", "meas"], ["xc_next", "diag"])
-        x0 = np.concatenate([est.initial_state(), np.full(N, self.settings.passive_voltage_v), [0.0, 0.0]])
-        super().__init__(name, f, x0)
+        x0 = np.concatenate([est.initial_state(), np.full(nu, self.passive_voltage_v), np.zeros(nd), [0.0]])
+        super().__init__(name, f, x0, inputs=est.inputs, measurements=problem.sensors.measurement_names)
 
     @property
     def status(self) -> int:
@@ -221,17 +238,20 @@ class NMPCRTI(CasadiController):
         return round(self._x[-1])
 
     def replay(self, measurements: np.ndarray) -> dict[str, np.ndarray]:
-        """Run the controller from rest over recorded measurements (5 x N), e.g. those of a
-        simulation with this controller (which it then reproduces): per sample the voltage
-        ``voltage`` (V), ``status``, the QP's projected-gradient norm ``qp_pg``, the
-        Gauss-Newton cost at the warm start ``cost``, the filtered estimate ``z_filt``, the plan
-        after the step ``plan`` (N x samples, V) and the voltage before it ``v_prev``."""
+        """Run the controller from rest over recorded measurements (the problem's measurement
+        rows x N), e.g. those of a simulation with this controller (which it then reproduces):
+        per sample the voltage ``voltage`` (V; a row per damper when there are several),
+        ``status``, the QP's projected-gradient norm ``qp_pg``, the Gauss-Newton cost at the warm
+        start ``cost``, the filtered estimate ``z_filt``, the plan after the step ``plan``
+        (N n_d x samples, V) and the voltage before it ``v_prev``."""
         meas = np.asarray(measurements, dtype=float)
-        if meas.ndim != 2 or meas.shape[0] != N_MEAS:
-            raise StudioInputError(f"replay: measurements must be ({N_MEAS}, N), got shape {meas.shape}")
+        if meas.ndim != 2:
+            raise StudioInputError(f"replay: measurements must be (measurements, N), got shape {meas.shape}")
+        meas = self.select(meas)
         xs, diag = self.diagnostics_function.mapaccum("replay", meas.shape[1])(self.x0, meas)
         xs, diag = np.asarray(xs), np.asarray(diag)
-        nz, N = self.nz, self.model.N
-        v_prev = np.concatenate([[self.x0[nz + N]], xs[nz + N, :-1]])
-        return {"voltage": diag[0], "status": diag[1].round().astype(int), "qp_pg": diag[2], "cost": diag[3],
-                "z_filt": diag[4:], "plan": xs[nz:nz + N], "v_prev": v_prev}
+        nz, nu, nd = self.nz, self.model.n_u, self.model.nd
+        v_prev = np.hstack([self.x0[nz + nu:nz + nu + nd, None], xs[nz + nu:nz + nu + nd, :-1]])
+        return {"voltage": diag[0] if nd == 1 else diag[:nd], "status": diag[nd].round().astype(int),
+                "qp_pg": diag[nd + 1], "cost": diag[nd + 2], "z_filt": diag[nd + 3:], "plan": xs[nz:nz + nu],
+                "v_prev": v_prev[0] if nd == 1 else v_prev}
