@@ -22,8 +22,12 @@ nav:
       - A study over many earthquakes: tutorials/50-study.md
       - "Deploy: generate C for the 500 Hz loop": tutorials/60-deploy-c.md
       - NMPC beside LPV: tutorials/70-nmpc-beside-lpv.md
+      - Bring your own structure: tutorials/80-bring-your-own-structure.md
   - Reference:
       - Architecture: architecture.md
+      - Problem files: problems.md
+      - Metrics and benchmark indices: metrics.md
+      - "Second testbed: Dyke et al. (1996)": dyke1996.md
       - API: api.md
       - Models: models.md
       - Simulator: simulator.md

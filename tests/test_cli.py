@@ -59,3 +59,28 @@ def test_malformed_at2_named(tmp_path, capsys):
     assert main(["simulate", "--record", str(bad), "--pga", "0.2"]) == 2
     err = capsys.readouterr().err
     assert "broken.AT2" in err and "line 5" in err
+
+
+def test_simulate_json_per_floor_per_damper_and_benchmark_indices(capsys):
+    argv = ["simulate", "--problem", "problems/dyke1996_three_story.toml", "--record", "el-centro", "--pga", "0.348",
+            "--controller", "passive:2.25", "--json"]
+    assert main(argv) == 0
+    row = json.loads(capsys.readouterr().out)
+    pf, pd = row["per_floor"], row["per_damper"]
+    assert pf["levels"] == ["floor1", "floor2", "floor3"] and pd["dampers"] == ["damper"]
+    for key in ("peak_disp_cm", "peak_interstory_drift_cm", "peak_abs_acc_cm_s2", "rms_disp_cm",
+                "rms_interstory_drift_cm", "rms_abs_acc_cm_s2"):
+        assert len(pf[key]) == 3 and all(v > 0 for v in pf[key]), key
+    assert pf["peak_abs_acc_cm_s2"][2] == row["peak_acc2_cm_s2"] and pd["peak_force_n"][0] == row["peak_force_n"]
+    assert set(row["j_indices"]) == {f"J{i}" for i in range(1, 10)}
+    assert 0 < row["j_indices"]["J3"] < 0.3  # the damper at full voltage holds the first floor
+
+
+def test_check_reports_what_a_problem_allows(capsys):
+    assert main(["check", "--problem", "problems/dyke1996_three_story.toml", "--json"]) == 0
+    r = json.loads(capsys.readouterr().out)
+    assert r["structure"]["kind"] == "fixed-base" and r["structure"]["loop"]["ok"]
+    assert r["controllers"]["clipped_optimal"] == "ok" and "Bingham" in r["controllers"]["lpv"]
+    assert [c["measure"] for c in r["sensors"]["channels"]][-1] == "damper-force"
+    assert main(["check"]) == 0
+    assert "controllers:" in capsys.readouterr().out

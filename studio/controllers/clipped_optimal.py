@@ -47,7 +47,7 @@ import numpy as np
 import scipy.linalg
 
 from studio.controllers.base import CasadiController
-from studio.controllers.estimation import MIN_NOISE, channel_model, filter_noise_gain
+from studio.controllers.estimation import MIN_NOISE, channel_model, filter_noise_gain, not_detectable
 from studio.fileio import read_json
 from studio.errors import SolverError, StudioInputError
 from studio.models.dampers import DamperModel, force_capacity, make_damper
@@ -542,7 +542,8 @@ def design_clipped_optimal(problem, settings: ClippedOptimalSettings | None = No
         displacement_inputs=tuple(displacement_inputs))
     rho = np.max(np.abs(design.estimator_eigenvalues()))
     if not rho < 1:
-        raise SolverError(f"clipped-optimal design: Kalman predictor not stable (spectral radius {rho:.6f})")
+        raise SolverError(not_detectable("clipped-optimal design", rho, design.A - design.L_predictor @ design.H,
+                                         names))
     return design
 
 

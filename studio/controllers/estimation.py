@@ -111,3 +111,18 @@ def channel_model(structure: ShearBuilding, sensors: SensorSpec, who: str) -> Ch
                                "displacement channels; the problem's sensors have none (add [[sensors.channels]])")
     return ChannelModel(tuple(names), tuple(quantities), np.vstack(rows), np.vstack(drows), tuple(filters),
                         np.array(noise))
+
+
+def slowest_state(A_error: np.ndarray, names) -> str:
+    """The state that dominates the slowest mode of an estimator's error dynamics: what the
+    channels cannot see when that mode does not decay."""
+    ev, V = np.linalg.eig(A_error)
+    k = int(np.argmax(np.abs(ev)))
+    return str(names[int(np.argmax(np.abs(V[:, k])))])
+
+
+def not_detectable(who: str, rho: float, A_error: np.ndarray, names) -> str:
+    """The message of a Kalman predictor that does not converge."""
+    return (f"{who}: the Kalman predictor is not stable (spectral radius {rho:.6f}): the problem's channels do not "
+            f"show {slowest_state(A_error, names)!r}; measure more (a displacement or damper-displacement channel at "
+            "a damper's ends, or its force)")

@@ -30,7 +30,7 @@ import casadi as ca
 import numpy as np
 import scipy.linalg
 
-from studio.controllers.estimation import MIN_NOISE, channel_model
+from studio.controllers.estimation import MIN_NOISE, channel_model, not_detectable
 from studio.controllers.nmpc.model import PredictionModel
 from studio.errors import SolverError
 
@@ -144,7 +144,7 @@ def design_estimator(model: PredictionModel) -> EstimatorDesign:
                              channels.names)
     rho = design.predictor_spectral_radius()
     if not rho < 1:
-        raise SolverError(f"NMPC estimator: the Kalman predictor is not stable (spectral radius {rho:.6f})")
+        raise SolverError(not_detectable("NMPC estimator", rho, Az @ (np.eye(Az.shape[0]) - M @ H), names))
     return design
 
 
