@@ -19,7 +19,7 @@ sized from ``sz_arg``/``sz_res``/``sz_iw``/``sz_w`` at generation time, live in 
 
 from __future__ import annotations
 
-import datetime
+import hashlib
 import json
 import math
 import re
@@ -33,8 +33,9 @@ import numpy as np
 from studio.fileio import read_json
 from studio.errors import StudioInputError
 
-#: the flags the generated controller sources must compile with, warning-free
-STRICT_CFLAGS = ("-std=c99", "-pedantic", "-Wall", "-Wextra", "-Werror", "-O2")
+#: the flags the generated controller sources must compile with, warning-free, with gcc and clang
+#: in both precisions (-Wdouble-promotion: a float build computes in float only)
+STRICT_CFLAGS = ("-std=c99", "-pedantic", "-Wall", "-Wextra", "-Werror", "-Wconversion", "-Wdouble-promotion", "-O2")
 REALS = ("double", "float")
 MANIFEST = "codegen.json"
 MANIFEST_FORMAT = "studio-codegen"
@@ -173,6 +174,101 @@ def _use_wrapper_types(src: str, name: str) -> str:
     return src.replace(default, f'#include "{name}.h"\n#ifndef casadi_real\n#define casadi_real {name}_real\n#endif', 1)
 
 
+#: C99 <math.h> functions CasADi's output may call; a float build calls their ``f`` variants
+MATH_FUNCTIONS = ("fabs", "fmax", "fmin", "exp", "log", "sqrt", "sin", "cos", "tan", "asin", "acos", "atan", "atan2",
+                  "sinh", "cosh", "tanh", "asinh", "acosh", "atanh", "pow", "floor", "ceil", "fmod", "erf", "erfc",
+                  "log1p", "expm1", "log10", "copysign", "round", "trunc", "hypot", "cbrt", "remainder")
+#: the per-Function API CasADi exports besides the evaluation itself (unused by the wrapper)
+_EXPORT_SUFFIXES = ("checkout", "release", "incref", "decref", "n_in", "n_out", "default_in", "name_in", "name_out",
+                    "sparsity_in", "sparsity_out", "work", "work_bytes", "alloc_mem", "init_mem", "free_mem")
+_TOP_DEF = re.compile(r"^(?!static\b)(?:const\s+)?[A-Za-z_][\w]*\*?\s+\*?([A-Za-z_]\w*)\s*\([^;{]*\)\s*\{", re.M)
+_FLOAT_LITERAL = re.compile(r"(?<![\w.])(\d+\.\d*(?:[eE][+-]?\d+)?|\d+[eE][+-]?\d+)(?![\w.])")
+#: integer-to-real conversions in CasADi's runtime helpers, made explicit
+_RUNTIME_FIXES = (("((x-g0)*(ng-1)/dg)", "((x-g0)*(casadi_real)(ng-1)/dg)"),
+                  ("#define casadi_inf INFINITY", "#define casadi_inf ((casadi_real)INFINITY)"))
+_COMMENT_OR_STRING = re.compile(r'/\*.*?\*/|"(?:\\.|[^"\\])*"', re.S)
+
+
+def _code_parts(src: str, fix) -> str:
+    """Apply ``fix`` to the code of ``src``, leaving comments and string literals alone."""
+    out, pos = [], 0
+    for m in _COMMENT_OR_STRING.finditer(src):
+        out.append(fix(src[pos:m.start()]))
+        out.append(m.group(0))
+        pos = m.end()
+    out.append(fix(src[pos:]))
+    return "".join(out)
+
+
+def _body_end(src: str, open_brace: int) -> int:
+    depth = 0
+    for i in range(open_brace, len(src)):
+        c = src[i]
+        if c == "{":
+            depth += 1
+        elif c == "}":
+            depth -= 1
+            if depth == 0:
+                return i + 1
+    raise RuntimeError("unbalanced braces in CasADi output")
+
+
+def strip_unused_exports(src: str, keep: set[str]) -> str:
+    """Remove the top-level non-static functions of CasADi's file that are not in ``keep``
+    (``checkout``, ``n_in``, ``sparsity_out`` ... and ``casadi_version``), make its runtime
+    helpers (``casadi_fmax``, ``casadi_interpn`` ...) static, and drop the constant arrays no
+    code uses any more: the object then exports only the entry points the wrapper calls."""
+    pieces, pos = [], 0
+    for m in _TOP_DEF.finditer(src):
+        if m.start() < pos:
+            continue
+        fname = m.group(1)
+        end = _body_end(src, m.end() - 1)
+        if fname in keep:
+            continue
+        if fname.startswith("casadi_"):  # runtime helper: keep, file-local
+            pieces.append(src[pos:m.start()] + "static " + src[m.start():end])
+            pos = end
+        else:
+            pieces.append(src[pos:m.start()])
+            pos = end
+            while pos < len(src) and src[pos] == "\n":
+                pos += 1
+    pieces.append(src[pos:])
+    out = "".join(pieces)
+    for m in list(re.finditer(r"^static const casadi_(?:int|real) (casadi_\w+)\[\d+\] = [^;]*;\n", out, re.M)):
+        name = m.group(1)
+        if len(re.findall(rf"\b{name}\b", out)) == 2:  # its #define and its definition only
+            out = out.replace(m.group(0), "", 1)
+    return out
+
+
+def single_precision_clean(src: str, name: str) -> str:
+    """Make CasADi's C precision-generic: floating literals through ``<NAME>_LIT`` (``x`` or
+    ``xf``), math calls through ``<NAME>_MATH`` (``exp`` or ``expf``), and the double-as-boolean
+    idioms (``a=(!a)``, ``a?b:0``, ``a=(a<b)``) written with explicit comparisons and casts, so
+    that ``-Wconversion -Wdouble-promotion`` pass with gcc and clang in both precisions."""
+    NAME = name.upper()
+    math = re.compile(r"(?<![\w.])(" + "|".join(MATH_FUNCTIONS) + r")\s*\(")
+
+    def fix(code: str) -> str:
+        for before, after in _RUNTIME_FIXES:
+            code = code.replace(before, after)
+        code = _FLOAT_LITERAL.sub(lambda m: f"{NAME}_LIT({m.group(1)})", code)
+        code = math.sub(lambda m: f"{NAME}_MATH({m.group(1)})(", code)
+        # a=(!b): logical not of a real, stored as a real
+        code = re.sub(r"=\(!(a\d+)\);", r"=(\1==0 ? (casadi_real)1 : (casadi_real)0);", code)
+        # a=(b OP c) with a comparison or logic operator: an int stored as a real
+        code = re.sub(r"=\((a\d+)(<=|>=|==|!=|<|>)(a\d+)\);", r"=(\1\2\3 ? (casadi_real)1 : (casadi_real)0);", code)
+        code = re.sub(r"=\((a\d+)(&&|\|\|)(a\d+)\);", r"=((\1!=0)\2(\3!=0) ? (casadi_real)1 : (casadi_real)0);",
+                      code)
+        # a?b:0 on a real condition
+        code = re.sub(r"\((a\d+)\?(a\d+):0\)", r"(\1!=0 ? \2 : 0)", code)
+        return code
+
+    return _code_parts(src, fix)
+
+
 def forbidden_calls(src: str) -> list[str]:
     """Names of :data:`FORBIDDEN_CALLS` called in ``src`` (comments and strings ignored)."""
     code = re.sub(r"/\*.*?\*/", "", src, flags=re.S)
@@ -188,22 +284,54 @@ def _template(name: str) -> str:
 def _render(text: str, values: dict[str, str]) -> str:
     for k, v in values.items():
         text = text.replace(f"@{k}@", str(v))
-    left = sorted(set(re.findall(r"@([A-Za-z_]+)@", text)))
+    left = sorted(set(re.findall(r"@([A-Za-z_]+)@", text)) - {"design_hash"})  # filled in once all is rendered
     if left:
         raise RuntimeError(f"unrendered template keys: {left}")
     return text
 
 
-def _c_number(x: float) -> str:
+def _c_number(x: float, NAME: str) -> str:
+    """``x`` as a C constant of the program's real type (``<NAME>_LIT(...)``, ``<NAME>_HUGE``)."""
     if math.isinf(x):
-        return "HUGE_VAL" if x > 0 else "-HUGE_VAL"
-    return repr(float(x))
+        return f"{NAME}_HUGE" if x > 0 else f"-{NAME}_HUGE"
+    text = repr(float(x))
+    if "e" not in text and "." not in text:
+        text += ".0"
+    return f"{NAME}_LIT({text})"
 
 
-def _c_array(values, per_line: int = 4) -> str:
-    vals = [_c_number(v) for v in np.asarray(values, dtype=float).ravel()]
+def _c_array(values, NAME: str, per_line: int = 4) -> str:
+    vals = [_c_number(v, NAME) for v in np.asarray(values, dtype=float).ravel()]
     lines = [", ".join(vals[i:i + per_line]) for i in range(0, len(vals), per_line)]
     return "{\n  " + ",\n  ".join(lines) + "\n}"
+
+
+#: CMake toolchain files written beside the sources (arm-none-eabi-gcc, Cortex-M4F and Cortex-M7)
+TOOLCHAIN_FILES = ("cmake/arm-none-eabi.cmake",)
+
+
+def _casadi_header(name: str, funs, casadi_h: str) -> str:
+    """Prototypes of the entry points the wrapper calls, and their work sizes."""
+    NAME = name.upper()
+    lines = [f"/* {name}_casadi.h: entry points of {name}_casadi.c (generated by studio; do not edit). */",
+             f"#ifndef {NAME}_CASADI_H", f"#define {NAME}_CASADI_H", "", f'#include "{name}.h"', "",
+             "#ifndef casadi_real", f"#define casadi_real {name}_real", "#endif",
+             "#ifndef casadi_int", "#define casadi_int int", "#endif", ""]
+    for f in funs:
+        lines.append(f"int {f.name()}(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, "
+                     "int mem);")
+        for key in ("arg", "res", "iw", "w"):
+            m = re.search(rf"#define {re.escape(f.name())}_SZ_{key.upper()} (\d+)", casadi_h)
+            lines.append(f"#define {f.name()}_SZ_{key.upper()} {int(m.group(1)) if m else int(getattr(f, f'sz_{key}')())}")
+    lines += ["", f"#endif /* {NAME}_CASADI_H */", ""]
+    return "\n".join(lines)
+
+
+def _target_files(common: dict, design_hash: str) -> dict[str, str]:
+    """The embedded build files: the CMake toolchain file and the bare-metal replay harness."""
+    values = {**common, "design_hash": design_hash}
+    return {"cmake/arm-none-eabi.cmake": _render(_template("arm-none-eabi.cmake"), values),
+            f"{common['name']}_target.c": _render(_template("target.c"), values)}
 
 
 def _renamed(fun: ca.Function, new_name: str, expand: bool) -> ca.Function:
@@ -318,7 +446,8 @@ def emit_program(program: Program, out_dir: str | Path, real: str = "double", st
         gen.add(f)
     gen.generate(str(out) + "/")
     src_c = mark_parameters_used(_use_wrapper_types((out / casadi_c).read_text(), name))
-    src_h = _use_wrapper_types((out / f"{name}_casadi.h").read_text(), name)
+    src_c = single_precision_clean(strip_unused_exports(src_c, {f.name() for f in funs}), name)
+    src_h = (out / f"{name}_casadi.h").read_text()
     bad = forbidden_calls(src_c)
     if not bad:  # CasADi's QP templates include stdio.h whether or not they print
         src_c = src_c.replace("#include <stdio.h>\n", "#include <stddef.h>\n")
@@ -326,7 +455,6 @@ def emit_program(program: Program, out_dir: str | Path, real: str = "double", st
         raise StudioInputError(f"codegen {name}: CasADi's code for {', '.join(f.name() for f in funs)} calls "
                                f"{', '.join(bad)} (not allowed in a real-time controller)")
     (out / casadi_c).write_text(src_c)
-    (out / f"{name}_casadi.h").write_text(src_h)
 
     # work sizes of the generated C (its ``<fn>_SZ_*`` macros): SX temporaries are locals there,
     # so these can be smaller than the Function's own sz_w; the Function's are the fallback
@@ -338,6 +466,7 @@ def emit_program(program: Program, out_dir: str | Path, real: str = "double", st
             vals.append(int(m.group(1)) if m else int(getattr(f, f"sz_{key}")()))
         sz[key] = max(vals + [1])
     sz_arg, sz_res, sz_iw, sz_w = sz["arg"], sz["res"], sz["iw"], sz["w"]
+    (out / f"{name}_casadi.h").write_text(_casadi_header(name, funs, src_h))
 
     # 2. the wrapper
     state_names = {b.name for b in p.states}
@@ -357,11 +486,11 @@ def emit_program(program: Program, out_dir: str | Path, real: str = "double", st
         return f"st->{b}" if b in state_names else f"st->work.{b}"
 
     constants = [f"static const {name}_real {name}_input_limit[{len(p.inputs)}] = "
-                 + _c_array([ch.limit for ch in p.inputs]) + ";"]
+                 + _c_array([ch.limit for ch in p.inputs], NAME) + ";"]
     init = []
     for b in p.states:
         if b.size:
-            constants.append(f"static const {name}_real {name}_x0_{b.name}[{b.size}] = {_c_array(b.x0)};")
+            constants.append(f"static const {name}_real {name}_x0_{b.name}[{b.size}] = {_c_array(b.x0, NAME)};")
             init.append(f"  {name}_copy(st->{b.name}, {name}_x0_{b.name}, {b.size});")
     calls = []
     for c, f, label in zip(p.calls, funs, labels):
@@ -392,8 +521,9 @@ def emit_program(program: Program, out_dir: str | Path, real: str = "double", st
 
     lo, hi = (float(x) for x in p.output_range)
     common = {"name": name, "NAME": NAME, "real": real, "studio_version": __version__,
-              "casadi_version": ca.__version__, "date": datetime.date.today().isoformat(),
-              "sample_rate_hz": repr(float(p.sample_rate_hz)), "v_lo": repr(lo), "v_hi": repr(hi),
+              "casadi_version": ca.__version__, "design_hash": "@design_hash@",
+              "sample_rate_hz": repr(float(p.sample_rate_hz)), "v_lo": _c_number(lo, NAME), "v_hi": _c_number(hi, NAME),
+              "v_lo_text": repr(lo), "v_hi_text": repr(hi),
               "n_states": str(p.n_states), "n_inputs": str(len(p.inputs)),
               "csv_columns": ",".join(ch.name for ch in p.inputs), "title": p.title}
     desc = "\n".join(f" * {line}".rstrip() for line in p.description) or " *"
@@ -407,6 +537,9 @@ def emit_program(program: Program, out_dir: str | Path, real: str = "double", st
     assign_main = "\n".join(f"    m.{ch.name} = ({name}_real)values[{i}];" for i, ch in enumerate(p.inputs))
     assign_bench = "\n".join(f"      m.{ch.name} = ({name}_real)raw[k * {len(p.inputs)} + {i}];"
                              for i, ch in enumerate(p.inputs))
+    assign_target = "\n".join(f"    m.{ch.name} = ({name}_real)raw[k * {len(p.inputs)} + {i}];"
+                              for i, ch in enumerate(p.inputs))
+    common["assign_fields"] = assign_target
     files = {
         f"{name}.h": header,
         f"{name}.c": source,
@@ -415,7 +548,16 @@ def emit_program(program: Program, out_dir: str | Path, real: str = "double", st
         "Makefile": _render(_template("Makefile"), common),
         "CMakeLists.txt": _render(_template("CMakeLists.txt"), common),
     }
+    # the design hash: SHA-256 of the controller's code (comments aside), so two files with the same
+    # hash compute the same step; no date or path enters the files, so regenerating is byte-identical
+    digest = hashlib.sha256()
+    for text in (src_c, files[f"{name}.c"], files[f"{name}.h"]):
+        digest.update(re.sub(r"/\*.*?\*/", "", text, flags=re.S).encode())
+    design_hash = digest.hexdigest()
+    files = {k: v.replace("@design_hash@", design_hash) for k, v in files.items()}
+    files.update(_target_files(common, design_hash))
     for fname, text in files.items():
+        (out / fname).parent.mkdir(parents=True, exist_ok=True)
         (out / fname).write_text(text)
     if forbidden_calls(source) and strict:
         raise RuntimeError(f"codegen {name}: the wrapper calls {forbidden_calls(source)}")
@@ -426,9 +568,10 @@ def emit_program(program: Program, out_dir: str | Path, real: str = "double", st
         off += b.size
     manifest = {
         "format": MANIFEST_FORMAT, "format_version": MANIFEST_VERSION, "name": name, "title": p.title,
-        "real": real, "studio_version": __version__, "casadi_version": ca.__version__,
+        "real": real, "studio_version": __version__, "casadi_version": ca.__version__, "design_hash": design_hash,
         "files": {"headers": [f"{name}.h", f"{name}_casadi.h"], "sources": [f"{name}.c", casadi_c],
-                  "example": f"{name}_main.c", "bench": f"{name}_bench.c", "build": ["Makefile", "CMakeLists.txt"]},
+                  "example": f"{name}_main.c", "bench": f"{name}_bench.c", "target": f"{name}_target.c",
+                  "build": ["Makefile", "CMakeLists.txt", *TOOLCHAIN_FILES]},
         "inputs": [{"name": ch.name, "limit": ch.limit if math.isfinite(ch.limit) else None, "doc": ch.doc}
                    for ch in p.inputs],
         "states": [{"name": b.name, "size": b.size, "slice": offsets[b.name], "doc": b.doc} for b in p.states],
@@ -441,7 +584,7 @@ def emit_program(program: Program, out_dir: str | Path, real: str = "double", st
         "casadi_uses_stdio": "<stdio.h>" in src_c,
         "meta": p.meta,
     }
-    (out / MANIFEST).write_text(json.dumps(manifest, indent=1))
+    (out / MANIFEST).write_text(json.dumps(manifest, indent=1) + "\n")
     return GeneratedCode(out, name, manifest)
 
 
