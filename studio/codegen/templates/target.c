@@ -87,7 +87,7 @@ int main(int argc, char** argv) {
   t0 = SYST_CVR;
   empty = ticks_since(t0);
   cal = calibration();
-  top = stack_pointer() - 64;
+  top = stack_pointer() - 16; /* below paint()'s own frame */
   paint(top);
   @name@_init(&st);
   for (k = 0; k < n; ++k) {
@@ -114,7 +114,7 @@ int main(int argc, char** argv) {
   fclose(f);
   printf("{\"samples\": %ld, \"state_bytes\": %lu, \"stack_bytes\": %lu, \"empty_ticks\": %lu, "
          "\"calibration_ticks\": %lu, \"calibration_instructions\": 1000, \"design_hash\": \"%s\"}\n",
-         n, (unsigned long)sizeof(@name@_state), (unsigned long)((uintptr_t)(top + 64) - (uintptr_t)low),
+         n, (unsigned long)sizeof(@name@_state), (unsigned long)((uintptr_t)(top + 16) - (uintptr_t)low),
          (unsigned long)empty, (unsigned long)cal, @name@_design_hash);
   free(raw);
   free(volts);
