@@ -43,7 +43,7 @@ from studio.errors import StudioInputError
 from studio.sensors import MEASUREMENT_NAMES, N_MEAS
 
 ZERO_VELOCITY_THRESHOLD = 2.0e-3  # m/s
-#: Runtime table: 41 points a side, dense near rho = 0 (spacing 0.19 mm/s there, 15 mm/s at the ends)
+#: Points a side of the former fixed table grid (:func:`scheduling_grid`), for ``grid_points``
 RUNTIME_GRID_POINTS = 41
 ACC2 = MEASUREMENT_NAMES.index("floor2_acc_m_s2")
 RHO = MEASUREMENT_NAMES.index("base_vel_m_s")
@@ -70,7 +70,16 @@ def antiwindup_gain(Ad, Cd, weight: float = 1.0) -> np.ndarray:
 
 @dataclass(frozen=True)
 class LPVRuntime:
-    """Discrete controller tables on a uniform rho grid (what the 500 Hz loop needs)."""
+    """Discrete controller tables on a rho grid (what the 500 Hz loop needs).
+
+    ``mirror``: the state signs ``s`` of the design's mirror symmetry (``None``: none found, the
+    grid covers both signs of rho). With it the tables hold ``rho > 0`` only and, for
+    ``rho < 0``, ``Ad(-r) = S Ad(r) S``, ``Bd(-r) = S Bd(r)``, ``Cd(-r) = -Cd(r) S``,
+    ``Dd(-r) = -Dd(r)``, ``L(-r) = -S L(r)`` with ``S = diag(s)``: the plant's symmetry
+    ``A(-rho) = A(rho)``, ``B2(-rho) = -B2(rho)`` carried through synthesis, Tustin and the
+    anti-windup Riccati equation. ``transform``: the constant state transformation ``T`` of the
+    tables (``x_design = T x``), a balanced realisation for single-precision arithmetic.
+    """
 
     rho_grid: np.ndarray   # (G,) m/s, increasing
     Ad: np.ndarray         # (G, n, n)
@@ -81,38 +90,205 @@ class LPVRuntime:
     dt: float
     v_max: float
     zero_velocity_threshold: float = ZERO_VELOCITY_THRESHOLD
+    mirror: np.ndarray | None = None     # (n,) state signs +-1
+    transform: np.ndarray | None = None  # (n, n)
 
     @property
     def n_states(self) -> int:
         return self.Ad.shape[1]
 
+    @property
+    def table_entries(self) -> int:
+        """Numbers in the tables (grid and matrices): what the generated C keeps in flash."""
+        return int(self.rho_grid.size + sum(getattr(self, k).size for k in ("Ad", "Bd", "Cd", "Dd", "L")))
+
     def to_dict(self) -> dict:
-        return {k: (getattr(self, k).tolist() if isinstance(getattr(self, k), np.ndarray) else getattr(self, k))
-                for k in ("rho_grid", "Ad", "Bd", "Cd", "Dd", "L", "dt", "v_max", "zero_velocity_threshold")}
+        out = {k: (getattr(self, k).tolist() if isinstance(getattr(self, k), np.ndarray) else getattr(self, k))
+               for k in ("rho_grid", "Ad", "Bd", "Cd", "Dd", "L", "dt", "v_max", "zero_velocity_threshold",
+                         "mirror", "transform")}
+        return out
 
     @classmethod
     def from_dict(cls, d: dict) -> "LPVRuntime":
         arr = {k: np.asarray(d[k], dtype=float) for k in ("rho_grid", "Ad", "Bd", "Cd", "Dd", "L")}
+        opt = {k: (np.asarray(d[k], dtype=float) if d.get(k) is not None else None) for k in ("mirror", "transform")}
         return cls(**arr, dt=float(d["dt"]), v_max=float(d["v_max"]),
-                   zero_velocity_threshold=float(d["zero_velocity_threshold"]))
+                   zero_velocity_threshold=float(d["zero_velocity_threshold"]), **opt)
+
+
+#: Largest relative interpolation error of the tables (2-norm of the interpolated discrete
+#: matrices against the exact discretisation, between grid points): 0.15 %, what the former
+#: fixed grid of 41 points a side achieved
+TABLE_TOLERANCE = 1.5e-3
+#: relative tolerance of the numerical check of the mirror symmetry
+MIRROR_TOLERANCE = 1e-9
+
+
+def _discrete(design, rho: float, dt: float):
+    return tustin(*(np.atleast_2d(np.asarray(m, float)) for m in design.controller_matrices(rho)), dt)
+
+
+def _relative_error(approx, exact) -> float:
+    num = max(np.linalg.norm(a - e, 2) for a, e in zip(approx, exact))
+    return num / max(np.linalg.norm(e, 2) for e in exact)
+
+
+def mirror_signs(design, dt: float, rho_max: float) -> np.ndarray | None:
+    """The state signs ``s`` with ``K(-r) = (S Ad S, S Bd, -Cd S, -Dd)`` at every tested ``r``
+    (the discrete controller at ``rho`` in terms of the one at ``-rho``), or ``None``."""
+    tests = rho_max * np.array([1e-6, 0.013, 0.1, 0.37, 0.71, 1.0])
+    Ad, Bd, Cd, Dd = _discrete(design, float(tests[2]), dt)
+    Am, Bm, Cm, Dm = _discrete(design, -float(tests[2]), dt)
+    k = int(np.argmax(np.abs(Bd[:, 0])))
+    if Bd[k, 0] == 0.0:
+        return None
+    sk = np.sign(Bm[k, 0] / Bd[k, 0])
+    col = Ad[k, :] * Am[k, :]
+    if np.any(col == 0):
+        return None
+    s = sk * np.sign(col)
+    S = np.diag(s)
+    for r in tests:
+        plus, minus = _discrete(design, float(r), dt), _discrete(design, -float(r), dt)
+        mirrored = (S @ plus[0] @ S, S @ plus[1], -plus[2] @ S, -plus[3])
+        if _relative_error(mirrored, minus) > MIRROR_TOLERANCE:
+            return None
+    return s
+
+
+def balancing_transform(Ad: np.ndarray, Bd: np.ndarray, Cd: np.ndarray, mirror: np.ndarray | None) -> np.ndarray:
+    """A constant ``T`` (``x_old = T x_new``) that balances the tabulated controllers: the
+    controllability and observability Gramians, averaged over the grid, become equal and
+    diagonal. Synthesised realisations can be very unbalanced (entries from 1e-3 to 1e6,
+    condition numbers of 1e12): in single precision their rounding errors then grow to volts,
+    in a balanced realisation they stay near float resolution. With a mirror symmetry ``T`` is
+    block-diagonal in the states of equal sign, so that it commutes with ``S``. The identity if
+    a Gramian is not positive definite (an unstable grid point)."""
+    n = Ad.shape[1]
+    Wc, Wo = np.zeros((n, n)), np.zeros((n, n))
+    try:
+        for A, B, C in zip(Ad, Bd, Cd):
+            wc = scipy.linalg.solve_discrete_lyapunov(A, B @ B.T)
+            wo = scipy.linalg.solve_discrete_lyapunov(A.T, C.T @ C)
+            Wc += wc / np.trace(wc)
+            Wo += wo / np.trace(wo)
+    except (np.linalg.LinAlgError, ValueError):
+        return np.eye(n)
+    blocks = [np.arange(n)] if mirror is None else [np.flatnonzero(mirror > 0), np.flatnonzero(mirror < 0)]
+    T = np.zeros((n, n))
+    for idx in blocks:
+        if idx.size == 0:
+            continue
+        wc, wo = Wc[np.ix_(idx, idx)], Wo[np.ix_(idx, idx)]
+        wc, wo = (wc + wc.T) / 2, (wo + wo.T) / 2
+        try:
+            Lc = np.linalg.cholesky(wc)
+            U, sv, _ = np.linalg.svd(Lc.T @ wo @ Lc)
+        except np.linalg.LinAlgError:
+            return np.eye(n)
+        if not np.all(sv > 1e-300):
+            return np.eye(n)
+        T[np.ix_(idx, idx)] = Lc @ U @ np.diag(sv ** -0.25)
+    if not np.all(np.isfinite(T)) or np.linalg.cond(T) > 1e14:
+        return np.eye(n)
+    return T
+
+
+def error_bounded_grid(design, dt: float, lo: float, hi: float, tolerance: float = TABLE_TOLERANCE,
+                       checks: int = 9, transform: np.ndarray | None = None, breaks=()) -> np.ndarray:
+    """Grid points over ``[lo, hi]`` (same sign) between which linear interpolation of the
+    discrete matrices has relative error at most ``tolerance`` (checked at ``checks`` interior
+    points of every interval): intervals are halved in ``sqrt(|rho|)`` (the controller varies
+    fastest near zero) until they pass, then a greedy pass merges neighbours that still pass.
+    ``transform``: measure the error in the coordinates ``x_design = T x``; ``breaks``: points
+    kept in any case (the synthesis grid, where the design's matrices have kinks)."""
+    cache: dict[float, tuple] = {}
+    T = np.eye(design.n_states) if transform is None else transform
+    Ti = np.linalg.inv(T)
+
+    def exact(r):
+        if r not in cache:
+            Ad, Bd, Cd, Dd = _discrete(design, r, dt)
+            cache[r] = (Ti @ Ad @ T, Ti @ Bd, Cd @ T, Dd)
+        return cache[r]
+
+    def passes(a, b):
+        Ma, Mb = exact(a), exact(b)
+        for t in np.arange(1, checks + 1) / (checks + 1):
+            r = a + t * (b - a)
+            approx = [(1 - t) * x + t * y for x, y in zip(Ma, Mb)]
+            if _relative_error(approx, exact(float(r))) > tolerance:
+                return False
+        return True
+
+    sign = 1.0 if hi > 0 else -1.0
+    u_lo, u_hi = np.sqrt(abs(lo)), np.sqrt(abs(hi))
+    to_rho = lambda u: float(sign * u * u)  # noqa: E731
+    inner = sorted({float(np.sqrt(abs(b))) for b in breaks if u_lo < np.sqrt(abs(b)) < u_hi and np.sign(b) == sign})
+    points = [u_lo, *inner, u_hi]
+    fixed = set(points)
+    i = 0
+    while i < len(points) - 1:
+        a, b = points[i], points[i + 1]
+        if passes(to_rho(a), to_rho(b)) or b - a < 1e-9:
+            i += 1
+        else:
+            points.insert(i + 1, 0.5 * (a + b))
+    kept = [points[0]]
+    j = 0
+    while j < len(points) - 1:
+        k = j + 1
+        while k + 1 < len(points) and points[k] not in fixed and passes(to_rho(points[j]), to_rho(points[k + 1])):
+            k += 1
+        kept.append(points[k])
+        j = k
+    rho = np.array([to_rho(u) for u in kept])
+    return np.sort(rho)
 
 
 def runtime_from_design(design, dt: float, v_max: float, grid_points: int | None = None, antiwindup: bool = True,
-                        aw_weight: float = 1.0, zero_velocity_threshold: float = ZERO_VELOCITY_THRESHOLD) -> LPVRuntime:
-    """Discretise a synthesised design on :func:`scheduling_grid` over its scheduling range."""
+                        aw_weight: float = 1.0, zero_velocity_threshold: float = ZERO_VELOCITY_THRESHOLD,
+                        tolerance: float = TABLE_TOLERANCE, balance: bool = True) -> LPVRuntime:
+    """Discretise a synthesised design over its scheduling range.
+
+    The grid: ``grid_points`` per side on :func:`scheduling_grid`, or (default) the
+    :func:`error_bounded_grid` for ``tolerance``. Where the design has the mirror symmetry
+    (:func:`mirror_signs`) only ``rho > 0`` is tabulated. ``balance``: tables in the balanced
+    coordinates of :func:`balancing_transform` (same input-output behaviour)."""
     rho_max = float(np.max(np.abs(design.grid)))
-    rho = scheduling_grid(rho_max, grid_points or RUNTIME_GRID_POINTS)
-    mats = [tustin(*(np.atleast_2d(np.asarray(m, float)) for m in design.controller_matrices(r)), dt) for r in rho]
+    mirror = mirror_signs(design, dt, rho_max)
+    # the balancing transformation, from the controllers at the synthesis grid points
+    ref = np.unique(np.clip(np.abs(np.asarray(design.grid, dtype=float)), ZERO_SPLIT, rho_max))
+    ref = ref if mirror is not None else np.concatenate([-ref[::-1], ref])
+    mats = [_discrete(design, float(r), dt) for r in ref]
+    T = balancing_transform(*(np.stack([m[i] for m in mats]) for i in range(3)), mirror) if balance \
+        else np.eye(design.n_states)
+    if grid_points:
+        rho = scheduling_grid(rho_max, grid_points)
+        if mirror is not None:
+            rho = rho[rho > 0]
+    else:
+        kw = dict(tolerance=tolerance, transform=T, breaks=np.asarray(design.grid, dtype=float))
+        rho = error_bounded_grid(design, dt, ZERO_SPLIT, rho_max, **kw)
+        if mirror is None:
+            rho = np.concatenate([error_bounded_grid(design, dt, -rho_max, -ZERO_SPLIT, **kw), rho])
+    mats = [_discrete(design, float(r), dt) for r in rho]
     Ad, Bd, Cd, Dd = (np.stack([m[i] for m in mats]) for i in range(4))
-    if antiwindup:
+    if antiwindup:  # in the design's coordinates (the Riccati weights are not invariant under T)
         L = np.stack([antiwindup_gain(Ad[i], Cd[i], aw_weight) for i in range(rho.size)])
     else:
         L = np.zeros_like(Bd)
-    return LPVRuntime(rho, Ad, Bd, Cd, Dd, L, dt, v_max, zero_velocity_threshold)
+    Ti = np.linalg.inv(T)
+    Ad = np.einsum("ij,gjk,kl->gil", Ti, Ad, T)
+    Bd = np.einsum("ij,gjk->gik", Ti, Bd)
+    Cd = np.einsum("gij,jk->gik", Cd, T)
+    L = np.einsum("ij,gjk->gik", Ti, L)
+    return LPVRuntime(rho, Ad, Bd, Cd, Dd, L, dt, v_max, zero_velocity_threshold, mirror, T)
 
 
 #: Half-width (m/s) of the grid interval that straddles rho = 0: the input matrix has the Coulomb
-#: term ``f_b sign(rho)``, so the controller jumps there and the table holds both one-sided limits.
+#: term ``f_b sign(rho)``, so the controller jumps there and the table holds both one-sided limits
+#: (with the mirror symmetry, the table starts at ``+ZERO_SPLIT``).
 ZERO_SPLIT = 1.0e-9
 
 
@@ -133,17 +309,33 @@ def _packed(runtime: LPVRuntime) -> np.ndarray:
                      for i in range(len(runtime.rho_grid))])
 
 
+def _mirror_pattern(runtime: LPVRuntime) -> np.ndarray:
+    """Per packed entry the factor (+-1) that maps the table at ``|rho|`` to ``-|rho|``."""
+    s = runtime.mirror
+    n = runtime.n_states
+    return np.concatenate([np.outer(s, s).ravel(order="F"), s, -s, [-1.0], -s]) if n else np.array([-1.0])
+
+
 def interpolated(runtime: LPVRuntime, rho):
     """``(Ad, Bd, Cd, Dd, L)`` at ``rho`` (symbolic or numeric), linear between grid points.
 
-    One CasADi linear interpolant over the packed tables: a table look-up (O(1) in the grid
-    size) both in the compiled simulator and in the generated C.
+    One CasADi linear interpolant over the packed tables with a binary-search look-up, both in
+    the compiled simulator and in the generated C; with a mirror symmetry, the look-up at
+    ``|rho|`` and the signs of :func:`_mirror_pattern` for ``rho < 0``.
     """
     n = runtime.n_states
     table = _packed(runtime)
-    lut = ca.interpolant("lpv_tables", "linear", [runtime.rho_grid.tolist()], table.T.ravel(order="F").tolist())
-    r = ca.fmin(ca.fmax(rho, float(runtime.rho_grid[0])), float(runtime.rho_grid[-1]))
-    flat = lut(r)
+    lut = ca.interpolant("lpv_tables", "linear", [runtime.rho_grid.tolist()], table.T.ravel(order="F").tolist(),
+                         {"lookup_mode": ["binary"]})
+    if runtime.mirror is not None:
+        r = ca.fmin(ca.fmax(ca.fabs(rho), float(runtime.rho_grid[0])), float(runtime.rho_grid[-1]))
+        flat = lut(r)
+        sgn = 1 - 2 * (rho < 0)
+        pattern = _mirror_pattern(runtime)
+        flat = ca.vertcat(*[flat[i] * sgn if pattern[i] < 0 else flat[i] for i in range(pattern.size)])
+    else:
+        r = ca.fmin(ca.fmax(rho, float(runtime.rho_grid[0])), float(runtime.rho_grid[-1]))
+        flat = lut(r)
     sizes = [(n, n), (n, 1), (1, n), (1, 1), (n, 1)]
     out, k = [], 0
     for rows, cols in sizes:
@@ -179,19 +371,24 @@ class LPVController(CasadiController):
 
 def interpolation_error(design, runtime: LPVRuntime, factor: int = 10) -> dict:
     """Largest relative error of the interpolated discrete matrices against the exact
-    discretisation, on a grid ``factor`` times denser than the runtime's."""
+    discretisation (in the tables' coordinates), on a grid ``factor`` times denser than the
+    runtime's; with a mirror symmetry on both signs of rho."""
     g = runtime.rho_grid
     # every interval but the one straddling the jump at rho = 0 (it holds both one-sided limits)
     rho = np.concatenate([np.linspace(a, b, factor, endpoint=False) for a, b in zip(g[:-1], g[1:])
                           if not (a < 0 < b)] + [g[-1:]])
+    if runtime.mirror is not None:
+        rho = np.concatenate([-rho[::-1], rho])
+    T = runtime.transform if runtime.transform is not None else np.eye(runtime.n_states)
+    Ti = np.linalg.inv(T)
     worst, where = 0.0, float(rho[0])
     for r in rho:
-        exact = tustin(*(np.atleast_2d(np.asarray(m, float)) for m in design.controller_matrices(r)), runtime.dt)
+        Ad, Bd, Cd, Dd = _discrete(design, float(r), runtime.dt)
+        exact = (Ti @ Ad @ T, Ti @ Bd, Cd @ T, Dd)
         approx = [np.asarray(m) for m in interpolated(runtime, float(r))[:4]]
-        num = max(np.linalg.norm(a - e, 2) for a, e in zip(approx, exact))
-        den = max(np.linalg.norm(e, 2) for e in exact)
-        if num / den > worst:
-            worst, where = num / den, float(r)
+        err = _relative_error(approx, exact)
+        if err > worst:
+            worst, where = err, float(r)
     return {"max_relative_error": worst, "at_rho": where, "check_points": int(rho.size)}
 
 
@@ -217,12 +414,18 @@ def default_design(problem):
     return _DESIGNS[key]
 
 
+_RUNTIMES: dict[tuple, tuple] = {}
+
+
 def controller_for(problem, design=None, antiwindup: bool = True, name: str = "lpv") -> LPVController:
     design = design if design is not None else default_design(problem)
     if not getattr(design.verification, "verified", False):
         raise StudioInputError("the LPV design is not verified: refusing to run it")
-    rt = runtime_from_design(design, problem.sensors.dt, problem.damper.v_max, antiwindup=antiwindup)
-    return LPVController(rt, name)
+    key = (id(design), problem.sensors.dt, problem.damper.v_max, antiwindup)
+    if key not in _RUNTIMES or _RUNTIMES[key][0] is not design:  # building the error-bounded grid takes seconds
+        _RUNTIMES[key] = (design, runtime_from_design(design, problem.sensors.dt, problem.damper.v_max,
+                                                      antiwindup=antiwindup))
+    return LPVController(_RUNTIMES[key][1], name)
 
 
 def _factory(problem, arg):
