@@ -10,7 +10,8 @@ about 20 ns, is included and reported; ``max_ns`` includes the shared host's pre
 ``wcet_ns`` is the slowest sample of the per-sample fastest repeat). Prints, last, a JSON object with ``median_ns``,
 ``max_ns``, ``budget_ns`` (2,000,000: one sample at 500 Hz), ``code_bytes``,
 ``static_ram_bytes`` of the timed controller (``controller``: LPV if available), ``controllers`` with the same
-figures for each, and ``peak_rss_mb``. Goal: median at most 1 us.
+figures for each (with ``x86_instructions_per_step``: valgrind's callgrind count inside the step,
+mean over the first 5,000 samples, deterministic), and ``peak_rss_mb``. Goal: median at most 1 us.
 
     python benchmarks/codegen.py [--repeats 20]
 """
@@ -24,6 +25,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import emit  # noqa: E402  (prints the figures with json.dumps as the last line)
 
 from studio.codegen import GeneratedController, generate, measure, time_step  # noqa: E402
+from studio.codegen.build import BuildError, callgrind_instructions  # noqa: E402
 from studio.codegen.report import BUDGET_NS, RecordingController  # noqa: E402
 from studio.controllers.registry import known_kinds, resolve  # noqa: E402
 from studio.errors import StudioError  # noqa: E402
@@ -41,6 +43,13 @@ def bench(problem, spec: str, work: Path, repeats: int) -> dict:
     t = time_step(d, rec.raw, repeats=repeats)
     t32 = time_step(d, rec.raw, repeats=repeats, real="float")
     sizes = measure(d)
+    try:  # deterministic beside the noisy nanoseconds: x86 instructions per step (valgrind)
+        ir = callgrind_instructions(d, rec.raw[:, :5000])["instructions_per_step"]
+        ir32 = callgrind_instructions(d, rec.raw[:, :5000], real="float")["instructions_per_step"]
+    except BuildError as exc:
+        print(f"{setup.name}: no instruction count ({exc})", file=sys.stderr)
+        ir = ir32 = None
+    print(f"{setup.name}: x86 instructions per step {ir} (float {ir32})", file=sys.stderr)
     print(f"{setup.name}: {t['samples']} samples x {repeats}: median {t['median_ns']} ns, p99 {t['p99_ns']} ns, "
           f"max {t['max_ns']} ns, per-sample best-of-repeats worst {t['wcet_ns']} ns "
           f"(timer {t['timer_overhead_ns']} ns; untimed mean {t['untimed_mean_ns']:.0f} ns); "
@@ -51,7 +60,8 @@ def bench(problem, spec: str, work: Path, repeats: int) -> dict:
             "timer_overhead_ns": t["timer_overhead_ns"], "untimed_mean_ns": t["untimed_mean_ns"],
             "float_median_ns": t32["median_ns"], "float_max_ns": t32["max_ns"], "samples": t["samples"],
             "repeats": repeats, "code_bytes": sizes.code_bytes, "static_ram_bytes": sizes.static_ram_bytes,
-            "state_bytes": sizes.state_bytes, "stack_bytes_bound": sizes.stack_bytes_bound}
+            "state_bytes": sizes.state_bytes, "stack_bytes_bound": sizes.stack_bytes_bound,
+            "x86_instructions_per_step": ir, "x86_float_instructions_per_step": ir32}
 
 
 def main() -> None:

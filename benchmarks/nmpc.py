@@ -9,7 +9,9 @@ preemptions; ``rti_wcet_us`` the slowest sample of the per-sample fastest repeat
 worst case on this record). The IPOPT reference is timed per solve (wall clock around the
 CasADi call, warm-started, tolerance 1e-8) in its closed loop over the first ``--ipopt-seconds``
 of the same case. Prints, last, a JSON object with ``rti_median_us``, ``rti_max_us``,
-``ipopt_median_us``, ``horizon``, ``static_ram_bytes`` and more. Goals: RTI median at most
+``ipopt_median_us``, ``horizon``, ``static_ram_bytes``, ``rti_x86_instructions_per_step``
+(valgrind's callgrind count inside the step, mean over the first ``--callgrind-samples``
+samples: deterministic, unlike the timings) and more. Goals: RTI median at most
 100 us, max at most 500 us, horizon at least 20, static RAM within 64 KB.
 
     python benchmarks/nmpc.py [--repeats 20] [--ipopt-seconds 2]
@@ -27,6 +29,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import emit  # prints the figures with json.dumps as the last line
 
 from studio.codegen import GeneratedController, generate, measure, time_step
+from studio.codegen.build import BuildError, callgrind_instructions
 from studio.codegen.report import RecordingController
 from studio.controllers.nmpc import NMPCRTI, NMPCIpopt
 from studio.excitation import GroundMotion
@@ -39,6 +42,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=20)
     ap.add_argument("--ipopt-seconds", type=float, default=2.0)
+    ap.add_argument("--callgrind-samples", type=int, default=500, help="samples counted under valgrind")
     args = ap.parse_args()
     problem = default_problem()
     rti = NMPCRTI(problem)
@@ -62,6 +66,11 @@ def main() -> None:
         r_c = simulate(problem, motion, rec, noise_seed=1)
         timing = time_step(d, rec.raw, repeats=args.repeats)
         sizes = measure(d)
+        try:  # deterministic beside the noisy microseconds: x86 instructions per step (valgrind)
+            ir = callgrind_instructions(d, rec.raw[:, :args.callgrind_samples])["instructions_per_step"]
+        except BuildError as exc:
+            print(f"no instruction count: {exc}", file=sys.stderr)
+            ir = None
     dv = float(np.max(np.abs(r_c.voltage - r_py.voltage)))
     print(f"RTI in C: {timing['samples']} samples x {args.repeats}: median {timing['median_ns'] / 1e3:.1f} us, "
           f"p99 {timing['p99_ns'] / 1e3:.1f} us, max {timing['max_ns'] / 1e3:.1f} us, per-sample best-of-repeats "
@@ -83,6 +92,7 @@ def main() -> None:
         "rti_median_us": timing["median_ns"] / 1e3, "rti_max_us": timing["max_ns"] / 1e3,
         "rti_p99_us": timing["p99_ns"] / 1e3, "rti_wcet_us": timing["wcet_ns"] / 1e3,
         "rti_untimed_mean_us": timing["untimed_mean_ns"] / 1e3, "rti_samples": timing["samples"],
+        "rti_x86_instructions_per_step": ir, "callgrind_samples": args.callgrind_samples,
         "repeats": args.repeats,
         "ipopt_median_us": float(np.median(solve)), "ipopt_p99_us": float(np.percentile(solve, 99)),
         "ipopt_max_us": float(solve.max()), "ipopt_solves": int(solve.size),

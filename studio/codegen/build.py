@@ -251,3 +251,34 @@ def time_step(directory: str | Path, raw: np.ndarray, repeats: int = 10, real: s
         if proc.returncode != 0:
             raise BuildError(f"timing harness failed: {proc.stderr[-2000:]}")
     return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def callgrind_instructions(directory: str | Path, raw: np.ndarray, real: str | None = None) -> dict:
+    """Instructions per ``<name>_step`` on this host, counted by ``valgrind --tool=callgrind``
+    (deterministic, unlike the nanoseconds): the timing harness over ``raw`` (n_inputs x N) once,
+    collecting only inside the step; the harness calls it twice per sample (a timed and an
+    untimed pass). Returns ``instructions_per_step`` (mean, inclusive of everything the step
+    calls), ``calls`` and ``valgrind`` (its version); raises :class:`BuildError` without valgrind."""
+    import re as _re
+
+    vg = shutil.which("valgrind")
+    if vg is None:
+        raise BuildError("valgrind not found (Debian: apt-get install valgrind; see .ci/setup-system)")
+    raw = np.asarray(raw, dtype=float)
+    name = read_manifest(directory)["name"]
+    with tempfile.TemporaryDirectory() as tmp:
+        exe = build_program(directory, "bench", Path(tmp) / "bench", real=real)
+        data = Path(tmp) / "raw.bin"
+        np.ascontiguousarray(raw.T, dtype="<f8").tofile(data)
+        out = Path(tmp) / "callgrind.out"
+        proc = subprocess.run([vg, "--tool=callgrind", f"--toggle-collect={name}_step", f"--callgrind-out-file={out}",
+                               str(exe), str(data), "1"], capture_output=True, text=True)
+        if proc.returncode != 0:
+            raise BuildError(f"callgrind run failed: {proc.stderr[-2000:]}")
+        text = out.read_text()
+        version = subprocess.run([vg, "--version"], capture_output=True, text=True).stdout.strip()
+    m = _re.search(r"^(?:summary|totals):\s+(\d+)", text, _re.M)
+    if m is None:
+        raise BuildError("callgrind wrote no instruction total")
+    calls = 2 * raw.shape[1]
+    return {"instructions_per_step": int(m.group(1)) / calls, "calls": calls, "valgrind": version}
