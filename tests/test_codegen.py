@@ -47,7 +47,8 @@ def el_centro(problem, co, co_dir):
 @pytest.mark.parametrize("real", ["double", "float"])
 def test_sources_compile_with_the_strict_flags_and_call_no_malloc_or_io(co_dir, tmp_path, real):
     m = json.loads((co_dir / "codegen.json").read_text())
-    assert STRICT_CFLAGS == ("-std=c99", "-pedantic", "-Wall", "-Wextra", "-Werror", "-O2")
+    assert STRICT_CFLAGS == ("-std=c99", "-pedantic", "-Wall", "-Wextra", "-Werror", "-Wconversion", "-Wdouble-promotion",
+                            "-O2")
     undefined, defined = set(), set()
     for src in m["files"]["sources"]:
         text = (co_dir / src).read_text()

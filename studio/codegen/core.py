@@ -236,6 +236,17 @@ def strip_unused_exports(src: str, keep: set[str]) -> str:
                 pos += 1
     pieces.append(src[pos:])
     out = "".join(pieces)
+    removed = True
+    while removed:  # file-local functions nothing calls any more (helpers of what was removed)
+        removed = False
+        for m in re.finditer(r"^static [^\n;=]*?\b(casadi_\w+)\s*\([^;{]*\)\s*\{", out, re.M):
+            if len(re.findall(rf"\b{m.group(1)}\b", out)) <= 2:  # its #define and its definition
+                end = _body_end(out, m.end() - 1)
+                while end < len(out) and out[end] == "\n":
+                    end += 1
+                out = out[:m.start()] + out[end:]
+                removed = True
+                break
     for m in list(re.finditer(r"^static const casadi_(?:int|real) (casadi_\w+)\[\d+\] = [^;]*;\n", out, re.M)):
         name = m.group(1)
         if len(re.findall(rf"\b{name}\b", out)) == 2:  # its #define and its definition only
