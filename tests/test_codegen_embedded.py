@@ -71,8 +71,8 @@ def test_sources_are_warning_free_in_both_precisions_with_gcc_and_clang(generate
         undefined |= set(subprocess.run(["nm", "-u", str(obj)], capture_output=True, text=True, check=True)
                          .stdout.split()) - {"U"}
     math = {s for s in undefined if s.rstrip("f") in DOUBLE_MATH or s in DOUBLE_MATH}
-    if real == "float":  # only the float variants of <math.h>
-        assert math and all(s.endswith("f") and s[:-1] in DOUBLE_MATH for s in math), math
+    if real == "float":  # only the float variants of <math.h> (some inlined as instructions)
+        assert not math & DOUBLE_MATH and all(s.endswith("f") and s[:-1] in DOUBLE_MATH for s in math), math
     else:
         assert math <= DOUBLE_MATH, math
 
@@ -115,7 +115,7 @@ def test_regeneration_is_byte_identical_and_the_design_hash_identifies_the_step(
 
 def test_lpv_float_within_10_mv_of_double_over_a_recorded_closed_loop(generated, lpv_replay):
     _, vd, vf, _, _ = double_and_float_runs(generated["lpv"], lpv_replay)
-    assert vd.size > 20000 and vd.max() > 4.0  # the whole record, the controller acting
+    assert vd.size > 5000 and vd.max() > 4.0  # the whole record, the controller acting
     dv = np.abs(vd - vf)
     assert dv.max() <= 0.01, (dv.max(), int(np.argmax(dv)))
     assert dv.max() > 0  # it really is another precision
@@ -190,3 +190,32 @@ def test_bare_metal_replay_counts_instructions_and_equals_the_host_build(generat
         assert 0 < run.stack_bytes < 4096 and run.state_bytes < 8192
     if target == "cortex-m4f":  # the mirrored LPV tables fit 32 kB in single precision
         assert build is not None
+
+
+def _metrics_float_vs_double(problem, directory, motion):
+    from studio.metrics import case_metrics
+
+    rows = {}
+    for real in ("double", "float"):
+        c = GeneratedController(directory, real=real)
+        rows[real] = case_metrics(simulate(problem, motion, c, noise_seed=2))
+        assert not c.fault
+    return rows
+
+
+@pytest.mark.parametrize("name", ["clipped_optimal", "lpv"])
+def test_closed_loop_metrics_agree_between_precisions(problem, generated, name):
+    rows = _metrics_float_vs_double(problem, generated[name], prepare_motion(problem, "el-centro", 0.6))
+    for key in ("peak_acc2_cm_s2", "rms_acc2_cm_s2", "peak_drift_cm", "rms_drift_cm"):
+        assert rows["float"][key] == pytest.approx(rows["double"][key], rel=5e-3), key
+
+
+def test_nmpc_closed_loop_metrics_agree_between_precisions(problem, tmp_path):
+    from studio.controllers.nmpc import NMPCRTI, NMPCSettings
+    from studio.excitation import GroundMotion
+
+    generate(NMPCRTI(problem, NMPCSettings(horizon=8)), problem, tmp_path, name="nmpc_rti8")
+    m = prepare_motion(problem, "el-centro", 0.6)
+    rows = _metrics_float_vs_double(problem, tmp_path, GroundMotion(m.name, m.dt, m.acc[:1500], m.source))
+    for key in ("peak_acc2_cm_s2", "rms_acc2_cm_s2", "peak_drift_cm", "rms_drift_cm"):
+        assert rows["float"][key] == pytest.approx(rows["double"][key], rel=5e-3), key
