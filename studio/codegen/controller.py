@@ -87,8 +87,12 @@ def controller_program(controller: CasadiController, problem: Problem, name: str
                          f"{N_RAW} second-order {problem.sensors.lowpass_hz:g} Hz low-pass filters, "
                          "previous filtered x_b"),
               StateBlock("controller", np.asarray(controller.x0, dtype=float), f"state of {controller.name}"))
-    calls = (Call(sensors.step_function(), ("sensors", "raw"), ("sensors_next", "meas"), "sensors"),
-             Call(controller.step_function, ("controller", "meas"), ("controller_next", "v"), "controller"))
+    calls = (Call(sensors.step_function(), ("sensors", "raw"), ("sensors_next", "meas"), "sensors"),)
+    pieces = getattr(controller, "codegen_pieces", None)
+    if pieces:  # the step as a chain of Functions (state "controller", "meas" -> "controller_next", "v")
+        calls += tuple(Call(f, tuple(ins), tuple(outs), label, kernel) for f, ins, outs, label, kernel in pieces)
+    else:
+        calls += (Call(controller.step_function, ("controller", "meas"), ("controller_next", "v"), "controller"),)
     s = problem.sensors
     desc = (f"Controller {controller.name!r} ({type(controller).__name__}) for problem {problem.name!r}.",
             f"Inputs: the raw sensor channels {', '.join(RAW_NAMES)}; each passes a",

@@ -28,7 +28,7 @@ else()
 endif()
 option(@NAME@_BUILD_EXAMPLE "build the CSV example program @name@_main" ${_@name@_example_default})
 
-add_library(@name@ STATIC @name@.c @name@_casadi.c)
+add_library(@name@ STATIC @sources@)
 target_include_directories(@name@ PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_compile_definitions(@name@ PUBLIC @NAME@_REAL=${@NAME@_REAL})
 if(CMAKE_C_COMPILER_ID MATCHES "GNU|Clang")

@@ -20,7 +20,7 @@ ARM_CFLAGS ?= $(WARNINGS) -O2 -ffunction-sections -fdata-sections
 M4F_FLAGS = -mcpu=cortex-m4 -mthumb -mfloat-abi=hard -mfpu=fpv4-sp-d16 -D@NAME@_REAL=float
 M7_FLAGS = -mcpu=cortex-m7 -mthumb -mfloat-abi=hard -mfpu=fpv5-d16 -D@NAME@_REAL=double
 
-SRCS = @name@.c @name@_casadi.c
+SRCS = @sources@
 HDRS = @name@.h @name@_casadi.h
 OBJS = $(SRCS:.c=.o)
 

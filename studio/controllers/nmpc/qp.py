@@ -134,6 +134,15 @@ class BoxQP:
         #: (H, g, lb, ub, d) -> projected-gradient norm
         self.pg_function = ca.Function("nmpc_qp_pg", [H, g, lb, ub, d], [projected_gradient_norm(H, g, lb, ub, d)],
                                        ["H", "g", "lb", "ub", "d"], ["pg"])
+        Hm, gm, lbm, ubm = ca.MX.sym("H", n * n), ca.MX.sym("g", n), ca.MX.sym("lb", n), ca.MX.sym("ub", n)
+        dm = ca.MX.zeros(n)
+        for _ in range(iterations):
+            dm = self.iteration(ca.reshape(Hm, n, n), gm, lbm, ubm, dm)
+        #: ``(vec H, g, lb, ub) -> (d, pg)`` from ``d = 0``: the whole solve, column vectors (the C
+        #: of studio.codegen is a loop with the same operations, see kernels.py)
+        self.solve_from_zero = ca.Function("nmpc_box_qp_from_zero", [Hm, gm, lbm, ubm],
+                                           [dm, self.pg_function(ca.reshape(Hm, n, n), gm, lbm, ubm, dm)],
+                                           ["H", "g", "lb", "ub"], ["d", "pg"])
         dk = d
         for _ in range(iterations):
             dk = self.iteration(H, g, lb, ub, dk)

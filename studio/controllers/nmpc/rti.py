@@ -39,6 +39,7 @@ import casadi as ca
 import numpy as np
 
 from studio.controllers.base import CasadiController
+from studio.controllers.nmpc import kernels
 from studio.controllers.nmpc.estimator import Estimator
 from studio.controllers.nmpc.model import N_RESIDUALS, PredictionModel
 from studio.controllers.nmpc.qp import BoxQP
@@ -69,42 +70,70 @@ class RTIFunctions:
         N, nx, nr = model.N, model.nx, N_RESIDUALS
         opts = {} if inline else {"never_inline": True}
 
-        # one interval: propagate, linearise, condense into (H, g)
+        # one interval: propagate and linearise (residual and its Jacobians at the node it ends at)
         x, u, ag0, ag1, dF = (ca.SX.sym(n, k) for n, k in (("x", nx), ("u", 1), ("ag0", 1), ("ag1", 1), ("dF", 1)))
-        Gam = ca.SX.sym("G", nx, N)
-        e = ca.SX.sym("e", N)
-        Hacc, gacc = ca.SX.sym("H", N, N), ca.SX.sym("g", N)
         x_next = model.step(x, u, ag0, ag1, dF)
         A, B = ca.jacobian(x_next, x), ca.jacobian(x_next, u)
         xn = ca.SX.sym("xn", nx)
         r_sym = model.residual(xn, u, ag1, dF)
         res_jac = ca.Function("res_jac", [xn, u, ag1, dF], [r_sym, ca.jacobian(r_sym, xn), ca.jacobian(r_sym, u)])
         r, Rx, Ru = res_jac(x_next, u, ag1, dF)
-        Gam_next = ca.mtimes(A, Gam) + ca.mtimes(B, e.T)
-        J = ca.mtimes(Rx, Gam_next) + ca.mtimes(Ru, e.T)
-        self.interval = ca.Function(
-            "nmpc_rti_interval", [x, u, ag0, ag1, dF, Gam, e, Hacc, gacc],
-            [x_next, Gam_next, Hacc + _sym_outer(J), gacc + ca.mtimes(J.T, r), 0.5 * ca.sumsqr(r)],
-            ["x", "u", "ag0", "ag1", "dF", "G", "e", "H", "g"], ["x_next", "G_next", "H_next", "g_next", "cost"], opts)
+        self.linearise = ca.Function(
+            "nmpc_rti_linearise", [x, u, ag0, ag1, dF],
+            [x_next, ca.densify(A), ca.densify(B), ca.densify(r), ca.densify(Rx), ca.densify(Ru), 0.5 * ca.sumsqr(r)],
+            ["x", "u", "ag0", "ag1", "dF"], ["x_next", "A", "B", "r", "Rx", "Ru", "cost"], opts)
+        # one condensing step: sensitivities G_j = dx_j/du and the Gauss-Newton sums; the C of
+        # studio.codegen computes the same numbers in a loop that skips the structural zeros
+        # (columns of inputs that come later), in the same order of operations
+        As, Bs, rs = ca.SX.sym("A", nx, nx), ca.SX.sym("B", nx), ca.SX.sym("r", nr)
+        Rxs, Rus = ca.SX.sym("Rx", nr, nx), ca.SX.sym("Ru", nr)
+        Gam = ca.SX.sym("G", nx, N)
+        e = ca.SX.sym("e", N)
+        Hacc, gacc = ca.SX.sym("H", N, N), ca.SX.sym("g", N)
+        Gam_next = ca.mtimes(As, Gam) + ca.mtimes(Bs, e.T)
+        J = ca.mtimes(Rxs, Gam_next) + ca.mtimes(Rus, e.T)
+        self.condense_step = ca.Function(
+            "nmpc_rti_condense_step", [As, Bs, rs, Rxs, Rus, Gam, e, Hacc, gacc],
+            [Gam_next, Hacc + _sym_outer(J), gacc + ca.mtimes(J.T, rs)],
+            ["A", "B", "r", "Rx", "Ru", "G", "e", "H", "g"], ["G_next", "H_next", "g_next"], opts)
+        # all N steps, on the stacked linearisation (vectors, column-major per interval)
+        A_all, B_all, r_all = ca.MX.sym("A_all", nx * nx * N), ca.MX.sym("B_all", nx * N), ca.MX.sym("r_all", nr * N)
+        Rx_all, Ru_all = ca.MX.sym("Rx_all", nr * nx * N), ca.MX.sym("Ru_all", nr * N)
+        Gk, Hk, gk = ca.MX.zeros(nx, N), ca.MX.zeros(N, N), ca.MX.zeros(N, 1)
+        eye = np.eye(N)
+        for j in range(N):
+            Gk, Hk, gk = self.condense_step(
+                ca.reshape(A_all[j * nx * nx:(j + 1) * nx * nx], nx, nx), B_all[j * nx:(j + 1) * nx],
+                r_all[j * nr:(j + 1) * nr], ca.reshape(Rx_all[j * nr * nx:(j + 1) * nr * nx], nr, nx),
+                Ru_all[j * nr:(j + 1) * nr], Gk, eye[:, j], Hk, gk)
+        #: ``(A_all, B_all, r_all, Rx_all, Ru_all) -> (H, g, G_N)``, all column vectors
+        self.condense_all = ca.Function("nmpc_rti_condense", [A_all, B_all, r_all, Rx_all, Ru_all],
+                                    [ca.vec(Hk), gk, ca.vec(Gk)],
+                                    ["A_all", "B_all", "r_all", "Rx_all", "Ru_all"], ["H", "g", "G_N"])
         self.qp = BoxQP(N, s.qp_iterations, inline=inline)
         self.nr = nr
 
-    def condense(self, x0, ag0, dF, u_bar, v_prev):
-        """Condensed Gauss-Newton QP data in volts: ``(H, g, cost)`` at ``u_bar`` (numeric, SX or
-        MX; with MX every interval is a call): the QP in ``d = u - u_bar`` is
-        ``min 0.5 d' H d + g' d``, ``cost`` the NMPC cost at ``u_bar``."""
+    def trajectory(self, x0, ag0, dF, u_bar):
+        """Simulate and linearise along ``u_bar`` (numeric, SX or MX; with MX every interval is a
+        call): ``(x_N, A_all, B_all, r_all, Rx_all, Ru_all, cost)``, the stacks as column vectors."""
         m = self.model
-        N, nx = m.N, m.nx
         fac = m.ground_factors()
         dFp = dF if m.settings.hold_force_error else 0.0
-        Z = ca.MX if isinstance(x0, ca.MX) else ca.SX if isinstance(x0, ca.SX) else ca.DM
-        Gam, H, g, cost = Z.zeros(nx, N), Z.zeros(N, N), Z.zeros(N, 1), 0.0
-        xk = x0
-        eye = np.eye(N)
-        for j in range(N):
-            xk, Gam, H, g, c = self.interval(xk, u_bar[j], fac[j] * ag0, fac[j + 1] * ag0, dFp, Gam, eye[:, j], H, g)
+        xk, pieces, cost = x0, [[] for _ in range(5)], 0.0
+        for j in range(m.N):
+            xk, A, B, r, Rx, Ru, c = self.linearise(xk, u_bar[j], fac[j] * ag0, fac[j + 1] * ag0, dFp)
+            for store, value in zip(pieces, (A, B, r, Rx, Ru)):
+                store.append(ca.vec(value))
             cost = cost + c
-        return self.add_quadratic_terms(H, g, cost, Gam, xk, u_bar, v_prev)
+        return (xk, *[ca.vertcat(*store) for store in pieces], cost)
+
+    def condense(self, x0, ag0, dF, u_bar, v_prev):
+        """Condensed Gauss-Newton QP data in volts: ``(H, g, cost)`` at ``u_bar``: the QP in
+        ``d = u - u_bar`` is ``min 0.5 d' H d + g' d``, ``cost`` the NMPC cost at ``u_bar``."""
+        N, nx = self.model.N, self.model.nx
+        xN, A, B, r, Rx, Ru, cost = self.trajectory(x0, ag0, dF, u_bar)
+        H, g, Gam = self.condense_all(A, B, r, Rx, Ru)
+        return self.add_quadratic_terms(ca.reshape(H, N, N), g, cost, ca.reshape(Gam, nx, N), xN, u_bar, v_prev)
 
     def add_quadratic_terms(self, H, g, cost, Gam, xN, u_bar, v_prev):
         """Add the terms that are exactly quadratic: the terminal energy and the rate penalty."""
@@ -181,30 +210,46 @@ class NMPCRTI(CasadiController):
         finish = ca.Function("nmpc_rti_finish", [zf_s, ub_s, d_s, pg_s, vp_s],
                              [ca.vertcat(z_next, plan_next, v, status), v, status])
 
-        # the step as an MX graph of those pieces
+        # the step as an MX graph of column-vector pieces, which studio.codegen emits one by one:
+        # front (estimator update, warm start, simulation and linearisation over the horizon),
+        # condensing, QP set-up, the QP, finish
         xc, meas = ca.MX.sym("xc", nxc), ca.MX.sym("meas", N_MEAS)
         z_filt, u_bar, v_prev = prepare(xc, meas)
         ag0, dF = z_filt[est.i_ag], z_filt[est.i_dF]
-        dFp = dF if self.settings.hold_force_error else 0.0
-        fac = m.ground_factors()
-        Gam, H, g, cost = ca.MX.zeros(nx, N), ca.MX.zeros(N, N), ca.MX.zeros(N, 1), 0.0
-        xk = z_filt[:nx]
-        eye = np.eye(N)
-        for j in range(N):
-            xk, Gam, H, g, c = fn.interval(xk, u_bar[j], fac[j] * ag0, fac[j + 1] * ag0, dFp, Gam, eye[:, j], H, g)
-            cost = cost + c
-        Hq, gq, lb, ub, cost = qp_setup(H, g, cost, Gam, xk, u_bar, v_prev)
+        x_N, A_all, B_all, r_all, Rx_all, Ru_all, cost = fn.trajectory(z_filt[:nx], ag0, dF, u_bar)
+        front = ca.Function("nmpc_rti_front", [xc, meas],
+                            [z_filt, u_bar, v_prev, A_all, B_all, r_all, Rx_all, Ru_all, cost, x_N],
+                            ["xc", "meas"], ["z_filt", "u_bar", "v_prev", "A_all", "B_all", "r_all", "Rx_all",
+                                             "Ru_all", "cost", "x_N"])
+        Hv, gv, Gv = ca.SX.sym("H", N * N), ca.SX.sym("g", N), ca.SX.sym("G", nx * N)
+        x_N_s = ca.SX.sym("xN", nx)
+        qp_setup_v = ca.Function("nmpc_rti_qp_setup_v", [Hv, gv, cs, Gv, x_N_s, ub_s, vp_s],
+                                 [ca.vec(o) if k == 0 else o for k, o in enumerate(
+                                     qp_setup(ca.reshape(Hv, N, N), gv, cs, ca.reshape(Gv, nx, N), x_N_s, ub_s,
+                                              vp_s))])
+        qp_solve = fn.qp.solve_from_zero
+        self.codegen_pieces = (
+            (front, ("controller", "meas"), ("z_filt", "u_bar", "v_prev", "A_all", "B_all", "r_all", "Rx_all",
+                                             "Ru_all", "cost", "x_N"), "front", None),
+            (fn.condense_all, ("A_all", "B_all", "r_all", "Rx_all", "Ru_all"), ("H", "g", "G_N"), "condense",
+             kernels.condense_kernel(m.N, nx, N_RESIDUALS)),
+            (qp_setup_v, ("H", "g", "cost", "G_N", "x_N", "u_bar", "v_prev"), ("Hq", "gq", "lb", "ub", None),
+             "qp_setup", None),
+            (qp_solve, ("Hq", "gq", "lb", "ub"), ("d", "pg"), "qp",
+             kernels.box_qp_kernel(N, self.settings.qp_iterations)),
+            (finish, ("z_filt", "u_bar", "d", "pg", "v_prev"), ("controller_next", "v", None), "finish", None),
+        )
+        z_filt, u_bar, v_prev, A_all, B_all, r_all, Rx_all, Ru_all, cost, x_N = front(xc, meas)
+        H, g, G_N = fn.condense_all(A_all, B_all, r_all, Rx_all, Ru_all)
+        Hq, gq, lb, ub, cost = qp_setup_v(H, g, cost, G_N, x_N, u_bar, v_prev)
         #: (xc, meas) -> (H, g, lb, ub, u_bar) of the scaled QP in d = (u - u_bar) / v_max
-        self.qp_data_function = ca.Function("nmpc_rti_qp_data", [xc, meas], [Hq, gq, lb, ub, u_bar],
+        self.qp_data_function = ca.Function("nmpc_rti_qp_data", [xc, meas], [ca.reshape(Hq, N, N), gq, lb, ub, u_bar],
                                             ["xc", "meas"], ["H", "g", "lb", "ub", "u_bar"])
-        d = ca.MX.zeros(N)
-        for _ in range(self.settings.qp_iterations):
-            d = fn.qp.iteration(Hq, gq, lb, ub, d)
-        pg = fn.qp.pg_function(Hq, gq, lb, ub, d)
+        d, pg = qp_solve(Hq, gq, lb, ub)
         xc_next, v, status = finish(z_filt, u_bar, d, pg, v_prev)
         # The step is an SX Function with one call to the never-inlined MX graph: the compiled
-        # simulator and studio.codegen inline SX steps, and this keeps the MX inside as it is
-        # (pointers into the work vector, no element-wise copies of the matrices between calls)
+        # simulator inlines SX steps, and this keeps the MX inside as it is (pointers into the
+        # work vector, no element-wise copies of the matrices between calls)
         core = ca.Function("nmpc_rti_core", [xc, meas], [xc_next, v], ["xc", "meas"], ["xc_next", "v"],
                            {"never_inline": True})
         xs, ms = ca.SX.sym("xc", nxc), ca.SX.sym("meas", N_MEAS)
