@@ -135,37 +135,82 @@ static @real@ qp_cost(const @real@* H, const @real@* g, const @real@* x, @real@*
   return @LIT@(0.5) * qp_dot(x, tmp) + qp_dot(g, x);
 }}
 
-/* x with x_A = 0 and H_FF x_F = rhs_F: Cholesky over the free variables (active: act[i] != 0) */
-static void qp_masked_solve(const @real@* H, const @real@* act, const @real@* rhs, @real@* x, @real@* L,
-                            @real@* inv_diag, @real@* y, int* free_idx) {{
-  int nf = 0, a, b, c, i, j, k;
+/* The Cholesky factor L of H over the free variables (act[i] == 0), kept in the work memory with
+ * its mask: a solve with the same mask as the last factorisation reuses it (the factorisation is
+ * a deterministic function of H and the mask, so reusing it gives the same numbers). */
+typedef struct {{
+  @real@* L;
+  @real@* inv_diag;
+  @real@* mask;
+  int* free_idx;
+  int nf;
+  int valid;
+}} qp_factor;
+
+static void qp_factorise(const @real@* H, const @real@* act, qp_factor* f) {{
+  int nf = 0, a, b, c, i, j, same = f->valid;
+  @real@* L = f->L;
   for (i = 0; i < QP_N; ++i) {{
-    x[i] = @LIT@(0.0);
-    if (act[i] == @LIT@(0.0)) free_idx[nf++] = i;
+    if (act[i] != f->mask[i]) same = 0;
   }}
+  if (same) return;
+  for (i = 0; i < QP_N; ++i) {{
+    f->mask[i] = act[i];
+    if (act[i] == @LIT@(0.0)) f->free_idx[nf++] = i;
+  }}
+  f->nf = nf;
+  f->valid = 1;
   for (b = 0; b < nf; ++b) {{
-    j = free_idx[b];
+    j = f->free_idx[b];
     {{
       @real@ s = H[j * QP_N + j];
       for (c = 0; c < b; ++c) s = s - L[c * QP_N + b] * L[c * QP_N + b];
       L[b * QP_N + b] = @MATH@(sqrt)(s);
-      inv_diag[b] = @LIT@(1.0) / L[b * QP_N + b];
+      f->inv_diag[b] = @LIT@(1.0) / L[b * QP_N + b];
     }}
     for (a = b + 1; a < nf; ++a) {{
-      @real@ t = H[j * QP_N + free_idx[a]];
+      @real@ t = H[j * QP_N + f->free_idx[a]];
       for (c = 0; c < b; ++c) t = t - L[c * QP_N + a] * L[c * QP_N + b];
-      L[b * QP_N + a] = t * inv_diag[b];
+      L[b * QP_N + a] = t * f->inv_diag[b];
     }}
   }}
+}}
+
+/* x with x_A = 0 and H_FF x_F = rhs_F: the masked solve of BoxQP over the free variables */
+static void qp_masked_solve(const @real@* H, const @real@* act, const @real@* rhs, @real@* x, @real@* y,
+                            qp_factor* f) {{
+  int a, c, k, i, nf;
+  const @real@* L;
+  qp_factorise(H, act, f);
+  nf = f->nf;
+  L = f->L;
+  for (i = 0; i < QP_N; ++i) x[i] = @LIT@(0.0);
   for (a = 0; a < nf; ++a) {{
-    @real@ t = rhs[free_idx[a]];
+    @real@ t = rhs[f->free_idx[a]];
     for (c = 0; c < a; ++c) t = t - L[c * QP_N + a] * y[c];
-    y[a] = t * inv_diag[a];
+    y[a] = t * f->inv_diag[a];
   }}
   for (a = nf - 1; a >= 0; --a) {{
     @real@ t = y[a];
-    for (k = a + 1; k < nf; ++k) t = t - L[a * QP_N + k] * x[free_idx[k]];
-    x[free_idx[a]] = t * inv_diag[a];
+    for (k = a + 1; k < nf; ++k) t = t - L[a * QP_N + k] * x[f->free_idx[k]];
+    x[f->free_idx[a]] = t * f->inv_diag[a];
+  }}
+}}
+
+/* z = H x over the nonzero entries of x only (the zero products CasADi adds change nothing) */
+static void qp_mv_sparse(const @real@* H, const @real@* x, @real@* z) {{
+  int i, k, first = 1;
+  for (i = 0; i < QP_N; ++i) z[i] = @LIT@(0.0);
+  for (k = 0; k < QP_N; ++k) {{
+    if (x[k] != @LIT@(0.0)) {{
+      const @real@* Hk = H + k * QP_N;
+      if (first) {{
+        for (i = 0; i < QP_N; ++i) z[i] = Hk[i] * x[k];
+        first = 0;
+      }} else {{
+        for (i = 0; i < QP_N; ++i) z[i] += Hk[i] * x[k];
+      }}
+    }}
   }}
 }}
 
@@ -191,10 +236,18 @@ int @fn@(const @real@** arg, @real@** res, int* iw, @real@* w, int mem) {{
   @real@* tmp = da + QP_N;
   @real@* inv_diag = tmp + QP_N;
   @real@* y = inv_diag + QP_N;
-  @real@* L = y + QP_N;
+  @real@* mask = y + QP_N;
+  @real@* L = mask + QP_N;
+  qp_factor fac;
   int it, i, m, same;
   (void)mem;
   (void)res;
+  fac.L = L;
+  fac.inv_diag = inv_diag;
+  fac.mask = mask;
+  fac.free_idx = iw;
+  fac.nf = 0;
+  fac.valid = 0;
   for (i = 0; i < QP_N; ++i) d[i] = @LIT@(0.0);
   for (it = 0; it < {iterations}; ++it) {{
     @real@ curv, alpha, eps, bq;
@@ -209,9 +262,9 @@ int @fn@(const @real@** arg, @real@** res, int* iw, @real@* w, int mem) {{
       act[i] = (lo != @LIT@(0.0) || hi != @LIT@(0.0)) ? @LIT@(1.0) : @LIT@(0.0);
       d_act[i] = lo * lb[i] + hi * ub[i];
     }}
-    qp_mv(H, d_act, tmp);
+    qp_mv_sparse(H, d_act, tmp);
     for (i = 0; i < QP_N; ++i) rhs[i] = -(g[i] + tmp[i]);
-    qp_masked_solve(H, act, rhs, xs, L, inv_diag, y, iw);
+    qp_masked_solve(H, act, rhs, xs, y, &fac);
     for (i = 0; i < QP_N; ++i) step[i] = qp_clip((@LIT@(1.0) - act[i]) * xs[i] + d_act[i], lb[i], ub[i]) - d[i];
     qp_mv(H, step, Hs);
     curv = qp_dot(step, Hs);
@@ -229,7 +282,7 @@ int @fn@(const @real@** arg, @real@** res, int* iw, @real@* w, int mem) {{
       act[i] = a1 ? @LIT@(1.0) : @LIT@(0.0);
       rhs[i] = -G1[i];
     }}
-    qp_masked_solve(H, act, rhs, p, L, inv_diag, y, iw);
+    qp_masked_solve(H, act, rhs, p, y, &fac);
     for (i = 0; i < QP_N; ++i) p[i] = p[i] - act[i] * G1[i] / H[i * QP_N + i];
     for (i = 0; i < QP_N; ++i) best[i] = x1[i];
     bq = qp_cost(H, g, x1, tmp);
@@ -263,4 +316,4 @@ int @fn@(const @real@** arg, @real@** res, int* iw, @real@* w, int mem) {{
 }}
 #undef QP_N
 """
-    return {"source": src, "sz_iw": n, "sz_w": 17 * n + n * n}
+    return {"source": src, "sz_iw": n, "sz_w": 18 * n + n * n}
