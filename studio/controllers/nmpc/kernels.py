@@ -87,12 +87,14 @@ int @fn@(const @real@** arg, @real@** res, int* iw, @real@* w, int mem) {{
       const @real@* Jc = J + c * {nr};
       for (i = 0; i <= c; ++i) {{
         const @real@* Ji = J + i * {nr};
-        @real@ s = {dot_ic};
-        H[c * {N} + i] += s;
-        if (i != c) H[i * {N} + c] += s;
+        H[c * {N} + i] += {dot_ic};
       }}
       g[c] += {dot_cr};
     }}
+  }}
+  /* the lower triangle: the same sums (CasADi's H is symmetric by construction) */
+  for (c = 0; c < {N}; ++c) {{
+    for (i = c + 1; i < {N}; ++i) H[c * {N} + i] = H[i * {N} + c];
   }}
   return 0;
 }}
