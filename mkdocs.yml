@@ -19,5 +19,6 @@ nav:
       - Clipped-optimal control: clipped-optimal.md
       - LMI synthesis: synthesis.md
       - LPV controller at 500 Hz: lpv-runtime.md
+      - Generated C on a microcontroller: embedded.md
       - Robustness: robustness.md
       - Studies on a Dask cluster: dask-cluster.md
