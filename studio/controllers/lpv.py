@@ -120,6 +120,8 @@ class LPVRuntime:
 #: matrices against the exact discretisation, between grid points): 0.15 %, what the former
 #: fixed grid of 41 points a side achieved
 TABLE_TOLERANCE = 1.5e-3
+#: the numbers the tables hold (float32 values, kept in float64 arrays)
+TABLE_DTYPE = np.float32
 #: relative tolerance of the numerical check of the mirror symmetry
 MIRROR_TOLERANCE = 1e-9
 
@@ -279,10 +281,11 @@ def runtime_from_design(design, dt: float, v_max: float, grid_points: int | None
     else:
         L = np.zeros_like(Bd)
     Ti = np.linalg.inv(T)
-    Ad = np.einsum("ij,gjk,kl->gil", Ti, Ad, T)
-    Bd = np.einsum("ij,gjk->gik", Ti, Bd)
-    Cd = np.einsum("gij,jk->gik", Cd, T)
-    L = np.einsum("ij,gjk->gik", Ti, L)
+    # the tables hold float32 values (exact in double): 4 bytes an entry in flash in either build,
+    # a relative change of 6e-8, far below the interpolation error
+    Ad, Bd, Cd, Dd, L = (np.asarray(a, dtype=TABLE_DTYPE).astype(float) for a in (
+        np.einsum("ij,gjk,kl->gil", Ti, Ad, T), np.einsum("ij,gjk->gik", Ti, Bd), np.einsum("gij,jk->gik", Cd, T),
+        Dd, np.einsum("ij,gjk->gik", Ti, L)))
     return LPVRuntime(rho, Ad, Bd, Cd, Dd, L, dt, v_max, zero_velocity_threshold, mirror, T)
 
 
@@ -316,14 +319,9 @@ def _mirror_pattern(runtime: LPVRuntime) -> np.ndarray:
     return np.concatenate([np.outer(s, s).ravel(order="F"), s, -s, [-1.0], -s]) if n else np.array([-1.0])
 
 
-def interpolated(runtime: LPVRuntime, rho):
-    """``(Ad, Bd, Cd, Dd, L)`` at ``rho`` (symbolic or numeric), linear between grid points.
-
-    One CasADi linear interpolant over the packed tables with a binary-search look-up, both in
-    the compiled simulator and in the generated C; with a mirror symmetry, the look-up at
-    ``|rho|`` and the signs of :func:`_mirror_pattern` for ``rho < 0``.
-    """
-    n = runtime.n_states
+def _lookup(runtime: LPVRuntime, rho):
+    """The packed matrices at ``rho``: one CasADi linear interpolant with a binary-search look-up
+    (at ``|rho|`` and with the signs of :func:`_mirror_pattern` for ``rho < 0`` if mirrored)."""
     table = _packed(runtime)
     lut = ca.interpolant("lpv_tables", "linear", [runtime.rho_grid.tolist()], table.T.ravel(order="F").tolist(),
                          {"lookup_mode": ["binary"]})
@@ -332,29 +330,141 @@ def interpolated(runtime: LPVRuntime, rho):
         flat = lut(r)
         sgn = 1 - 2 * (rho < 0)
         pattern = _mirror_pattern(runtime)
-        flat = ca.vertcat(*[flat[i] * sgn if pattern[i] < 0 else flat[i] for i in range(pattern.size)])
-    else:
-        r = ca.fmin(ca.fmax(rho, float(runtime.rho_grid[0])), float(runtime.rho_grid[-1]))
-        flat = lut(r)
-    sizes = [(n, n), (n, 1), (1, n), (1, 1), (n, 1)]
+        return ca.vertcat(*[flat[i] * sgn if pattern[i] < 0 else flat[i] for i in range(pattern.size)])
+    r = ca.fmin(ca.fmax(rho, float(runtime.rho_grid[0])), float(runtime.rho_grid[-1]))
+    return lut(r)
+
+
+def _unpack(runtime: LPVRuntime, flat):
+    n = runtime.n_states
     out, k = [], 0
-    for rows, cols in sizes:
+    for rows, cols in [(n, n), (n, 1), (1, n), (1, 1), (n, 1)]:
         out.append(ca.reshape(flat[k:k + rows * cols], rows, cols))
         k += rows * cols
     return out
 
 
-def step_function(runtime: LPVRuntime, name: str = "lpv_step") -> ca.Function:
-    """``(xc, meas) -> (xc_next, v)``: schedule, output, saturation, zero-velocity rule, anti-windup."""
+def interpolated(runtime: LPVRuntime, rho):
+    """``(Ad, Bd, Cd, Dd, L)`` at ``rho`` (symbolic or numeric), linear between grid points.
+
+    One CasADi linear interpolant over the packed tables with a binary-search look-up, both in
+    the compiled simulator and in the generated C; with a mirror symmetry, the look-up at
+    ``|rho|`` and the signs of :func:`_mirror_pattern` for ``rho < 0``.
+    """
+    return _unpack(runtime, _lookup(runtime, rho))
+
+
+def table_function(runtime: LPVRuntime, name: str = "lpv_tables_at") -> ca.Function:
+    """``meas -> tables``: the packed ``[vec Ad, vec Bd, vec Cd, vec Dd, vec L]`` at the measured rho."""
+    meas = ca.SX.sym("meas", N_MEAS)
+    return ca.Function(name, [meas], [_lookup(runtime, meas[RHO])], ["meas"], ["tables"])
+
+
+def update_function(runtime: LPVRuntime, name: str = "lpv_update") -> ca.Function:
+    """``(xc, meas, tables) -> (xc_next, v)``: output, saturation, zero-velocity rule, anti-windup."""
     n = runtime.n_states
     xc = ca.SX.sym("xc", n)
     meas = ca.SX.sym("meas", N_MEAS)
+    flat = ca.SX.sym("tables", n * n + 3 * n + 1)
     rho = meas[RHO]
     y = -meas[ACC2]  # the design's measured output: minus the absolute 2nd-floor acceleration
-    Ad, Bd, Cd, Dd, L = interpolated(runtime, rho)
+    Ad, Bd, Cd, Dd, L = _unpack(runtime, flat)
     u = ca.mtimes(Cd, xc) + Dd * y
     v = ca.if_else(ca.fabs(rho) < runtime.zero_velocity_threshold, 0.0, ca.fmin(ca.fmax(u, 0.0), runtime.v_max))
     x_next = ca.mtimes(Ad, xc) + Bd * y + L * (v - u)
+    return ca.Function(name, [xc, meas, flat], [x_next, v], ["xc", "meas", "tables"], ["xc_next", "v"])
+
+
+def table_kernel(runtime: LPVRuntime) -> dict:
+    """Loop C for :func:`table_function` (see :mod:`studio.codegen.core` ``Call.kernel``): the
+    same binary search, weights and sums as CasADi's ``casadi_interpn``, with the tables stored
+    as ``float`` in both precisions (they hold float values, :data:`TABLE_DTYPE`)."""
+    G, m = runtime.rho_grid.size, _packed(runtime).shape[1]
+    values = _packed(runtime).ravel()
+    if not np.array_equal(values.astype(TABLE_DTYPE).astype(float), values):
+        raise ValueError("LPV tables must hold float32 values for the table kernel")
+    grid = ", ".join(f"@LIT@({float(g)!r})" for g in runtime.rho_grid)
+    rows = ",\n  ".join(", ".join(_float_literal(v) for v in values[i:i + 6]) for i in range(0, values.size, 6))
+    if runtime.mirror is not None:
+        pattern = _mirror_pattern(runtime)
+        flips = [i for i in range(m) if pattern[i] < 0]
+        flip_list = ", ".join(str(i) for i in flips)
+        schedule = "x = @MATH@(fmin)(@MATH@(fmax)(@MATH@(fabs)(rho), lpv_grid[0]), lpv_grid[LPV_G - 1]);"
+        mirror = f"""  {{
+    static const int flips[{len(flips)}] = {{{flip_list}}};
+    @real@ sgn = @LIT@(1.0) - @LIT@(2.0) * (rho < @LIT@(0.0) ? @LIT@(1.0) : @LIT@(0.0));
+    for (i = 0; i < {len(flips)}; ++i) out[flips[i]] = out[flips[i]] * sgn;
+  }}"""
+    else:
+        schedule = "x = @MATH@(fmin)(@MATH@(fmax)(rho, lpv_grid[0]), lpv_grid[LPV_G - 1]);"
+        mirror = ""
+    src = f"""
+/* LPV table look-up (studio.controllers.lpv.table_function): {G} grid points, {m} entries each. */
+#define LPV_G {G}
+#define LPV_M {m}
+static const @real@ lpv_grid[LPV_G] = {{{grid}}};
+static const float lpv_table[LPV_G * LPV_M] = {{
+  {rows}}};
+
+/* casadi_low, binary search */
+static int lpv_low(@real@ x) {{
+  int start, stop, pivot;
+  if (LPV_G < 2 || x < lpv_grid[1]) return 0;
+  if (x > lpv_grid[LPV_G - 1]) return LPV_G - 2;
+  start = 0;
+  stop = LPV_G - 1;
+  while (1) {{
+    pivot = (stop + start) / 2;
+    if (x < lpv_grid[pivot]) {{
+      if (pivot == stop) return pivot;
+      stop = pivot;
+    }} else {{
+      if (pivot == start) return pivot;
+      start = pivot;
+    }}
+  }}
+}}
+
+int @fn@(const @real@** arg, @real@** res, int* iw, @real@* w, int mem) {{
+  @real@* out = res[0];
+  @real@ rho, x, alpha, c0;
+  const float* v0;
+  const float* v1;
+  int j, i;
+  (void)iw;
+  (void)w;
+  (void)mem;
+  if (out == 0) return 0;
+  rho = arg[0] ? arg[0][{RHO}] : @LIT@(0.0);
+  {schedule}
+  j = lpv_low(x);
+  alpha = (x - lpv_grid[j]) / (lpv_grid[j + 1] - lpv_grid[j]);
+  c0 = @LIT@(1.0) - alpha;
+  v0 = lpv_table + j * LPV_M;
+  v1 = v0 + LPV_M;
+  for (i = 0; i < LPV_M; ++i) out[i] = c0 * (@real@)v0[i] + alpha * (@real@)v1[i];
+{mirror}
+  return 0;
+}}
+#undef LPV_G
+#undef LPV_M
+"""
+    return {"source": src, "sz_iw": 0, "sz_w": 0}
+
+
+def _float_literal(v: float) -> str:
+    text = str(TABLE_DTYPE(v))
+    if "e" not in text and "." not in text and "n" not in text:
+        text += ".0"
+    return text + "f"
+
+
+def step_function(runtime: LPVRuntime, name: str = "lpv_step") -> ca.Function:
+    """``(xc, meas) -> (xc_next, v)``: schedule, output, saturation, zero-velocity rule, anti-windup
+    (:func:`update_function` of :func:`table_function`, inlined)."""
+    xc = ca.SX.sym("xc", runtime.n_states)
+    meas = ca.SX.sym("meas", N_MEAS)
+    x_next, v = update_function(runtime)(xc, meas, table_function(runtime)(meas))
     return ca.Function(name, [xc, meas], [x_next, v], ["xc", "meas"], ["xc_next", "v"])
 
 
@@ -364,6 +474,12 @@ class LPVController(CasadiController):
     def __init__(self, runtime: LPVRuntime, name: str = "lpv"):
         self.runtime = runtime
         super().__init__(name, step_function(runtime, f"{name}_step"), np.zeros(runtime.n_states))
+        values = _packed(runtime)
+        kernel = table_kernel(runtime) if np.array_equal(values.astype(TABLE_DTYPE).astype(float), values) else None
+        #: the step for studio.codegen: the table look-up (loop C with float tables), then the update
+        self.codegen_pieces = (
+            (table_function(runtime), ("meas",), ("tables",), "tables", kernel),
+            (update_function(runtime), ("controller", "meas", "tables"), ("controller_next", "v"), "update", None))
 
     def save(self, path: str | Path) -> None:
         Path(path).write_text(json.dumps({"kind": "lpv-runtime", "name": self.name, **self.runtime.to_dict()}))
