@@ -13,8 +13,8 @@ Prints, last, a JSON object: per controller and target ``text_bytes`` (code and 
 ``instructions_per_step_max``, ``instructions_per_step_median``, ``ms_per_step_at_clock`` (the
 worst case at a typical clock: 168 MHz M4F, 480 MHz M7, one instruction per cycle: an estimate),
 ``float_vs_double_max_v`` (largest voltage difference between the M4F float and the M7 double
-replays) and ``vs_host_max_v`` (the target against the host build of the same precision); and
-``peak_rss_mb``. Without the cross toolchain or qemu it prints ``{"skipped": reason}``.
+replays) and ``vs_host_max_v`` (the target against the host build of the same precision); for the
+LPV controller also ``table_bytes`` (its look-up tables in flash); and ``peak_rss_mb``. Without the cross toolchain or qemu it prints ``{"skipped": reason}``.
 
     python benchmarks/embedded.py [--samples 1500] [--controllers lpv,clipped_optimal,nmpc_rti]
 """
@@ -57,6 +57,11 @@ def controller_figures(problem, spec: str, work: Path, samples: int) -> dict:
                "ms_per_step_at_clock": 1e3 * float(run.instructions.max()) / target.clock_hz,
                "clock_mhz": target.clock_hz / 1e6, "vs_host_max_v": float(np.max(np.abs(run.voltage - host))),
                "faults": int(np.count_nonzero(run.fault)), "exported": list(build.exported)}
+        runtime = getattr(setup.controller, "runtime", None)
+        if runtime is not None:  # LPV: flash of the look-up tables (float values, grid in the build's precision)
+            m = runtime.n_states ** 2 + 3 * runtime.n_states + 1
+            fig["table_bytes"] = 4 * runtime.rho_grid.size * m + (4 if build.real == "float" else 8) * runtime.rho_grid.size
+            fig["table_points"] = int(runtime.rho_grid.size)
         out[tname] = fig
         print(f"{setup.name} {tname} ({build.real}): text {fig['text_bytes']} B, state {fig['state_bytes']} B, "
               f"stack {fig['stack_bytes']} B, instructions/step median {fig['instructions_per_step_median']} "

@@ -79,7 +79,7 @@ def test_sources_are_warning_free_in_both_precisions_with_gcc_and_clang(generate
 
 def test_exports_only_the_entry_points(generated):
     d = generated["lpv"]
-    for src, expected in (("lpv_casadi.c", {"lpv_sensors", "lpv_controller"}),
+    for src, expected in (("lpv_casadi.c", {"lpv_sensors", "lpv_update"}), ("lpv_kernels.c", {"lpv_tables"}),
                           ("lpv.c", {"lpv_init", "lpv_step", "lpv_state_size", "lpv_get_state", "lpv_design_hash"})):
         obj = d / (src + ".o")
         subprocess.run(["gcc", *STRICT_CFLAGS, "-c", str(d / src), "-o", str(obj)], check=True)
@@ -125,10 +125,15 @@ def test_lpv_tables_use_the_mirror_symmetry_and_a_binary_lookup(problem, lpv, ge
     rt = lpv.runtime
     assert rt.mirror is not None and set(np.unique(rt.mirror)) <= {-1.0, 1.0}
     assert rt.rho_grid.min() > 0  # only rho > 0 is tabulated
-    src = (generated["lpv"] / "lpv_casadi.c").read_text()
-    assert "casadi_low" in src and "casadi_s" in src
-    # one table, a side: grid and packed matrices
-    assert rt.table_entries == rt.rho_grid.size * (1 + rt.n_states ** 2 + 3 * rt.n_states + 1)
+    src = (generated["lpv"] / "lpv_kernels.c").read_text()
+    assert "static int lpv_low(" in src and "pivot = (stop + start) / 2;" in src  # binary search
+    # one table, a side: grid and packed matrices, float values (4 bytes each in either precision)
+    m = rt.n_states ** 2 + 3 * rt.n_states + 1
+    assert rt.table_entries == rt.rho_grid.size * (1 + m)
+    assert f"static const float lpv_table[LPV_G * LPV_M]" in src
+    table_bytes = 4 * rt.rho_grid.size * m + 8 * rt.rho_grid.size
+    assert table_bytes <= 32 * 1024, table_bytes
+    assert np.array_equal(rt.Ad.astype(np.float32).astype(float), rt.Ad)
     # mirrored look-up equals the design's controller at -rho (in the tables' coordinates)
     from studio.controllers.lpv import default_design, interpolated, tustin
 
