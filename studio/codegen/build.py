@@ -96,7 +96,7 @@ class SizeReport:
     ``static_data_bytes``: their .data + .bss (mutable static data; 0 for SX controllers);
     ``state_bytes``: sizeof(``<name>_state``), which the application declares once;
     ``static_ram_bytes``: state plus static data; ``stack_bytes_bound``: the step's frame plus
-    every frame in the CasADi file (an upper bound on the step's stack: no recursion);
+    every frame in the CasADi and kernel files (an upper bound on the step's stack: no recursion);
     ``frames``: the stack frame of each function (gcc ``-fstack-usage``).
     """
 
@@ -140,7 +140,7 @@ def measure(directory: str | Path, real: str | None = None) -> SizeReport:
     lib = GeneratedController(d, real=real)
     state = lib.state_bytes
     step = frames.get(f"{name}.c:{name}_step", 0)
-    casadi = sum(v for k, v in frames.items() if k.startswith(f"{name}_casadi.c:"))
+    casadi = sum(v for k, v in frames.items() if k.startswith((f"{name}_casadi.c:", f"{name}_kernels.c:")))
     return SizeReport(text, data, state, state + data, step + casadi, frames)
 
 
