@@ -7,15 +7,20 @@ For any :class:`~studio.controllers.base.CasadiController`::
     simulate(problem, motion, ctl)                     # the generated C in the loop
 
 The generated step is the problem's sensor filters and velocity estimator, the controller's
-CasADi step, saturation to ``[0, v_max]`` and a fault check (NaN, inf or out-of-range raw
-readings -> 0 V, fault flag, state kept). The pieces:
+CasADi step (or its ``codegen_pieces``, some with loop C kernels), saturation to ``[0, v_max]``
+and a fault check (NaN, inf or out-of-range raw readings -> 0 V, fault flag, state kept). The
+C builds warning-free with gcc and clang in double and in true single precision, exports only
+its entry points, carries a design hash and regenerates byte for byte. The pieces:
 
 * :mod:`studio.codegen.core`: the generic emitter (:class:`Program` of CasADi Functions and
   state blocks -> C), for controllers built from more than one Function;
 * :mod:`studio.codegen.controller`: the controller program, its Python twin
   :class:`ReferenceController`, :class:`SafetyLimits`, controller files
   (:func:`save_controller`, :func:`load_controller`);
-* :mod:`studio.codegen.build`: :func:`build`, :func:`measure`, :class:`GeneratedController`;
+* :mod:`studio.codegen.build`: :func:`build`, :func:`measure`, :class:`GeneratedController`,
+  ``callgrind_instructions`` (x86 instructions per step);
+* :mod:`studio.codegen.embedded`: cross builds for Cortex-M4F (float) and Cortex-M7 (double)
+  and instruction-counted replays on qemu (``docs/embedded.md``);
 * :mod:`studio.codegen.report`: :func:`codegen_report` and ``reproduce_section``.
 
 Registers the controller kind ``c:DIR`` (a directory written by :func:`generate`).

@@ -12,7 +12,11 @@ A :class:`Program` is the description of one controller step:
 A state block ``s`` is committed from the buffer ``s_next`` once every call returned 0 and every
 ``*_next`` buffer and the output are finite; otherwise the step outputs 0, sets fault bits and
 keeps the state. The math is CasADi's code generator output (one ``<name>_casadi.c``), post-
-processed so it compiles with ``gcc -std=c99 -pedantic -Wall -Wextra -Werror``; the wrapper
+processed so that it compiles with :data:`STRICT_CFLAGS` under gcc and clang in double and in
+single precision (float literals and math functions through ``<NAME>_LIT``/``<NAME>_MATH``, the
+double-as-boolean idioms made explicit), exports only the entry points the wrapper calls and
+carries no date (a design hash instead); calls with a ``kernel`` are hand-written loop C in
+``<name>_kernels.c``. The wrapper
 (``<name>.c``) holds no mutable static data: the work arrays ``arg``, ``res``, ``iw``, ``w``,
 sized from ``sz_arg``/``sz_res``/``sz_iw``/``sz_w`` at generation time, live in the state struct.
 """
@@ -431,8 +435,9 @@ def _check_program(p: Program) -> dict[str, int]:
 
 def emit_program(program: Program, out_dir: str | Path, real: str = "double", strict: bool = True) -> GeneratedCode:
     """Write the C of ``program`` into ``out_dir``: ``<name>.h``, ``<name>.c``, ``<name>_casadi.c/.h``,
-    ``<name>_main.c`` (CSV example), ``<name>_bench.c`` (timing), ``Makefile``, ``CMakeLists.txt``
-    and the manifest ``codegen.json``.
+    ``<name>_kernels.c`` (if a call has a kernel), ``<name>_main.c`` (CSV example),
+    ``<name>_bench.c`` (timing), ``<name>_target.c`` (bare-metal replay), ``Makefile``,
+    ``CMakeLists.txt``, ``cmake/arm-none-eabi.cmake`` and the manifest ``codegen.json``.
 
     Parameters
     ----------
