@@ -47,3 +47,52 @@ def read_json(path: str | Path, what: str = "file"):
         return json.loads(_text(p, what))
     except json.JSONDecodeError as exc:
         raise StudioInputError(f"{p}: not valid JSON: {exc}") from None
+
+
+# -- the studio's design and controller files ---------------------------------------------------
+#: every design or controller file starts with these keys: ``format`` (``studio.<kind>``),
+#: ``version`` (of that format), ``studio_version`` (that wrote it), ``content_sha256`` (of the
+#: rest of the file, canonical JSON), so that a file is recognised, versioned and checked alike
+ARTIFACT_KEYS = ("format", "version", "studio_version", "content_sha256")
+
+
+def content_hash(body: dict) -> str:
+    """SHA-256 of ``body`` (without ``content_sha256``) as canonical JSON."""
+    import hashlib
+
+    data = {k: v for k, v in body.items() if k != "content_sha256"}
+    text = json.dumps(data, sort_keys=True, separators=(",", ":"), default=json_default)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def write_artifact(path: str | Path, fmt: str, version: int, payload: dict) -> Path:
+    """Write a design or controller file: the :data:`ARTIFACT_KEYS` header, then ``payload``."""
+    from studio import __version__
+
+    body = {"format": fmt, "version": int(version), "studio_version": __version__, **payload}
+    body = json.loads(json.dumps(body, default=json_default))  # the hash is of what is written
+    body["content_sha256"] = content_hash(body)
+    p = Path(path)
+    p.write_text(json.dumps(body, indent=1))
+    return p
+
+
+def artifact_format(data) -> str | None:
+    """The ``format`` of a parsed design or controller file, or ``None`` if it has none."""
+    return data.get("format") if isinstance(data, dict) and isinstance(data.get("format"), str) else None
+
+
+def read_artifact(path: str | Path, fmt: str, version: int, what: str = "file") -> dict:
+    """A design or controller file of format ``fmt`` and ``version``, its content hash checked;
+    anything else raises :class:`StudioInputError` naming the file and the field."""
+    data = read_json(path, what)
+    found = artifact_format(data)
+    if found != fmt:
+        raise StudioInputError(f"{path}: field 'format' is {found!r}, expected {fmt!r} (a {what})")
+    if data.get("version") != version:
+        raise StudioInputError(f"{path}: field 'version' is {data.get('version')!r}; this studio reads {fmt} "
+                               f"version {version}")
+    if data.get("content_sha256") != content_hash(data):
+        raise StudioInputError(f"{path}: field 'content_sha256' does not match the file's content "
+                               "(edited or damaged since it was written)")
+    return data
