@@ -36,6 +36,10 @@ RAW = "raw"
 
 @runtime_checkable
 class Controller(Protocol):
+    """What every controller is: ``name``, ``kind``, ``reads`` (:data:`MEASUREMENTS` or
+    :data:`RAW`), ``damper``, ``reset()`` and ``step(inputs) -> voltage`` (V, before the
+    simulator's saturation to ``[0, v_max]``). See the module docstring."""
+
     name: str
     kind: str
     reads: str
