@@ -176,11 +176,22 @@ def test_design_json_roundtrip_and_registry(problem, design, tmp_path):
 
 
 def test_bad_design_file_names_the_field(problem, design, tmp_path):
+    from studio.fileio import write_artifact
+
     data = design.to_dict()
     data["M"] = data["M"][:-1]
-    bad = tmp_path / "bad.json"
-    bad.write_text(json.dumps(data))
+    bad = write_artifact(tmp_path / "bad.json", "studio.clipped-optimal-design", 2, data)
     with pytest.raises(StudioInputError, match="'M'"):
+        ClippedOptimalDesign.load(bad)
+    # a file edited after it was written is refused: its content hash no longer matches
+    good = design.save(tmp_path / "good.json")
+    text = good.read_text().replace('"acc_weight": 1.0', '"acc_weight": 2.0')
+    assert '"acc_weight": 2.0' in text
+    good.write_text(text)
+    with pytest.raises(StudioInputError, match="content_sha256"):
+        ClippedOptimalDesign.load(good)
+    bad.write_text(json.dumps(design.to_dict()))
+    with pytest.raises(StudioInputError, match="field 'format' is None"):
         ClippedOptimalDesign.load(bad)
     with pytest.raises(StudioInputError, match="not found"):
         registry.resolve(f"clipped_optimal:{tmp_path / 'missing.json'}", problem)

@@ -33,14 +33,13 @@ def _controller_from_file(path: Path, problem):
     """A controller file, or a design file of a kind the registry knows (LPV, clipped-optimal)."""
     from studio.codegen import load_controller
     from studio.controllers.registry import resolve
-    from studio.fileio import read_json
+    from studio.controllers.clipped_optimal import FORMAT as CLIPPED_FORMAT
+    from studio.fileio import artifact_format, read_json
 
-    data = read_json(path, "controller file")
-    fmt = data.get("format") if isinstance(data, dict) else None
-    kind = data.get("kind") if isinstance(data, dict) else None
+    fmt = artifact_format(read_json(path, "controller file"))
     if fmt == "studio-lpv-design":
         return resolve(f"lpv:{path}", problem)
-    if kind == "clipped_optimal":
+    if fmt == CLIPPED_FORMAT:
         return resolve(f"clipped_optimal:{path}", problem)
     return load_controller(path, problem)
 

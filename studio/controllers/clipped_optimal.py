@@ -35,7 +35,6 @@ Design (formulas, reasons and measured figures in ``docs/clipped-optimal.md``):
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
@@ -45,7 +44,7 @@ import numpy as np
 import scipy.linalg
 
 from studio.controllers.base import CasadiController
-from studio.fileio import read_json
+from studio.fileio import read_artifact, write_artifact
 from studio.errors import SolverError, StudioInputError
 from studio.models.dampers import BinghamType, make_damper
 from studio.models.structure import ShearBuilding
@@ -67,7 +66,7 @@ MIN_NOISE_ACC_M_S2 = 1.0e-4
 #: range in this time (s): the true force sticks (Karnopp) or flips sign at a velocity reversal
 #: within a sample or two, which the delayed measured velocity sees late.
 FORCE_ERROR_TIME_S = 0.01
-FORMAT_VERSION = 1
+FORMAT, FORMAT_VERSION = "studio.clipped-optimal-design", 2
 
 _ARRAYS = ("A_struct", "B_force_struct", "B_ground_struct", "K_continuous", "K", "A", "B_interval",
            "B_measured", "H", "D_measured", "M", "Q_process", "R_measurement")
@@ -184,21 +183,14 @@ class ClippedOptimalDesign:
         for k in _ARRAYS:
             d[k] = np.asarray(getattr(self, k)).tolist()
         d["state_names"] = list(self.state_names)
-        return {"kind": "clipped_optimal", "format_version": FORMAT_VERSION, **d}
+        return d
 
     def save(self, path: str | Path) -> Path:
-        """Write the design as JSON (arrays as nested lists, SI units)."""
-        path = Path(path)
-        path.write_text(json.dumps(self.to_dict(), indent=1))
-        return path
+        """Write the design as a studio design file (:data:`FORMAT`; arrays as nested lists, SI)."""
+        return write_artifact(path, FORMAT, FORMAT_VERSION, self.to_dict())
 
     @classmethod
     def from_dict(cls, data: dict, source: str = "<dict>") -> "ClippedOptimalDesign":
-        if data.get("kind") != "clipped_optimal":
-            raise StudioInputError(f"{source}: field 'kind' is {data.get('kind')!r}, expected 'clipped_optimal'")
-        if data.get("format_version") != FORMAT_VERSION:
-            raise StudioInputError(f"{source}: field 'format_version' is {data.get('format_version')!r}, "
-                                   f"expected {FORMAT_VERSION}")
         kw = {}
         for f in fields(cls):
             if f.name not in data:
@@ -222,8 +214,7 @@ class ClippedOptimalDesign:
     @classmethod
     def load(cls, path: str | Path) -> "ClippedOptimalDesign":
         """Read a design written by :meth:`save`; bad files raise :class:`StudioInputError`."""
-        path = Path(path)
-        data = read_json(path, "clipped-optimal design file")
+        data = read_artifact(path, FORMAT, FORMAT_VERSION, "clipped-optimal design file")
         return cls.from_dict(data, source=str(path))
 
     def validate(self, source: str = "design") -> None:

@@ -29,7 +29,6 @@ acceleration)`` in m/s^2 to the voltage in V) to a discrete controller:
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -172,8 +171,6 @@ class LPVController(CasadiController):
         self.runtime = runtime
         super().__init__(name, step_function(runtime, f"{name}_step"), np.zeros(runtime.n_states))
 
-    def save(self, path: str | Path) -> None:
-        Path(path).write_text(json.dumps({"kind": "lpv-runtime", "name": self.name, **self.runtime.to_dict()}))
 
 
 def interpolation_error(design, runtime: LPVRuntime, factor: int = 10) -> dict:
