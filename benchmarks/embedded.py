@@ -31,23 +31,24 @@ from _common import emit  # noqa: E402  (prints the figures with json.dumps as t
 
 from studio.codegen import GeneratedController, generate  # noqa: E402
 from studio.codegen.embedded import TARGETS, cross_build, missing_tools, replay  # noqa: E402
-from studio.codegen.report import RecordingController  # noqa: E402
+from studio.paper.codegen import RecordingController  # noqa: E402
 from studio.controllers.registry import resolve  # noqa: E402
 from studio.problem import default_problem  # noqa: E402
-from studio.runner import prepare_motion  # noqa: E402
-from studio.simulate import simulate  # noqa: E402
+from studio.simulation.case import prepare_motion  # noqa: E402
+from studio.simulation.simulate import simulate  # noqa: E402
 
 
 def controller_figures(problem, spec: str, work: Path, samples: int) -> dict:
-    setup = resolve(spec, problem)
-    d = work / setup.name
-    generate(setup.controller, problem, d, name=setup.name)
+    controller = resolve(spec, problem)
+    name = controller.kind
+    d = work / name
+    generate(controller, problem, d, name=name)
     rec = RecordingController(GeneratedController(d))
     simulate(problem, prepare_motion(problem, "el-centro", 0.6), rec, noise_seed=1)
     raw = rec.raw[:, :samples]
     runs, out = {}, {}
     for tname, target in TARGETS.items():
-        build = cross_build(d, tname, work / f"{setup.name}_{tname}")
+        build = cross_build(d, tname, work / f"{name}_{tname}")
         run = replay(build, raw)
         host = GeneratedController(d, real=build.real).run(raw)
         runs[tname] = run
@@ -57,13 +58,13 @@ def controller_figures(problem, spec: str, work: Path, samples: int) -> dict:
                "ms_per_step_at_clock": 1e3 * float(run.instructions.max()) / target.clock_hz,
                "clock_mhz": target.clock_hz / 1e6, "vs_host_max_v": float(np.max(np.abs(run.voltage - host))),
                "faults": int(np.count_nonzero(run.fault)), "exported": list(build.exported)}
-        runtime = getattr(setup.controller, "runtime", None)
+        runtime = getattr(controller, "runtime", None)
         if runtime is not None:  # LPV: flash of the look-up tables (float values, grid in the build's precision)
             m = runtime.n_states ** 2 + 3 * runtime.n_states + 1
             fig["table_bytes"] = 4 * runtime.rho_grid.size * m + (4 if build.real == "float" else 8) * runtime.rho_grid.size
             fig["table_points"] = int(runtime.rho_grid.size)
         out[tname] = fig
-        print(f"{setup.name} {tname} ({build.real}): text {fig['text_bytes']} B, state {fig['state_bytes']} B, "
+        print(f"{name} {tname} ({build.real}): text {fig['text_bytes']} B, state {fig['state_bytes']} B, "
               f"stack {fig['stack_bytes']} B, instructions/step median {fig['instructions_per_step_median']} "
               f"max {fig['instructions_per_step_max']} ({fig['ms_per_step_at_clock']:.3f} ms at "
               f"{fig['clock_mhz']:g} MHz), vs host {fig['vs_host_max_v']:.2g} V", file=sys.stderr)

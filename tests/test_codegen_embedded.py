@@ -13,11 +13,11 @@ import pytest
 
 from studio.codegen import STRICT_CFLAGS, GeneratedController, generate
 from studio.codegen.embedded import TARGETS, cross_build, missing_tools, replay
-from studio.codegen.report import RecordingController, double_and_float_runs
+from studio.paper.codegen import RecordingController, double_and_float_runs
 from studio.controllers.clipped_optimal import ClippedOptimal, design_clipped_optimal
 from studio.controllers.registry import resolve
-from studio.runner import prepare_motion
-from studio.simulate import simulate
+from studio.simulation.case import prepare_motion
+from studio.simulation.simulate import simulate
 
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc")
 needs_arm = pytest.mark.skipif(bool(missing_tools()), reason=f"needs {', '.join(missing_tools())} "
@@ -33,7 +33,7 @@ def co(problem):
 
 @pytest.fixture(scope="module")
 def lpv(problem):
-    return resolve("lpv", problem).controller
+    return resolve("lpv", problem)
 
 
 @pytest.fixture(scope="module")
@@ -109,7 +109,7 @@ def test_regeneration_is_byte_identical_and_the_design_hash_identifies_the_step(
         == digest.encode()
     # a different design, a different hash
     other = tmp_path / "other"
-    generate(resolve("passive:3", problem).controller, problem, other, name="clipped_optimal")
+    generate(resolve("passive:3", problem), problem, other, name="clipped_optimal")
     assert json.loads((other / "codegen.json").read_text())["design_hash"] != digest
 
 
