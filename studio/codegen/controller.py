@@ -21,7 +21,7 @@ import numpy as np
 
 from studio.codegen.core import Call, Channel, GeneratedCode, Program, StateBlock, c_identifier, emit_program
 from studio.controllers.base import RAW, CasadiController
-from studio.controllers.loop import sensed_step
+from studio.controllers.loop import loop_stages, sensed_step, voltage_range
 from studio.fileio import read_json
 from studio.errors import StudioInputError
 from studio.excitation import G_ACC
@@ -88,12 +88,7 @@ def controller_program(controller: CasadiController, problem: Problem, name: str
                          f"{N_RAW} second-order {problem.sensors.lowpass_hz:g} Hz low-pass filters, "
                          "previous filtered x_b"),
               StateBlock("controller", np.asarray(controller.x0, dtype=float), f"state of {controller.name}"))
-    calls = (Call(sensors.step_function(), ("sensors", "raw"), ("sensors_next", "meas"), "sensors"),)
-    pieces = getattr(controller, "codegen_pieces", None)
-    if pieces:  # the step as a chain of Functions (state "controller", "meas" -> "controller_next", "v")
-        calls += tuple(Call(f, tuple(ins), tuple(outs), label, kernel) for f, ins, outs, label, kernel in pieces)
-    else:
-        calls += (Call(controller.step_function, ("controller", "meas"), ("controller_next", "v"), "controller"),)
+    calls = tuple(Call(st.function, st.inputs, st.outputs, st.label, st.kernel) for st in loop_stages(controller, sensors))
     s = problem.sensors
     desc = (f"Controller {controller.name!r} ({type(controller).__name__}) for problem {problem.name!r}.",
             f"Inputs: the raw sensor channels {', '.join(RAW_NAMES)}; each passes a",
@@ -102,7 +97,7 @@ def controller_program(controller: CasadiController, problem: Problem, name: str
             f"({controller.step_function.name()}, {controller.x0.size} states) maps the five filtered measurements",
             f"to the damper voltage, saturated to [0, {problem.damper.v_max:g}] V.")
     return Program(name=name, inputs=inputs, states=states, calls=calls, output="v",
-                   output_range=(0.0, float(problem.damper.v_max)),
+                   output_range=voltage_range(problem.damper.v_max),
                    title=f"{controller.name} at {s.sample_rate_hz:g} Hz",
                    description=desc, sample_rate_hz=s.sample_rate_hz,
                    meta={"controller": controller.name, "controller_class": type(controller).__name__,

@@ -1,12 +1,15 @@
 """One sample of the controller side of the loop: sensors -> controller -> saturation.
 
-The simulator (:mod:`studio.simulation.simulate`), the Python twin of generated C
-(:class:`studio.codegen.ReferenceController`) and the C generator compose a
-:class:`~studio.controllers.base.CasadiController` with the problem's sensors through
-:func:`sensed_step`, so the three mean the same thing by "the controller's step".
+The one definition of what "the controller's step" means on a problem. The simulator
+(:mod:`studio.simulation.simulate`) and the Python twin of generated C
+(:class:`studio.codegen.ReferenceController`) evaluate :func:`sensed_step`; the C generator
+emits :func:`loop_stages` (the same stages, the controller's step split into the Functions it
+offers for code generation, ``codegen_pieces``) and saturates to :func:`voltage_range`.
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import casadi as ca
 
@@ -14,20 +17,61 @@ from studio.controllers.base import CasadiController
 from studio.models.sensors import N_RAW, SensorModel
 
 
+@dataclass(frozen=True)
+class Stage:
+    """One Function of the sample: its inputs from named buffers, its outputs into named buffers
+    (``None``: discarded); ``kernel`` a hand-written loop C for the same Function, if any."""
+
+    function: ca.Function
+    inputs: tuple
+    outputs: tuple
+    label: str
+    kernel: dict | None = None
+
+
+def voltage_range(v_max: float) -> tuple[float, float]:
+    """The command's range (V): the coil cannot take a negative voltage."""
+    return 0.0, float(v_max)
+
+
 def saturate(v, v_max: float):
-    """The command clipped to ``[0, v_max]`` V (CasADi or float)."""
-    return ca.fmin(ca.fmax(v, 0.0), v_max)
+    """The command clipped to :func:`voltage_range` (CasADi or float)."""
+    lo, hi = voltage_range(v_max)
+    return ca.fmin(ca.fmax(v, lo), hi)
+
+
+def sensor_stage(sensors: SensorModel) -> Stage:
+    """State ``sensors``, input ``raw`` -> ``sensors_next``, the measurements ``meas``."""
+    return Stage(sensors.step_function(), ("sensors", "raw"), ("sensors_next", "meas"), "sensors")
+
+
+def controller_stages(controller: CasadiController, split: bool = True) -> tuple[Stage, ...]:
+    """State ``controller``, input ``meas`` -> ``controller_next``, the command ``v``: the
+    controller's ``step_function``, or with ``split`` its ``codegen_pieces`` (the same math as
+    a chain of Functions, some with loop C kernels) where it has them."""
+    pieces = getattr(controller, "codegen_pieces", None) if split else None
+    if pieces:
+        return tuple(Stage(f, tuple(ins), tuple(outs), label, kernel) for f, ins, outs, label, kernel in pieces)
+    return (Stage(controller.step_function, ("controller", "meas"), ("controller_next", "v"), "controller"),)
+
+
+def loop_stages(controller: CasadiController, sensors: SensorModel, split: bool = True) -> tuple[Stage, ...]:
+    """The sample as stages: the sensors, then the controller (saturation follows)."""
+    return (sensor_stage(sensors),) + controller_stages(controller, split)
 
 
 def sensed_step(controller: CasadiController, sensors: SensorModel, v_max: float) -> ca.Function:
-    """``(s, xc, raw[4]) -> (s_next, xc_next, v_cmd, v, meas)``: the sensor filters and velocity
-    estimator on the raw channels, the controller's step on the five measurements, and its
-    command ``v_cmd`` saturated to ``v`` in ``[0, v_max]`` (V)."""
+    """``(s, xc, raw[4]) -> (s_next, xc_next, v_cmd, v, meas)``: :func:`loop_stages` (unsplit)
+    evaluated in order, and the command ``v_cmd`` saturated to ``v`` (V)."""
     sf = controller.step_function
-    s = ca.SX.sym("s", sensors.n_states)
-    xc = ca.SX.sym("xc", sf.size1_in(0))
-    raw = ca.SX.sym("raw", N_RAW)
-    s_next, meas = sensors.step_function()(s, raw)
-    xc_next, v_cmd = (sf if sf.is_a("SXFunction") else sf.expand())(xc, meas)
-    return ca.Function("sensed_step", [s, xc, raw], [s_next, xc_next, v_cmd, saturate(v_cmd, v_max), meas],
+    buffers = {"sensors": ca.SX.sym("s", sensors.n_states), "controller": ca.SX.sym("xc", sf.size1_in(0)),
+               "raw": ca.SX.sym("raw", N_RAW)}
+    for stage in loop_stages(controller, sensors, split=False):
+        f = stage.function if stage.function.is_a("SXFunction") else stage.function.expand()
+        for name, value in zip(stage.outputs, f(*[buffers[i] for i in stage.inputs])):
+            if name is not None:
+                buffers[name] = value
+    b = buffers
+    return ca.Function("sensed_step", [b["sensors"], b["controller"], b["raw"]],
+                       [b["sensors_next"], b["controller_next"], b["v"], saturate(b["v"], v_max), b["meas"]],
                        ["s", "xc", "raw"], ["s_next", "xc_next", "v_cmd", "v", "meas"])
