@@ -4,7 +4,6 @@ paper's layout as the default."""
 import dataclasses
 
 import numpy as np
-import pytest
 from scipy import signal
 
 from studio.models.sensors import MEASUREMENT_NAMES, RAW_NAMES, ChannelSpec, SensorModel, SensorSpec, resolve_layout

@@ -126,3 +126,23 @@ def test_lpv_refuses_several_dampers_with_the_reason(two):
 def test_the_structure_without_dampers(two, without):
     assert np.all(without["low_force"] == 0) and np.all(without["mid_force"] == 0)
     assert without.voltage.shape[0] == 2
+
+
+def test_generated_c_commands_every_damper(two, motion, tmp_path):
+    """Code generation: the problem's raw channels in, one voltage per damper out, equal to the
+    Python twin and to the controller in the compiled simulator."""
+    from studio.codegen import GeneratedController, ReferenceController, generate
+
+    ctl = resolve("clipped_optimal", two)
+    code = generate(ctl, two, tmp_path / "c")
+    assert [ch["name"] for ch in code.manifest["inputs"]] == list(two.sensors.raw_names)
+    assert code.manifest["n_outputs"] == 2 and code.manifest["output_range"] == [0.0, [4.0, 6.0]]
+    c = GeneratedController(tmp_path / "c")
+    loop_c = simulate(two, motion, c)
+    loop_py = simulate(two, motion, ctl)
+    np.testing.assert_allclose(loop_c.voltage, loop_py.voltage, atol=1e-9)
+    twin = ReferenceController(ctl, two)
+    c.reset()
+    raw = np.array([[1e-3, 2e-3, 0.3, -0.4], [1.5e-3, 2.5e-3, 0.2, -0.1]]).T
+    for k in range(raw.shape[1]):
+        np.testing.assert_array_equal(c.step(raw[:, k]), twin.step(raw[:, k]))

@@ -97,7 +97,7 @@ class SizeReport:
     ``static_data_bytes``: their .data + .bss (mutable static data; 0 for SX controllers);
     ``state_bytes``: sizeof(``<name>_state``), which the application declares once;
     ``static_ram_bytes``: state plus static data; ``stack_bytes_bound``: the step's frame plus
-    every frame in the CasADi file (an upper bound on the step's stack: no recursion);
+    every frame in the CasADi and kernel files (an upper bound on the step's stack: no recursion);
     ``frames``: the stack frame of each function (gcc ``-fstack-usage``).
     """
 
@@ -141,7 +141,7 @@ def measure(directory: str | Path, real: str | None = None) -> SizeReport:
     lib = GeneratedController(d, real=real)
     state = lib.state_bytes
     step = frames.get(f"{name}.c:{name}_step", 0)
-    casadi = sum(v for k, v in frames.items() if k.startswith(f"{name}_casadi.c:"))
+    casadi = sum(v for k, v in frames.items() if k.startswith((f"{name}_casadi.c:", f"{name}_kernels.c:")))
     return SizeReport(text, data, state, state + data, step + casadi, frames)
 
 
@@ -173,8 +173,11 @@ class GeneratedController:
         class Measurements(ctypes.Structure):
             _fields_ = [(ch["name"], creal) for ch in self.manifest["inputs"]]
 
+        self.n_outputs = int(self.manifest.get("n_outputs", 1))
+        extra = [("voltages_v", creal * self.n_outputs)] if self.n_outputs > 1 else []
+
         class Outputs(ctypes.Structure):
-            _fields_ = [("voltage_v", creal), ("fault", ctypes.c_uint)]
+            _fields_ = [("voltage_v", creal), *extra, ("fault", ctypes.c_uint)]
 
         dll = ctypes.CDLL(str(self.library))
         self._dll = dll
@@ -225,12 +228,16 @@ class GeneratedController:
         if code:
             self.fault_latched |= code
             self.fault_count += 1
+        if self.n_outputs > 1:
+            return np.array(self._out.voltages_v[:self.n_outputs], dtype=float)
         return float(self._out.voltage_v)
 
     def run(self, raw: np.ndarray) -> np.ndarray:
-        """Voltages (V) for raw channels (n_inputs x N), from the current state."""
+        """Voltages (V) for raw channels (n_inputs x N), from the current state (outputs x N for
+        several dampers)."""
         raw = np.asarray(raw, dtype=float)
-        return np.array([self.step(raw[:, k]) for k in range(raw.shape[1])])
+        v = np.array([self.step(raw[:, k]) for k in range(raw.shape[1])])
+        return v.T if v.ndim == 2 else v
 
 
 
@@ -254,3 +261,34 @@ def time_step(directory: str | Path, raw: np.ndarray, repeats: int = 10, real: s
         if proc.returncode != 0:
             raise BuildError(f"timing harness failed: {proc.stderr[-2000:]}")
     return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def callgrind_instructions(directory: str | Path, raw: np.ndarray, real: str | None = None) -> dict:
+    """Instructions per ``<name>_step`` on this host, counted by ``valgrind --tool=callgrind``
+    (deterministic, unlike the nanoseconds): the timing harness over ``raw`` (n_inputs x N) once,
+    collecting only inside the step; the harness calls it twice per sample (a timed and an
+    untimed pass). Returns ``instructions_per_step`` (mean, inclusive of everything the step
+    calls), ``calls`` and ``valgrind`` (its version); raises :class:`BuildError` without valgrind."""
+    import re as _re
+
+    vg = shutil.which("valgrind")
+    if vg is None:
+        raise BuildError("valgrind not found (Debian: apt-get install valgrind; see .ci/setup-system)")
+    raw = np.asarray(raw, dtype=float)
+    name = read_manifest(directory)["name"]
+    with tempfile.TemporaryDirectory() as tmp:
+        exe = build_program(directory, "bench", Path(tmp) / "bench", real=real)
+        data = Path(tmp) / "raw.bin"
+        np.ascontiguousarray(raw.T, dtype="<f8").tofile(data)
+        out = Path(tmp) / "callgrind.out"
+        proc = subprocess.run([vg, "--tool=callgrind", f"--toggle-collect={name}_step", f"--callgrind-out-file={out}",
+                               str(exe), str(data), "1"], capture_output=True, text=True)
+        if proc.returncode != 0:
+            raise BuildError(f"callgrind run failed: {proc.stderr[-2000:]}")
+        text = out.read_text()
+        version = subprocess.run([vg, "--version"], capture_output=True, text=True).stdout.strip()
+    m = _re.search(r"^(?:summary|totals):\s+(\d+)", text, _re.M)
+    if m is None:
+        raise BuildError("callgrind wrote no instruction total")
+    calls = 2 * raw.shape[1]
+    return {"instructions_per_step": int(m.group(1)) / calls, "calls": calls, "valgrind": version}

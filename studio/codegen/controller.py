@@ -22,7 +22,7 @@ import numpy as np
 
 from studio.codegen.core import Call, Channel, GeneratedCode, Program, StateBlock, c_identifier, emit_program
 from studio.controllers.base import RAW, CasadiController
-from studio.controllers.loop import bound_step, sensed_step
+from studio.controllers.loop import bound_step, loop_stages, sensed_step, voltage_range
 from studio.fileio import read_json
 from studio.errors import StudioInputError
 from studio.excitation import G_ACC
@@ -97,17 +97,17 @@ def controller_program(controller: CasadiController, problem: Problem, name: str
                          f"sensor filters ({filters}) and the previous filtered displacements of "
                          + ", ".join(v.name for v in sensors.layout.velocities)),
               StateBlock("controller", np.asarray(controller.x0, dtype=float), f"state of {controller.name}"))
-    calls = (Call(sensors.step_function(), ("sensors", "raw"), ("sensors_next", "meas"), "sensors"),
-             Call(bound_step(controller, sensors), ("controller", "meas"), ("controller_next", "v"), "controller"))
+    calls = tuple(Call(st.function, st.inputs, st.outputs, st.label, st.kernel) for st in loop_stages(controller, sensors))
     desc = (f"Controller {controller.name!r} ({type(controller).__name__}) for problem {problem.name!r}.",
             f"Inputs: the raw sensor channels {', '.join(sensors.raw_names)}; each passes",
             f"its filter ({filters}, second-order Butterworth at {s.sample_rate_hz:g} Hz); the velocities",
             f"{', '.join(v.name for v in sensors.layout.velocities) or '(none)'} are backward differences of filtered",
             f"displacements. The controller step ({controller.step_function.name()}, {controller.x0.size} states) maps",
             f"the measurements it reads ({', '.join(controller.inputs) if controller.inputs is not None else 'all'})",
-            f"to the damper voltage, saturated to [0, {problem.damper.v_max:g}] V.")
+            "to the damper voltage" + ("s" if problem.n_dampers > 1 else "") + ", saturated to [0, "
+            + ", ".join(f"{v:g}" for v in problem.v_max) + "] V.")
     return Program(name=name, inputs=inputs, states=states, calls=calls, output="v",
-                   output_range=(0.0, float(problem.damper.v_max)),
+                   output_range=voltage_range(problem.v_max),
                    title=f"{controller.name} at {s.sample_rate_hz:g} Hz",
                    description=desc, sample_rate_hz=s.sample_rate_hz,
                    meta={"controller": controller.name, "controller_class": type(controller).__name__,

@@ -38,7 +38,6 @@ Design (formulas, reasons and measured figures in ``docs/clipped-optimal.md``):
 from __future__ import annotations
 
 import dataclasses
-import json
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 
@@ -47,8 +46,8 @@ import numpy as np
 import scipy.linalg
 
 from studio.controllers.base import CasadiController
-from studio.controllers.estimation import MIN_NOISE, channel_model, filter_noise_gain, not_detectable
-from studio.fileio import read_json
+from studio.controllers.estimation import MIN_NOISE, channel_model, not_detectable
+from studio.fileio import read_artifact, write_artifact
 from studio.errors import SolverError, StudioInputError
 from studio.models.dampers import DamperModel, force_capacity, make_damper
 from studio.models.structure import ShearBuilding
@@ -70,7 +69,8 @@ MIN_NOISE_ACC_M_S2 = MIN_NOISE["acceleration"]
 #: range in this time (s): the true force sticks (Karnopp) or flips sign at a velocity reversal
 #: within a sample or two, which the delayed measured velocity sees late.
 FORCE_ERROR_TIME_S = 0.01
-FORMAT_VERSION = 2
+#: version 3: any number of dampers and any sensor set (version 2: one damper, the paper's sensors)
+FORMAT, FORMAT_VERSION = "studio.clipped-optimal-design", 3
 
 _ARRAYS = ("A_struct", "B_force_struct", "B_ground_struct", "K_continuous", "K", "A", "B_interval",
            "B_measured", "H", "D_measured", "M", "Q_process", "R_measurement", "damper_selector")
@@ -221,25 +221,14 @@ class ClippedOptimalDesign:
             d[k] = list(getattr(self, k))
         d["damper_params"] = [dict(p) for p in self.damper_params]
         d["damper_between"] = [list(b) if b is not None else None for b in self.damper_between]
-        return {"kind": "clipped_optimal", "format_version": FORMAT_VERSION, **d}
+        return d
 
     def save(self, path: str | Path) -> Path:
-        """Write the design as JSON (arrays as nested lists, SI units)."""
-        path = Path(path)
-        path.write_text(json.dumps(self.to_dict(), indent=1))
-        return path
+        """Write the design as a studio design file (:data:`FORMAT`; arrays as nested lists, SI)."""
+        return write_artifact(path, FORMAT, FORMAT_VERSION, self.to_dict())
 
     @classmethod
     def from_dict(cls, data: dict, source: str = "<dict>") -> "ClippedOptimalDesign":
-        if data.get("kind") != "clipped_optimal":
-            raise StudioInputError(f"{source}: field 'kind' is {data.get('kind')!r}, expected 'clipped_optimal'")
-        data = dict(data)
-        if data.get("format_version") == 1:  # one damper between the ground and the base, the paper's sensors
-            data.update(v_max=[data.get("v_max")], damper_models=[data.pop("damper_model", None)],
-                        damper_params=[data.pop("damper_params", {})], format_version=FORMAT_VERSION)
-        if data.get("format_version") != FORMAT_VERSION:
-            raise StudioInputError(f"{source}: field 'format_version' is {data.get('format_version')!r}, "
-                                   f"expected {FORMAT_VERSION}")
         kw = {}
         defaults = {f.name for f in fields(cls) if f.default is not dataclasses.MISSING
                     or f.default_factory is not dataclasses.MISSING}
@@ -257,15 +246,11 @@ class ClippedOptimalDesign:
                 if value.ndim != 2 or not np.all(np.isfinite(value)):
                     raise StudioInputError(f"{source}: field '{f.name}' must be a finite 2-D array, "
                                            f"got shape {value.shape}")
-            elif f.name in ("state_names", "damper_models", "estimator_inputs", "velocity_inputs", "force_inputs",
-                            "displacement_inputs"):
-                value = tuple(str(s) for s in value)
-            elif f.name == "v_max":
-                value = tuple(float(v) for v in value)
-            elif f.name == "damper_params":
-                value = tuple(dict(p) for p in value)
-            elif f.name == "damper_between":
-                value = tuple(tuple(b) if b is not None else None for b in value)
+            else:
+                try:
+                    value = _field_value(f.name, value)
+                except (TypeError, ValueError):
+                    raise StudioInputError(f"{source}: field '{f.name}' is malformed: {value!r}") from None
             kw[f.name] = value
         design = cls(**kw)
         design.validate(source)
@@ -274,8 +259,7 @@ class ClippedOptimalDesign:
     @classmethod
     def load(cls, path: str | Path) -> "ClippedOptimalDesign":
         """Read a design written by :meth:`save`; bad files raise :class:`StudioInputError`."""
-        path = Path(path)
-        data = read_json(path, "clipped-optimal design file")
+        data = read_artifact(path, FORMAT, FORMAT_VERSION, "clipped-optimal design file")
         return cls.from_dict(data, source=str(path))
 
     def validate(self, source: str = "design") -> None:
@@ -307,6 +291,20 @@ class ClippedOptimalDesign:
             raise StudioInputError(f"{source}: fields 'dt' and 'v_max' must be positive, got {self.dt}, {self.v_max}")
         for model, params in zip(self.damper_models, self.damper_params):
             make_damper(model, params)  # an unknown model or parameter raises StudioInputError
+
+
+def _field_value(name: str, value):
+    """A design file's list field as the dataclass holds it."""
+    if name in ("state_names", "damper_models", "estimator_inputs", "velocity_inputs", "force_inputs",
+                "displacement_inputs"):
+        return tuple(str(s) for s in value)
+    if name == "v_max":
+        return tuple(float(v) for v in value)
+    if name == "damper_params":
+        return tuple(dict(p) for p in value)
+    if name == "damper_between":
+        return tuple(tuple(int(i) for i in b) if b is not None else None for b in value)
+    return value
 
 
 # -- design -------------------------------------------------------------------------------
@@ -437,7 +435,6 @@ def design_clipped_optimal(problem, settings: ClippedOptimalSettings | None = No
     design_pga_g = s.design_pga_g
     if design_pga_g is None:
         design_pga_g = float(np.mean([c.pga_g for c in problem.cases])) if problem.cases else DEFAULT_DESIGN_PGA_G
-    where = f"{problem.source or 'problem'}: clipped-optimal control"
     dampers = [make_damper(d.model, d.params) for d in problem.dampers]
     nd = len(dampers)
 

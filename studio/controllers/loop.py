@@ -1,14 +1,19 @@
 """One sample of the controller side of the loop: sensors -> controller -> saturation.
 
-The simulator (:mod:`studio.simulation.simulate`), the Python twin of generated C
-(:class:`studio.codegen.ReferenceController`) and the C generator compose a
-:class:`~studio.controllers.base.CasadiController` with the problem's sensors through
-:func:`sensed_step`, so the three mean the same thing by "the controller's step". The
-controller's step function reads its ``inputs`` out of the problem's measurements by name
-(:func:`bound_step`).
+The one definition of what "the controller's step" means on a problem. The simulator
+(:mod:`studio.simulation.simulate`) and the Python twin of generated C
+(:class:`studio.codegen.ReferenceController`) evaluate :func:`sensed_step`; the C generator
+emits :func:`loop_stages` (the same stages, the controller's step split into the Functions it
+offers for code generation, ``codegen_pieces``) and saturates to :func:`voltage_range`.
+
+The stages: the sensors (raw channels -> the problem's measurements), the controller's inputs
+picked out of the measurements by name (for a controller that names them, ``inputs``), the
+controller's step, one voltage per damper.
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
@@ -18,39 +23,104 @@ from studio.errors import StudioInputError
 from studio.models.sensors import SensorModel
 
 
+@dataclass(frozen=True)
+class Stage:
+    """One Function of the sample: its inputs from named buffers, its outputs into named buffers
+    (``None``: discarded); ``kernel`` a hand-written loop C for the same Function, if any."""
+
+    function: ca.Function
+    inputs: tuple
+    outputs: tuple
+    label: str
+    kernel: dict | None = None
+
+
+def voltage_range(v_max):
+    """The command's range (V): the coil cannot take a negative voltage. ``v_max`` one number,
+    or one per damper (then the upper end is a tuple)."""
+    hi = np.asarray(v_max, dtype=float).ravel()
+    return 0.0, float(hi[0]) if hi.size == 1 else tuple(float(x) for x in hi)
+
+
 def saturate(v, v_max):
-    """The command clipped to ``[0, v_max]`` V (CasADi or float; ``v_max`` one per damper)."""
-    v_max = np.asarray(v_max, dtype=float).ravel()
-    return ca.fmin(ca.fmax(v, 0.0), float(v_max[0]) if v_max.size == 1 else ca.DM(v_max))
+    """The command clipped to :func:`voltage_range` (CasADi or float; one range per damper)."""
+    lo, hi = voltage_range(v_max)
+    return ca.fmin(ca.fmax(v, lo), hi if isinstance(hi, float) else ca.DM(hi))
 
 
-def bound_step(controller: CasadiController, sensors: SensorModel) -> ca.Function:
-    """``(xc, meas) -> (xc_next, v)`` on the problem's whole measurement vector: the controller's
-    step function with its inputs picked out of ``meas`` by name (the step function itself when
-    it reads the whole vector)."""
-    sf = controller.step_function
+def sensor_stage(sensors: SensorModel) -> Stage:
+    """State ``sensors``, input ``raw`` -> ``sensors_next``, the measurements ``meas``."""
+    return Stage(sensors.step_function(), ("sensors", "raw"), ("sensors_next", "meas"), "sensors")
+
+
+def input_stage(controller: CasadiController, sensors: SensorModel) -> Stage | None:
+    """``meas`` -> ``inputs``: the measurements the controller reads, by name (``None`` for a
+    controller that reads them all, in order); a problem lacking one is refused, naming it."""
     names = sensors.measurement_names
+    sf = controller.step_function
     if controller.inputs is None:
         if sf.size1_in(1) != len(names):
             raise StudioInputError(f"controller {controller.name!r} reads {sf.size1_in(1)} measurements, the problem's "
                                    f"sensors give {len(names)} ({', '.join(names)}): name its inputs")
-        return sf
+        return None
     idx = input_indices(controller.name, controller.inputs, names)
+    if idx == list(range(len(names))):  # it reads them all, in order: nothing to pick
+        return None
+    meas = ca.SX.sym("meas", len(names))
+    picked = ca.vertcat(*[meas[i] for i in idx]) if idx else ca.SX(0, 1)
+    return Stage(ca.Function("controller_inputs", [meas], [picked], ["meas"], ["inputs"]), ("meas",), ("inputs",),
+                 "inputs")
+
+
+def controller_stages(controller: CasadiController, split: bool = True, source: str = "meas") -> tuple[Stage, ...]:
+    """State ``controller``, input ``source`` (the measurements it reads) -> ``controller_next``,
+    the command ``v``: the controller's ``step_function``, or with ``split`` its
+    ``codegen_pieces`` (the same math as a chain of Functions, some with loop C kernels) where
+    it has them."""
+    pieces = getattr(controller, "codegen_pieces", None) if split else None
+    if pieces:
+        return tuple(Stage(f, tuple(source if i == "meas" else i for i in ins), tuple(outs), label, kernel)
+                     for f, ins, outs, label, kernel in pieces)
+    return (Stage(controller.step_function, ("controller", source), ("controller_next", "v"), "controller"),)
+
+
+def loop_stages(controller: CasadiController, sensors: SensorModel, split: bool = True) -> tuple[Stage, ...]:
+    """The sample as stages: the sensors, the controller's inputs, the controller (saturation follows)."""
+    pick = input_stage(controller, sensors)
+    head = (sensor_stage(sensors),) + ((pick,) if pick is not None else ())
+    return head + controller_stages(controller, split, "inputs" if pick is not None else "meas")
+
+
+def _evaluate(stages, buffers: dict) -> dict:
+    for stage in stages:
+        f = stage.function if stage.function.is_a("SXFunction") else stage.function.expand()
+        out = f(*[buffers[i] for i in stage.inputs])
+        for name, value in zip(stage.outputs, out if isinstance(out, (list, tuple)) else [out]):
+            if name is not None:
+                buffers[name] = value
+    return buffers
+
+
+def bound_step(controller: CasadiController, sensors: SensorModel) -> ca.Function:
+    """``(xc, meas) -> (xc_next, v)`` on the problem's whole measurement vector: the controller's
+    step on the inputs it reads, picked out of ``meas`` by name."""
+    sf = controller.step_function
+    pick = input_stage(controller, sensors)
+    if pick is None:
+        return sf
     Sym = ca.SX if sf.is_a("SXFunction") else ca.MX
-    xc, meas = Sym.sym("xc", sf.size1_in(0)), Sym.sym("meas", len(names))
-    x_next, v = sf(xc, ca.vertcat(*[meas[i] for i in idx]) if idx else Sym(0, 1))
+    xc, meas = Sym.sym("xc", sf.size1_in(0)), Sym.sym("meas", sensors.n_meas)
+    x_next, v = sf(xc, pick.function(meas))
     return ca.Function(f"{sf.name()}_bound", [xc, meas], [x_next, v], ["xc", "meas"], ["xc_next", "v"])
 
 
 def sensed_step(controller: CasadiController, sensors: SensorModel, v_max) -> ca.Function:
-    """``(s, xc, raw) -> (s_next, xc_next, v_cmd, v, meas)``: the sensor filters and velocity
-    estimators on the raw channels, the controller's step on its measurements, and its command
-    ``v_cmd`` saturated to ``v`` in ``[0, v_max]`` (V, per damper)."""
-    sf = bound_step(controller, sensors)
-    s = ca.SX.sym("s", sensors.n_states)
-    xc = ca.SX.sym("xc", sf.size1_in(0))
-    raw = ca.SX.sym("raw", sensors.n_raw)
-    s_next, meas = sensors.step_function()(s, raw)
-    xc_next, v_cmd = (sf if sf.is_a("SXFunction") else sf.expand())(xc, meas)
-    return ca.Function("sensed_step", [s, xc, raw], [s_next, xc_next, v_cmd, saturate(v_cmd, v_max), meas],
+    """``(s, xc, raw) -> (s_next, xc_next, v_cmd, v, meas)``: :func:`loop_stages` (unsplit)
+    evaluated in order, and the command ``v_cmd`` saturated to ``v`` (V, per damper)."""
+    sf = controller.step_function
+    b = _evaluate(loop_stages(controller, sensors, split=False),
+                  {"sensors": ca.SX.sym("s", sensors.n_states), "controller": ca.SX.sym("xc", sf.size1_in(0)),
+                   "raw": ca.SX.sym("raw", sensors.n_raw)})
+    return ca.Function("sensed_step", [b["sensors"], b["controller"], b["raw"]],
+                       [b["sensors_next"], b["controller_next"], b["v"], saturate(b["v"], v_max), b["meas"]],
                        ["s", "xc", "raw"], ["s_next", "xc_next", "v_cmd", "v", "meas"])

@@ -340,7 +340,8 @@ def force_capacity(damper: DamperModel, v_max: float, stroke_m: float, v_range_m
     w = 2.0 * np.pi * CAPACITY_CYCLE_HZ
     h = 2.0e-5
     steps = int(round(2.0 / CAPACITY_CYCLE_HZ / h))
-    xd_s, x_s, s_s, t_s = ca.SX.sym("xd"), ca.SX.sym("x"), ca.SX.sym("s", damper.n_states), ca.SX.sym("t")
+    s_s, t_s = ca.SX.sym("s", damper.n_states), ca.SX.sym("t")
+
     def rate(t, s):
         return damper.state_rate_expr(stroke_m * w * ca.cos(w * t), stroke_m * ca.sin(w * t), v_max, s)
     k1 = rate(t_s, s_s)

@@ -27,7 +27,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from studio.models.dampers import SMOOTH_DELTA, BinghamType, DamperModel, make_damper
+from studio.models.dampers import SMOOTH_DELTA, BinghamType, make_damper
 from studio.models.structure import ShearBuilding, level_names, story_names
 
 #: Karnopp band (m/s) and the time constant (s) with which a sticking damper's residual velocity

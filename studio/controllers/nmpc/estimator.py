@@ -159,7 +159,7 @@ class Estimator:
     def __init__(self, model: PredictionModel, design: EstimatorDesign | None = None):
         self.model = model
         self.design = design or design_estimator(model)
-        n, nx, nd = model.n_dof, model.nx, model.nd
+        nx, nd = model.nx, model.nd
         d = self.design
         channels = channel_model(model.structure, model.problem.sensors, "the NMPC estimator")
         Afb, Bfb, Cfb, Dfb = (ca.DM(a) for a in channels.filter_blocks())
