@@ -96,14 +96,55 @@ def test_direct_form_bingham_extra_columns_ignored(direct_csv, tmp_path, capsys,
     assert not (tmp_path / "direct-bingham.png").exists()
 
 
-def test_insufficient_excitation_warns(tmp_path, capsys):
-    path = tmp_path / "constant_v.csv"
-    write_csv(path, ForceData(*_direct_rows(voltage=3.0)))
-    code, _, err = run(capsys, "identify", path, "--no-figure", "--out", tmp_path / "o.json", "--starts", 4)
-    assert code == 0
-    assert "warning" in err and "rank" in err and "f_b" in err
+def test_constant_voltage_is_refused(tmp_path, capsys):
+    """f_b and c_0v cannot be identified from one voltage: exit 2 naming the file, nothing written
+    (never f_b = 13258 +- inf with exit 0)."""
+    for voltage in (0.0, 3.0):
+        path = tmp_path / f"constant_{voltage:g}v.csv"
+        write_csv(path, ForceData(*_direct_rows(voltage=voltage)))
+        code, out, err = run(capsys, "identify", path, "--no-figure", "--out", tmp_path / "o.json", "--starts", 2)
+        assert code == 2 and err.count("\n") == 1
+        assert str(path) in err and "voltage hardly varies" in err and "f_b" in err
+        assert not (tmp_path / "o.json").exists() and out == ""
+
+
+def test_poorly_determined_parameter_warns_and_says_so(tmp_path, capsys):
+    """Full rank but v_0 out of reach (2 % of the velocity amplitude): the file is written with
+    identifiable = false, and the warning is printed."""
+    t, xd, v, _ = _direct_rows()
+    xd = 0.02 * xd
+    f = make_damper("modified-bingham", DEVICE).force(xd, v) + 0.01 * np.random.default_rng(0).standard_normal(t.size)
+    path = tmp_path / "slow.csv"
+    write_csv(path, ForceData(t, xd, v, f))
+    code, _, err = run(capsys, "identify", path, "--no-figure", "--out", tmp_path / "o.json", "--starts", 4,
+                       "--min-speed", 1e-4)
+    assert code == 0 and "warning" in err and "v_0" in err
     doc = json.loads((tmp_path / "o.json").read_text())
     assert doc["identifiable"] is False and doc["warnings"]
+    assert all(math.isfinite(doc["std_errors"][k]) for k in PARAMS)
+
+
+def test_a_three_row_file_says_it_is_too_short(experiment_csv, tmp_path, capsys):
+    short = tmp_path / "three.csv"
+    short.write_text("\n".join(experiment_csv.read_text().splitlines()[:4]) + "\n")
+    code, _, err = run(capsys, "identify", short, "--no-figure", "--out", tmp_path / "o.json")
+    assert code == 2 and err.count("\n") == 1
+    assert "3 rows" in err and "too short" in err and "hardly moved" not in err
+    direct = tmp_path / "direct3.csv"
+    write_csv(direct, ForceData(*(a[:3] for a in _direct_rows())))
+    code, _, err = run(capsys, "identify", direct, "--no-figure", "--out", tmp_path / "o.json")
+    assert code == 2 and "only 3 rows" in err
+
+
+def test_output_paths_are_checked_before_the_fit(direct_csv, tmp_path, capsys):
+    for args, message in ((["--out", "/proc/nope/x.json"], "the folder /proc/nope does not exist"),
+                          (["--out", str(tmp_path / "missing" / "x.json")], "does not exist"),
+                          (["--out", str(tmp_path)], "is a folder, not a file"),
+                          (["--out", str(tmp_path / "p.json"), "--figure", str(tmp_path / "no" / "f.png")],
+                           "--figure")):
+        code, out, err = run(capsys, "identify", direct_csv, "--starts", 500, *args)
+        assert code == 2 and message in err and err.count("\n") == 1 and out == ""
+    assert not (tmp_path / "p.json").exists()
 
 
 def test_drop_nan_direct_and_measured(direct_csv, experiment_csv, tmp_path):

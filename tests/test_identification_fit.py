@@ -132,11 +132,15 @@ def test_modified_model_never_worse_than_standard(direct):
 def test_constant_voltage_is_not_identifiable(direct):
     v = np.full(direct.n, 2.5)
     d = ForceData(direct.time, direct.velocity, v, make_damper("modified-bingham", TRUTH).force(direct.velocity, v))
+    with pytest.raises(StudioInputError, match="voltage hardly varies.*f_b, c_0v"):
+        identify(d, "modified-bingham", starts=4)
+    # the Jacobian analysis names the lost combinations when the fit is forced on such data
+    d = select_moving(d)
     with pytest.warns(IdentifiabilityWarning, match=r"rank 3 < 5.*f_a.*f_b|rank 3 < 5.*f_b.*f_a"):
-        fit = identify(d, "modified-bingham", starts=4)
+        fit = identify(d, "modified-bingham", starts=4, prepared=True)
     assert not fit.identifiable and fit.stats.rank == 3
     with pytest.warns(IdentifiabilityWarning, match="rank 2 < 4"):
-        identify(d, "bingham")
+        identify(d, "bingham", prepared=True)
 
 
 def test_tiny_velocities_do_not_determine_v0(direct):

@@ -16,8 +16,16 @@ from studio.errors import StudioError
 COMMAND_MODULES = (core, identify, design, codegen, sweep)
 
 
+class OneLineErrors(argparse.ArgumentParser):
+    """An argument parser whose errors are one line on stderr with exit status 2 (argparse's own
+    print the usage first)."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {' '.join(message.split())} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="studio", description="Semi-active MR-damper control of base-isolated structures")
+    parser = OneLineErrors(prog="studio", description="Semi-active MR-damper control of base-isolated structures")
     sub = parser.add_subparsers(dest="command", required=True)
     for module in COMMAND_MODULES:
         module.register(sub)
@@ -26,14 +34,17 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # argparse: --help (0) or a bad argument (2, one line printed)
+        return int(exc.code or 0)
     try:
         return int(args.handler(args) or 0)
     except StudioError as exc:
         print(f"studio {args.command}: error: {exc}".splitlines()[0], file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print("interrupted", file=sys.stderr)
+        print(f"studio {args.command}: interrupted", file=sys.stderr)
         return 130
 
 

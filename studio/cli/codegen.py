@@ -62,8 +62,10 @@ def _controller(spec: str, problem):
 
 def cmd_codegen(args) -> int:
     from studio.codegen import STRICT_CFLAGS, generate, measure
+    from studio.fileio import check_output_dir
     from studio.problem import load_problem
 
+    check_output_dir(args.out, "--out")
     problem = load_problem(args.problem)
     controller = _controller(args.controller, problem)
     code = generate(controller, problem, args.out, name=args.name, real="float" if args.single else "double")

@@ -10,6 +10,7 @@ import numpy as np
 
 from studio.cli.common import add_problem_option
 from studio.errors import StudioInputError
+from studio.fileio import check_output_dir, check_output_file
 from studio.problem import load_problem
 
 
@@ -60,6 +61,7 @@ def register(sub) -> None:
 def cmd_reproduce(args) -> int:
     from studio.paper.reproduce import reproduce
 
+    check_output_dir(args.out, "--out")
     reproduce(args.problem, args.out, quick=args.quick, design_damper=args.design_damper)
     return 0
 
@@ -67,12 +69,15 @@ def cmd_reproduce(args) -> int:
 def cmd_simulate(args) -> int:
     from studio.simulation.case import run_case
 
+    if args.plot:
+        check_output_file(args.plot, "--plot")
     problem = load_problem(args.problem)
     run = run_case(problem, args.record, args.pga, args.controller, time_scale=args.time_scale,
                    noise_seed=args.noise_seed)
+    run.require_finite()
     row = dict(run.row)
-    if row.get("shaker_exceeded"):
-        print(f"warning: {row['shaker_message']}", file=sys.stderr)
+    for w in run.warnings:
+        print(f"studio simulate: warning: {w}", file=sys.stderr)
     if args.plot:
         run.plot(Path(args.plot), f"{args.record} {args.pga:g} g")
     if args.json:
@@ -80,7 +85,8 @@ def cmd_simulate(args) -> int:
     else:
         width = max(len(k) for k in row)
         for k, v in row.items():
-            print(f"{k:<{width}}  {v:.4g}" if isinstance(v, float) else f"{k:<{width}}  {v}")
+            if k != "warnings":
+                print(f"{k:<{width}}  {v:.4g}" if isinstance(v, float) else f"{k:<{width}}  {v}")
     return 0
 
 

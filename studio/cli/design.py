@@ -37,13 +37,19 @@ def register(subparsers) -> None:
 
 
 def run_lpv(args) -> int:
+    from studio.fileio import check_output_file
     from studio.problem import load_problem
     from studio.synthesis import design_lpv
 
+    check_output_file(args.out, "--out")
+    if args.figure:
+        check_output_file(args.figure, "--figure")
     problem = load_problem(args.problem)
     given = {field: getattr(args, field) for field, _, _ in LPV_OPTIONS.values() if getattr(args, field) is not None}
     design = design_lpv(problem, **given)
     summary = design.summary()
+    for note in summary.get("solver_notes", []):
+        print(f"studio design lpv: warning: {note}", file=sys.stderr)
     if not design.verified:
         print(json.dumps(summary, indent=1), file=sys.stdout)
         print("studio design lpv: error: the design failed verification and is not saved: "

@@ -15,8 +15,11 @@ import sys
 import warnings
 from pathlib import Path
 
+import numpy as np
+
 from studio.cli.common import add_problem_option
 from studio.errors import StudioInputError
+from studio.fileio import check_output_file
 
 UNITS = {"f_a": "N", "f_b": "N/V", "c_0": "N s/m", "c_0v": "N s/(m V)", "v_0": "m/s"}
 
@@ -87,21 +90,26 @@ def run_identify(args) -> int:
     from studio.identification.signals import load_csv
     from studio.identification.uncertainty import IdentifiabilityWarning
 
-    problem = _problem(args)
     if args.starts is not None and args.starts < 1:
         raise StudioInputError(f"--starts must be >= 1, got {args.starts}")
     if args.max_iter is not None and args.max_iter < 1:
         raise StudioInputError(f"--max-iter must be >= 1, got {args.max_iter}")
     data_path = Path(args.data)
+    out = check_output_file(args.out if args.out else f"{data_path.stem}-{args.model}.json", "--out")
+    figure = None if args.no_figure else check_output_file(args.figure if args.figure else out.with_suffix(".png"),
+                                                           "--figure")
+    problem = _problem(args)
     data = load_csv(data_path, drop_nan=args.drop_nan)
-    out = Path(args.out) if args.out else Path(f"{data_path.stem}-{args.model}.json")
-    figure = None if args.no_figure else (Path(args.figure) if args.figure else out.with_suffix(".png"))
     ipopt = {"max_iter": args.max_iter} if args.max_iter else None
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", IdentifiabilityWarning)
         cmp = compare_models(data, problem, starts=args.starts, seed=args.seed, min_speed=args.min_speed,
                              guard_s=args.guard, ipopt_options=ipopt)
     fit, other = (cmp.modified, cmp.standard) if args.model == "modified-bingham" else (cmp.standard, cmp.modified)
+    errors = np.array(list(fit.std_errors.values()), dtype=float)
+    if fit.stats.rank < len(fit.params) or not np.all(np.isfinite(errors)):
+        raise StudioInputError(f"{data_path}: the data do not determine the {fit.model} parameters, nothing written: "
+                               + "; ".join(fit.warnings or ["unbounded standard errors"]))
     doc = {**fit.params, "rms_n": fit.rms_n, "model": fit.model, "units": {k: UNITS[k] for k in fit.params},
            "nrms": fit.nrms, "std_errors": fit.std_errors,
            "correlation": fit.as_dict()["correlation"], "condition_number": fit.stats.condition_number,
@@ -139,6 +147,7 @@ def run_experiment(args) -> int:
     from studio.identification.experiment import NoiseLevels, simulate_experiment
     from studio.identification.signals import write_csv
 
+    check_output_file(args.out, "OUT.csv")
     problem = _problem(args)
     noise = NoiseLevels() if args.noise_free else None
     exp = simulate_experiment(problem, truth=args.truth, noise=noise, noise_seed=args.noise_seed,

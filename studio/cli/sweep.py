@@ -6,6 +6,7 @@ from pathlib import Path
 
 from studio.cli.common import add_problem_option
 from studio.errors import StudioInputError
+from studio.fileio import check_output_dir
 
 
 def register(sub) -> None:
@@ -33,9 +34,9 @@ def cmd_sweep(args) -> int:
         raise StudioInputError(f"--workers must be >= 1, got {args.workers}")
     if args.batch_size is not None and args.batch_size < 1:
         raise StudioInputError(f"--batch-size must be >= 1, got {args.batch_size}")
+    out = check_output_dir(args.out if args.out else f"{Path(args.spec).stem}-study", "--out")
     spec = load_spec(args.spec)
     problem = load_problem(args.problem) if args.problem else None
-    out = Path(args.out) if args.out else Path(f"{Path(args.spec).stem}-study")
     result = run_study(spec, out, problem=problem, scheduler=args.scheduler, workers=args.workers,
                        batch_size=args.batch_size, progress=not args.no_progress, retry_failed=args.retry_failed)
     print(result.files["summary_txt"].read_text().split("\nby PGA\n")[0])

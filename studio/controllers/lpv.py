@@ -80,6 +80,7 @@ class LPVRuntime:
     dt: float
     v_max: float
     zero_velocity_threshold: float = ZERO_VELOCITY_THRESHOLD
+    rate_bound: float = float("inf")  # m/s^2, the design's bound on |d rho/dt|
 
     @property
     def n_states(self) -> int:
@@ -87,13 +88,15 @@ class LPVRuntime:
 
     def to_dict(self) -> dict:
         return {k: (getattr(self, k).tolist() if isinstance(getattr(self, k), np.ndarray) else getattr(self, k))
-                for k in ("rho_grid", "Ad", "Bd", "Cd", "Dd", "L", "dt", "v_max", "zero_velocity_threshold")}
+                for k in ("rho_grid", "Ad", "Bd", "Cd", "Dd", "L", "dt", "v_max", "zero_velocity_threshold",
+                          "rate_bound")}
 
     @classmethod
     def from_dict(cls, d: dict) -> "LPVRuntime":
         arr = {k: np.asarray(d[k], dtype=float) for k in ("rho_grid", "Ad", "Bd", "Cd", "Dd", "L")}
         return cls(**arr, dt=float(d["dt"]), v_max=float(d["v_max"]),
-                   zero_velocity_threshold=float(d["zero_velocity_threshold"]))
+                   zero_velocity_threshold=float(d["zero_velocity_threshold"]),
+                   rate_bound=float(d.get("rate_bound", float("inf"))))
 
 
 def runtime_from_design(design, dt: float, v_max: float, grid_points: int | None = None, antiwindup: bool = True,
@@ -107,7 +110,8 @@ def runtime_from_design(design, dt: float, v_max: float, grid_points: int | None
         L = np.stack([antiwindup_gain(Ad[i], Cd[i], aw_weight) for i in range(rho.size)])
     else:
         L = np.zeros_like(Bd)
-    return LPVRuntime(rho, Ad, Bd, Cd, Dd, L, dt, v_max, zero_velocity_threshold)
+    return LPVRuntime(rho, Ad, Bd, Cd, Dd, L, dt, v_max, zero_velocity_threshold,
+                      float(getattr(design, "rate_bound", float("inf"))))
 
 
 #: Half-width (m/s) of the grid interval that straddles rho = 0: the input matrix has the Coulomb
@@ -171,6 +175,14 @@ class LPVController(CasadiController):
     def __init__(self, runtime: LPVRuntime, name: str = "lpv"):
         self.runtime = runtime
         super().__init__(name, step_function(runtime, f"{name}_step"), np.zeros(runtime.n_states))
+
+    @property
+    def scheduling(self) -> dict:
+        """What the design assumed of its scheduling parameter: the measurement it is
+        (``channel``, an index into :data:`MEASUREMENT_NAMES`), its range ``rho_max`` (m/s) and
+        ``rate_bound`` (m/s^2); the case runner checks a run against them."""
+        return {"channel": RHO, "rho_max": float(np.max(np.abs(self.runtime.rho_grid))),
+                "rate_bound": self.runtime.rate_bound}
 
     def save(self, path: str | Path) -> None:
         Path(path).write_text(json.dumps({"kind": "lpv-runtime", "name": self.name, **self.runtime.to_dict()}))

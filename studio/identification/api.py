@@ -15,6 +15,14 @@ from studio.identification.signals import ForceData, MeasuredSignals
 from studio.problem import Problem, default_problem
 
 MODELS = ("modified-bingham", "bingham")
+#: measured signals shorter than this many periods of the low-pass cut-off are refused: the
+#: zero-phase filter and the differentiation need them (10 periods: 0.56 s at 18 Hz)
+MIN_FILTER_PERIODS = 10
+#: fewest samples a fit is attempted on, per parameter of the model
+MIN_SAMPLES_PER_PARAMETER = 10
+#: voltage spread (1st to 99th percentile of the fitted samples) below this fraction of the
+#: problem's v_max: the voltage dependence (f_b, c_0v) cannot be identified
+MIN_VOLTAGE_SPREAD = 0.05
 
 
 def _starts(problem: Problem | None) -> int:
@@ -25,12 +33,32 @@ def prepare(data: ForceData | MeasuredSignals, problem: Problem | None = None, m
             guard_s: float | None = None) -> ForceData:
     """Direct-form data for the fits: the force reconstructed from measured signals (with the
     problem's structure and low-pass cut-off) and the samples where the damper moves selected."""
+    problem = problem or default_problem()
+    where = getattr(data, "source", "") or "data"
     if isinstance(data, MeasuredSignals):
-        problem = problem or default_problem()
-        data = reconstruct_force(data, problem.structure, problem.sensors.lowpass_hz)
+        lowpass = problem.sensors.lowpass_hz
+        duration = float(data.time[-1] - data.time[0])
+        if duration < MIN_FILTER_PERIODS / lowpass:
+            raise StudioInputError(
+                f"{where}: {data.n} rows ({duration:.3g} s) are too short to identify a damper from measured "
+                f"signals: the force reconstruction low-passes at {lowpass:g} Hz and needs at least "
+                f"{MIN_FILTER_PERIODS / lowpass:.2g} s of record (a few seconds of varied excitation in practice)")
+        data = reconstruct_force(data, problem.structure, lowpass)
     elif not isinstance(data, ForceData):
         raise StudioInputError(f"identification needs ForceData or MeasuredSignals, got {type(data).__name__}")
-    return select_moving(data, min_speed, guard_s)
+    need = MIN_SAMPLES_PER_PARAMETER * 5
+    if data.n < need:
+        raise StudioInputError(f"{where}: only {data.n} rows: fitting a damper model needs at least {need} samples "
+                               "(a few seconds of varied excitation in practice)")
+    selected = select_moving(data, min_speed, guard_s)
+    v = selected.voltage[selected.used]
+    lo, hi = np.percentile(v, [1, 99])
+    if hi - lo < MIN_VOLTAGE_SPREAD * problem.damper.v_max:
+        raise StudioInputError(
+            f"{where}: the voltage hardly varies over the fitted samples ({lo:.3g} to {hi:.3g} V, less than "
+            f"{100 * MIN_VOLTAGE_SPREAD:g} % of v_max = {problem.damper.v_max:g} V): the voltage dependence (f_b, "
+            "c_0v) cannot be identified; record the damper at several voltages")
+    return selected
 
 
 def identify(data: ForceData | MeasuredSignals, model: str = "modified-bingham", problem: Problem | None = None, *,

@@ -42,6 +42,7 @@ from studio import jit
 from studio.errors import SolverError, StudioInputError
 from studio.identification.signals import ForceData
 from studio.identification.uncertainty import JacobianStatistics, jacobian_statistics, warn_if_unidentifiable
+from studio.interrupts import interruptible
 from studio.models.dampers import BinghamType, make_damper, parameter_names
 from studio.settings import IdentificationSettings
 
@@ -356,7 +357,8 @@ def fit_nonlinear(data: ForceData, model: str = "modified-bingham", starts: int 
     frms = float(np.sqrt(np.sum(data.weight * data.force ** 2) / np.sum(data.weight)))
     results = []
     for i, x0 in enumerate(x0s):
-        sol = prob.solver(x0=x0 / scale, p=P, lbx=lb / scale, ubx=np.inf)
+        with interruptible():
+            sol = prob.solver(x0=x0 / scale, p=P, lbx=lb / scale, ubx=np.inf)
         st = prob.solver.stats()
         pz = np.asarray(sol["x"]).ravel() * scale
         fval = float(sol["f"])

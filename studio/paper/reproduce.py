@@ -23,7 +23,7 @@ from studio.errors import StudioInputError
 from studio.paper import baselines, codegen, identification, lpv, nmpc, report, robustness
 from studio.paper import published as paper
 from studio.paper.controllers import table_controllers
-from studio.fileio import json_default
+from studio.fileio import check_output_dir, json_default, staged_dir
 from studio.metrics import j_indices
 from studio.problem import Problem, load_problem
 from studio.simulation.case import run_case
@@ -63,14 +63,24 @@ def reproduce(problem: Problem | str | Path | None = None, out: str | Path = "re
     -------
     dict
         The contents of ``results.json``.
+
+    The run is written into a staging folder beside ``out`` and moved to ``out`` when it is
+    complete (:func:`studio.fileio.staged_dir`): ``out`` holds one complete run, and an
+    interrupted run leaves ``out`` as it was and a ``<out>.incomplete-*`` folder that says so.
     """
     problem = problem if isinstance(problem, Problem) else load_problem(problem)
     if design_damper not in DESIGN_DAMPERS:
         raise StudioInputError(f"design_damper must be one of {', '.join(DESIGN_DAMPERS)}, got {design_damper!r}")
     if not problem.cases:
         raise StudioInputError(f"{problem.source}: the problem has no [[cases]] to reproduce")
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    target = check_output_dir(out)
+    with staged_dir(target, "reproduce run") as work:
+        results = _reproduce_into(problem, work, quick, design_damper)
+    log(f"moved the complete run to {target}")
+    return results
+
+
+def _reproduce_into(problem: Problem, out: Path, quick: bool, design_damper: str) -> dict:
     t_start = time.perf_counter()
     results: dict = {"studio_version": __version__, "problem": problem.name, "problem_source": problem.source,
                      "quick": quick, "time_scale": problem.simulation.time_scale, "skipped": []}
@@ -117,10 +127,13 @@ def reproduce(problem: Problem | str | Path | None = None, out: str | Path = "re
         for spec, controller in controllers.items():
             run = run_case(problem, record, g, controller)
             run.row["controller_spec"] = spec
+            run.require_finite()
             cases.append(run.row)
             runs[(record, g, run.row["controller"])] = run.result
             log(f"  {record} {g:g} g {run.row['controller']:>16}: peak acc2 {run.row['peak_acc2_cm_s2']:7.1f} cm/s^2, "
                 f"peak drift {run.row['peak_drift_cm']:.3f} cm")
+            for w in run.warnings:
+                log(f"    warning: {w}")
     mass = problem.structure.mass
     for row in cases:
         ref = runs.get((row["record"], row["pga_g"], "without"))

@@ -13,22 +13,57 @@ import numpy as np
 
 from studio.controllers.base import Controller
 from studio.controllers.registry import resolve
-from studio.errors import StudioInputError
+from studio.errors import SolverError, StudioInputError
 from studio.excitation import GroundMotion, ShakerLimits, check_shaker, load_record
+from studio.excitation.motion import G_ACC
 from studio.metrics import METRICS, case_metrics
 from studio.problem import Problem
 from studio.simulation.simulate import SimulationResult, build_plant, simulate
 
 
+#: longest played record, in samples of the loop (an hour at 500 Hz; beyond it a typo, not a test)
+MAX_SAMPLES = 1_800_000
+#: a played record whose peak, sampled by the loop, falls this far below the requested PGA is
+#: flagged ``pga_shortfall`` (the record is too coarse for the loop after time scaling)
+PGA_SHORTFALL = 0.05
+#: flags of a case row besides the metrics (``results.json`` cases and study rows), with what they mean
+CHECKS: dict[str, str] = {
+    "controller_faults": "samples whose controller command was NaN or infinite (or that generated C "
+                         "flagged as a fault); the loop applied the safe voltage 0 V there",
+    "stroke_exceeded": "the peak base drift exceeded the damper's stroke ([damper] stroke_m)",
+    "shaker_exceeded": "the table motion exceeded these shaker limits (disp, vel, acc; [shaker])",
+    "pga_played_ratio": "peak table acceleration as the loop sampled it over the requested PGA",
+    "pga_shortfall": f"pga_played_ratio below {1 - PGA_SHORTFALL:g}: the record is too coarse for the "
+                     "loop after time scaling",
+    "rate_bound_exceeded": "the LPV scheduling parameter moved faster than the design's rate bound (or "
+                           "left its range); None for controllers without a rate bound",
+    "warnings": "one message per flag raised",
+}
+
+
 def prepare_motion(problem: Problem, record: str | GroundMotion, pga_g: float, time_scale: float | None = None) -> GroundMotion:
-    """The table motion of a case: a packaged name, an AT2 path or a motion; scaled, time-scaled."""
+    """The table motion of a case: a packaged name, an AT2 path or a motion; scaled, time-scaled.
+
+    Raises :class:`StudioInputError` for a PGA or time scale that is not a positive number, and
+    for a played record shorter than two samples of the loop or longer than :data:`MAX_SAMPLES`.
+    """
     if not np.isfinite(pga_g) or pga_g <= 0:
         raise StudioInputError(f"pga must be a positive number of g, got {pga_g!r}")
     motion = record if isinstance(record, GroundMotion) else load_record(record)
     ts = problem.simulation.time_scale if time_scale is None else time_scale
     if not np.isfinite(ts) or ts <= 0:
         raise StudioInputError(f"time scale must be positive, got {ts!r}")
-    return motion.scaled_to_pga(pga_g).time_scaled(ts)
+    played = motion.scaled_to_pga(pga_g).time_scaled(ts)
+    dt = problem.sensors.dt
+    samples = played.duration / dt
+    if samples < 2:
+        raise StudioInputError(f"{motion.name} played {ts:g}x faster lasts {played.duration:.3g} s, less than two "
+                               f"samples of the {problem.sensors.sample_rate_hz:g} Hz loop: lower the time scale")
+    if samples > MAX_SAMPLES:
+        raise StudioInputError(f"{motion.name} played {ts:g}x faster lasts {played.duration:.4g} s, "
+                               f"{samples:.3g} samples of the {problem.sensors.sample_rate_hz:g} Hz loop "
+                               f"(at most {MAX_SAMPLES:,}): raise the time scale")
+    return played
 
 
 @dataclass
@@ -43,6 +78,19 @@ class CaseRun:
     def metrics(self) -> dict[str, float]:
         """The case's metrics (:data:`studio.metrics.METRICS`), units in the names."""
         return {k: self.row[k] for k in METRICS}
+
+    @property
+    def warnings(self) -> list[str]:
+        """One message per flag of :data:`CHECKS` that the case raised."""
+        return list(self.row.get("warnings", []))
+
+    def require_finite(self) -> None:
+        """Raise :class:`SolverError` if any metric is NaN or infinite (the simulation diverged)."""
+        bad = [k for k in METRICS if not np.isfinite(self.row[k])]
+        if bad:
+            r = self.row
+            raise SolverError(f"the simulation of {r['record']} at {r['pga_g']:g} g with {r['controller_spec']} "
+                              f"diverged: {', '.join(bad[:3])}{' ...' if len(bad) > 3 else ''} not finite")
 
     def plot(self, path=None, title: str | None = None):
         """Time histories of the case (top-floor acceleration, base drift, voltage, force); saved
@@ -92,9 +140,54 @@ def run_case(problem: Problem, record: str | GroundMotion, pga_g: float, control
     row = {"record": name, "pga_g": float(pga_g), "controller": ctl.kind,
            "controller_spec": controller if isinstance(controller, str) else ctl.name,
            "time_scale": float(problem.simulation.time_scale if time_scale is None else time_scale)}
-    row.update(case_metrics(result))
+    with np.errstate(over="ignore", invalid="ignore"):  # a diverged run is reported, not warned about
+        row.update(case_metrics(result))
     shaker = check_shaker(motion, ShakerLimits(**problem.shaker) if problem.shaker else ShakerLimits())
     row["shaker_exceeded"] = list(shaker.exceeded)
     if not shaker.ok:
         row["shaker_message"] = shaker.message()
+    row.update(case_checks(problem, ctl, motion, result, row, shaker))
     return CaseRun(result, row)
+
+
+def case_checks(problem: Problem, controller: Controller, motion: GroundMotion, result: SimulationResult,
+                row: dict, shaker) -> dict:
+    """The :data:`CHECKS` flags of a run, and a warning message for each one raised."""
+    warnings = []
+    faults = int(result.info.get("controller_faults", 0))
+    if faults:
+        warnings.append(f"the controller's command was NaN or infinite (or a fault) at {faults} of "
+                        f"{result.time.size} samples; 0 V was applied there")
+    stroke = problem.damper.stroke_m
+    stroke_exceeded = bool(controller.damper and row["peak_drift_cm"] / 100.0 > stroke)
+    if stroke_exceeded:
+        warnings.append(f"peak base drift {row['peak_drift_cm']:.3g} cm exceeds the damper's stroke "
+                        f"+-{100 * stroke:.3g} cm")
+    if not shaker.ok:
+        warnings.append(shaker.message())
+    requested = row["pga_g"] * G_ACC * 100.0
+    ratio = float(row["peak_ground_acc_cm_s2"] / requested)
+    shortfall = bool(ratio < 1.0 - PGA_SHORTFALL)
+    if shortfall:
+        warnings.append(f"played {row['time_scale']:g}x faster, the record has a sample interval of "
+                        f"{motion.dt:.3g} s against the loop's {result.dt:g} s: the loop sees a peak of "
+                        f"{row['peak_ground_acc_cm_s2']:.4g} cm/s^2, {100 * ratio:.0f} % of the requested "
+                        f"{requested:.4g} cm/s^2 (lower the time scale)")
+    rate_exceeded = None
+    scheduling = getattr(controller, "scheduling", None)
+    if scheduling is not None:
+        rho = result.measurements[scheduling["channel"]]
+        rate = np.abs(np.diff(rho)) / result.dt
+        peak_rate = float(np.max(rate)) if rate.size else 0.0
+        peak_rho = float(np.max(np.abs(rho))) if rho.size else 0.0
+        over_rate, over_range = peak_rate > scheduling["rate_bound"], peak_rho > scheduling["rho_max"]
+        rate_exceeded = bool(over_rate or over_range)
+        if over_rate:
+            warnings.append(f"the scheduling parameter changed at up to {peak_rate:.3g} m/s^2, beyond the design's "
+                            f"rate bound {scheduling['rate_bound']:g} m/s^2 ({100 * np.mean(rate > scheduling['rate_bound']):.2g} "
+                            "% of the samples): the LPV guarantees do not cover this run")
+        if over_range:
+            warnings.append(f"the scheduling parameter reached {peak_rho:.3g} m/s, beyond the design range "
+                            f"+-{scheduling['rho_max']:g} m/s (clipped there)")
+    return {"controller_faults": faults, "stroke_exceeded": stroke_exceeded, "pga_played_ratio": ratio,
+            "pga_shortfall": shortfall, "rate_bound_exceeded": rate_exceeded, "warnings": warnings}

@@ -22,7 +22,7 @@ import numpy as np
 
 from studio import jit
 from studio.controllers.base import RAW, CasadiController, Controller
-from studio.controllers.loop import sensed_step
+from studio.controllers.loop import applied_voltage, finite, sensed_step
 from studio.errors import StudioInputError
 from studio.models.dampers import make_damper
 from studio.models.plant import CoupledPlant
@@ -99,9 +99,9 @@ def _sample_function(plant: CoupledPlant, sensors: SensorModel, controller, dt: 
         return sense, advance
     loop = sensed_step(controller, sensors, v_max)
     xc = ca.SX.sym("xc", loop.size1_in(1))
-    s_next, xc_next, _, v, meas = loop(s, xc, raw)
+    s_next, xc_next, v_cmd, v, meas = loop(s, xc, raw)
     y = outputs(x, v, u[0])
-    out = ca.vertcat(y, v, meas)
+    out = ca.vertcat(y, v, meas, 1 - finite(v_cmd))  # the last: a non-finite command this sample
     return ca.Function("closed_loop_sample", [ca.vertcat(x, s, xc, v_prev), u, theta],
                        [ca.vertcat(step(x, v, u[0], u[1]), s_next, xc_next, v), out], ["carry", "u", "theta"],
                        ["carry_next", "out"])
@@ -137,15 +137,49 @@ def simulate(problem: Problem, motion: "GroundMotion", controller: Controller, *
     if not isinstance(controller, Controller):
         raise StudioInputError(f"simulate: {controller!r} is not a controller: it needs name, kind, reads, damper, "
                                "reset() and step() (see studio.controllers.base; PythonController has the defaults)")
+    check_resolved(plant, problem.sensors.sample_rate_hz, plant.substeps_for(substeps), problem.source)
     controller.reset()
     if isinstance(controller, CasadiController):
-        Y, V, MEAS, X = _run_compiled(plant, sensors, controller, dt, substeps, v_max, U, compiled)
+        Y, V, MEAS, X, F = _run_compiled(plant, sensors, controller, dt, substeps, v_max, U, compiled)
     else:
-        Y, V, MEAS, X = _run_python_loop(plant, sensors, controller, dt, substeps, v_max, U, compiled)
+        Y, V, MEAS, X, F = _run_python_loop(plant, sensors, controller, dt, substeps, v_max, U, compiled)
     outputs = {n: Y[i] for i, n in enumerate(plant.output_names)}
     return SimulationResult(np.arange(N) * dt, ag, outputs, V, MEAS, X, controller.name,
                             record=motion.name, pga_g=pga_g, dt=dt,
-                            info={"substeps": plant.substeps_for(substeps), "noise_seed": noise_seed})
+                            info={"substeps": plant.substeps_for(substeps), "noise_seed": noise_seed,
+                                  "controller_faults": int(np.count_nonzero(F)), "fault_samples": F})
+
+
+#: RK4's stability limit on the imaginary axis is 2 sqrt(2); keep a margin below it
+RK4_OMEGA_H = 2.5
+
+
+def check_resolved(plant: CoupledPlant, sample_rate_hz: float, substeps: int, source: str = "") -> None:
+    """Refuse a structure whose modes the sampled loop cannot resolve.
+
+    The highest natural frequency of the structure must lie below the Nyquist frequency of the
+    loop (the sensors and the controller see nothing faster), and the RK4 substep ``h`` must
+    integrate it stably (``omega h <= 2.5``). Raises :class:`StudioInputError` naming the mode
+    and the remedy.
+    """
+    A, _, _ = plant.structure.state_space()
+    omega = float(np.max(np.abs(np.linalg.eigvals(A)))) if A.size else 0.0
+    f_top = omega / (2 * np.pi)
+    where = f"{source} [structure]" if source else "[structure]"
+    if not np.isfinite(f_top):
+        raise StudioInputError(f"{where}: the structure's natural frequencies are not finite")
+    nyquist = sample_rate_hz / 2.0
+    if f_top >= nyquist:
+        raise StudioInputError(
+            f"{where}: the highest natural frequency, {f_top:.4g} Hz, is above the Nyquist frequency "
+            f"{nyquist:g} Hz of the {sample_rate_hz:g} Hz loop: the sampled loop cannot resolve it "
+            "(check the units: mass_kg in kg, stiffness_n_m in N/m)")
+    h = 1.0 / (sample_rate_hz * substeps)
+    if omega * h > RK4_OMEGA_H:
+        need = int(np.ceil(omega / (RK4_OMEGA_H * sample_rate_hz)))
+        raise StudioInputError(
+            f"{where}: RK4 with {substeps} substep(s) per {1e3 / sample_rate_hz:g} ms sample is unstable for its "
+            f"{f_top:.4g} Hz mode (omega h = {omega * h:.2f} > {RK4_OMEGA_H}); set [simulation] substeps >= {need}")
 
 
 _ROLLOUTS: dict[tuple, tuple] = {}
@@ -175,7 +209,7 @@ def _run_compiled(plant, sensors, controller, dt, substeps, v_max, U, compiled):
         carry, out = (np.asarray(a) for a in F.mapaccum("closed_loop", N)(carry0, U, np.repeat(theta[:, None], N, axis=1)))
     ny = len(plant.output_names)
     X = np.hstack([plant.initial_state()[:, None], carry[:plant.nx, :-1]])
-    return out[:ny], out[ny], out[ny + 1:], X
+    return out[:ny], out[ny], out[ny + 1:-1], X, out[-1] > 0.5
 
 
 def _run_python_loop(plant, sensors, controller, dt, substeps, v_max, U, compiled):
@@ -188,16 +222,22 @@ def _run_python_loop(plant, sensors, controller, dt, substeps, v_max, U, compile
     ny = len(plant.output_names)
     Y, V = np.empty((ny, N)), np.empty(N)
     MEAS, X = np.empty((len(MEASUREMENT_NAMES), N)), np.empty((plant.nx, N))
+    F = np.zeros(N, dtype=bool)
     raw_input = controller.reads == RAW
     for k in range(N):
         # sensors first (they do not depend on the new voltage), then the controller, then the plant
         s_next, meas, raw = sense(x, s, v_prev, U[:, k], theta)
         meas = np.asarray(meas).ravel()
-        v = float(np.clip(controller.step(np.asarray(raw).ravel() if raw_input else meas), 0.0, v_max))
-        if not np.isfinite(v):
-            v = 0.0
+        command = controller.step(np.asarray(raw).ravel() if raw_input else meas)
+        try:
+            v, F[k] = applied_voltage(command, v_max)
+        except (TypeError, ValueError):
+            raise StudioInputError(f"controller {controller.name!r}: step() returned {command!r}, "
+                                   "not a voltage (a number)") from None
+        # generated C reports its own faults (it applies 0 V itself)
+        F[k] |= bool(getattr(controller, "fault_code", 0))
         x_next, y = advance(x, v, U[:, k], theta)
         X[:, k] = x
         Y[:, k], V[k], MEAS[:, k] = np.asarray(y).ravel(), v, meas
         x, s, v_prev = np.asarray(x_next).ravel(), np.asarray(s_next).ravel(), v
-    return Y, V, MEAS, X
+    return Y, V, MEAS, X, F

@@ -12,6 +12,7 @@ thread each) is started when no scheduler address is given.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import itertools
 import json
@@ -19,7 +20,9 @@ import logging
 import math
 import os
 import pickle
+import signal
 import sys
+import threading
 import time
 import uuid
 from dataclasses import dataclass, field
@@ -34,7 +37,8 @@ from studio.study.cases import StudyCase, StudyPlan, plan_study
 from studio.study.figures import study_figures
 from studio.metrics import METRICS
 from studio.study.progress import ProgressBar
-from studio.study.runner import case_row, run_batch
+from studio.study.runner import case_row, check_columns, run_batch
+from studio.study import workers as workers_module
 from studio.study.spec import StudySpec
 from studio.study.store import CaseStore
 from studio.study.summary import format_summary, summarise
@@ -99,6 +103,7 @@ def _shippable(plan: StudyPlan) -> dict:
 def _failed_row(case: StudyCase, message: str, token: str) -> dict:
     row = case_row(case)
     row.update({k: float("nan") for k in METRICS})
+    row.update(check_columns({}))
     row.update(status="error", error=message, controller_name="", duration_s=float("nan"), wall_s=float("nan"),
                worker="", run_token=token)
     return row
@@ -117,9 +122,51 @@ def _connect(scheduler: str | None, workers: int | None):
     if workers is not None and workers < 1:
         raise StudioInputError(f"workers must be >= 1, got {workers}")
     n = workers or os.cpu_count() or 1
-    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
-                           silence_logs=logging.ERROR)
-    return Client(cluster), cluster
+    # A Ctrl-C in a terminal goes to the whole process group. SIGINT is blocked while the
+    # cluster starts: its IO thread, and through it every worker process (the mask is inherited
+    # across fork and exec, restarts included), keeps it blocked, so only this process sees a
+    # Ctrl-C; one that arrives meanwhile is delivered when it is unblocked here.
+    blocked = threading.current_thread() is threading.main_thread()
+    if blocked:
+        signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    cluster = None
+    try:
+        try:
+            cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
+                                   silence_logs=logging.ERROR, preload=[workers_module.PRELOAD])
+        finally:
+            if blocked:
+                signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+        return Client(cluster), cluster
+    except KeyboardInterrupt:
+        if cluster is not None:
+            _close_quietly(None, cluster, interrupted=True)
+        raise
+
+
+def _close_quietly(client, cluster, interrupted: bool = False) -> None:
+    """Close the client and the local cluster without the tracebacks and warnings Dask logs when
+    it is shut down in the middle of work. After an interrupt the local workers are killed first
+    (their cases are lost work, not lost results: the store is the resume state), which makes
+    the shutdown take a fraction of a second instead of a graceful drain."""
+    loggers = [logging.getLogger(n) for n in ("distributed", "tornado", "asyncio")]
+    levels = [lg.level for lg in loggers]
+    for lg in loggers:
+        lg.setLevel(logging.CRITICAL)
+    try:
+        if interrupted and cluster is not None:
+            for nanny in list(getattr(cluster, "workers", {}).values()):
+                pid = getattr(nanny, "pid", None)
+                if pid:
+                    with contextlib.suppress(OSError):
+                        os.kill(pid, signal.SIGKILL)
+        if client is not None:
+            client.close(timeout=10)
+        if cluster is not None:
+            cluster.close(timeout=10)
+    finally:
+        for lg, level in zip(loggers, levels):
+            lg.setLevel(level)
 
 
 def _dispatch(client, plan: StudyPlan, todo: list[StudyCase], batch_size: int, store: CaseStore, token: str,
@@ -223,6 +270,7 @@ def run_study(spec: StudySpec | StudyPlan, out_dir: str | Path, *, problem=None,
         own = client is None
         if own:
             client, cluster = _connect(scheduler, workers)
+        interrupted = True  # until the dispatch returns
         try:
             n_workers = len(client.scheduler_info()["workers"])
             timings["cluster_s"] = time.perf_counter() - t1
@@ -235,11 +283,10 @@ def run_study(spec: StudySpec | StudyPlan, out_dir: str | Path, *, problem=None,
                 if bar is not None:
                     bar.close()
             timings["compute_s"] = time.perf_counter() - t2
+            interrupted = False
         finally:
             if own:
-                client.close()
-                if cluster is not None:
-                    cluster.close()
+                _close_quietly(client, cluster, interrupted)
     t3 = time.perf_counter()
     result = write_outputs(plan, out, computed=computed, reused=reused, workers=n_workers)
     timings["outputs_s"] = time.perf_counter() - t3

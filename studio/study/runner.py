@@ -47,6 +47,20 @@ def case_row(case: StudyCase) -> dict:
     return row
 
 
+def check_columns(case_row_: dict) -> dict:
+    """The :data:`studio.simulation.case.CHECKS` flags of a case as flat study columns:
+    ``controller_faults`` (int, -1 when the case did not run), booleans (``rate_bound_exceeded``
+    None without a rate bound), ``shaker_exceeded`` and ``warnings`` as text (comma- and
+    semicolon-separated)."""
+    return {"controller_faults": int(case_row_.get("controller_faults", -1)),
+            "stroke_exceeded": bool(case_row_.get("stroke_exceeded", False)),
+            "shaker_exceeded": ",".join(case_row_.get("shaker_exceeded", [])),
+            "pga_played_ratio": float(case_row_.get("pga_played_ratio", float("nan"))),
+            "pga_shortfall": bool(case_row_.get("pga_shortfall", False)),
+            "rate_bound_exceeded": case_row_.get("rate_bound_exceeded"),
+            "warnings": "; ".join(case_row_.get("warnings", []))}
+
+
 def run_study_case(problem: Problem, motion: GroundMotion, case: StudyCase, controller: Controller) -> dict:
     """Simulate one case of a study and return its row (identifying columns, metrics, status, timing).
 
@@ -64,11 +78,13 @@ def run_study_case(problem: Problem, motion: GroundMotion, case: StudyCase, cont
         metrics = run.metrics
         finite = all(np.isfinite(v) for v in metrics.values())
         row.update(metrics)
+        row.update(check_columns(run.row))
         t = run.result.time
         row.update(status="ok" if finite else "diverged", error="" if finite else "non-finite response",
                    controller_name=controller.kind, duration_s=float(t[-1]) if t.size else 0.0)
     except StudioError as exc:
         row.update({k: float("nan") for k in METRICS})
+        row.update(check_columns({}))
         row.update(status="error", error=f"{type(exc).__name__}: {exc}", controller_name=controller.kind,
                    duration_s=float("nan"))
     row["wall_s"] = time.perf_counter() - t0

@@ -272,6 +272,7 @@ class LPVDesign:
                 "controller_states": self.n_states, "symmetric": self.symmetric,
                 "verified": self.verified, "worst_frozen_norm": v.worst_frozen_norm if v else None,
                 "worst_rho": v.worst_rho if v else None,
+                "solvers": v.solvers if v else {}, "solver_notes": v.solver_notes if v else [],
                 "modal_bound_mean": float(np.mean(self.modal_bounds)) if self.modal_bounds is not None else None,
                 "solve_seconds": self.solve_seconds, "design_seconds": self.design_seconds}
 

@@ -23,6 +23,14 @@ import scipy.sparse as sp
 from studio.errors import SolverError
 
 SOLVERS = ("CLARABEL", "SCS")
+#: SCS's tolerance relative to the requested one (first-order method: it cannot reach Clarabel's)
+SCS_TOL_FACTOR = 10.0
+
+
+def _rust_panics() -> tuple[type, ...]:
+    """The exception type of a Rust panic inside Clarabel (pyo3's ``PanicException``): it derives
+    from BaseException, not Exception, and is not importable by name."""
+    return tuple(c for c in BaseException.__subclasses__() if c.__name__ == "PanicException")
 
 
 @dataclass(frozen=True, eq=False)
@@ -139,10 +147,13 @@ class SolveResult:
     n_variables: int
     n_lmis: int
     cone_rows: int
+    tol: float = float("nan")
     fallback_from: str | None = None
 
     def stats(self) -> dict:
-        return {"status": self.status, "solver": self.solver, "iterations": self.iterations,
+        """Status, solver, its tolerance (``tol``: gap and feasibility), iterations, times, sizes,
+        and ``fallback_from``: ``"CLARABEL: <status>"`` when SCS answered for a failed Clarabel solve."""
+        return {"status": self.status, "solver": self.solver, "tol": self.tol, "iterations": self.iterations,
                 "solve_seconds": self.solve_seconds, "setup_seconds": self.setup_seconds,
                 "n_variables": self.n_variables, "n_lmis": self.n_lmis, "cone_rows": self.cone_rows,
                 "objective": self.objective,
@@ -237,20 +248,20 @@ class LMIProblem:
                 q[v.offset] += c
         try:
             res = self._solve_with(solver, q, tol, max_iter)
-        except SolverError:
+        except SolverError as exc:
             if not (fallback and solver == "CLARABEL"):
                 raise
-            res = None
-        first = res
+            res, first_status = None, f"failed ({exc})"
+        else:
+            first_status = res.status
         if res is not None and not res.optimal and fallback and solver == "CLARABEL" \
                 and "infeasible" not in res.status:
             res = None
         if res is None:
             res = self._solve_with("SCS", q, tol, max_iter)
-            if first is not None:
-                res.fallback_from = first.status
+            res.fallback_from = f"CLARABEL: {first_status}"
         if check and not res.optimal:
-            first_note = f" (Clarabel first: '{res.fallback_from}')" if res.fallback_from else ""
+            first_note = f" ({res.fallback_from} first)" if res.fallback_from else ""
             raise SolverError(f"SDP solver {res.solver} returned status '{res.status}' after "
                               f"{res.iterations} iterations ({res.n_lmis} LMIs, {res.n_variables} variables)"
                               f"{first_note}")
@@ -273,8 +284,8 @@ class LMIProblem:
             settings.tol_feas = tol
             try:
                 sol = clarabel.DefaultSolver(P, q, A, b, cones, settings).solve()
-            except BaseException as exc:  # clarabel raises on numerical breakdown (e.g. Panic)
-                raise SolverError(f"Clarabel failed: {exc}") from None
+            except (Exception, *_rust_panics()) as exc:  # a numerical breakdown; never KeyboardInterrupt
+                raise SolverError(f"Clarabel failed: {type(exc).__name__}: {exc}") from None
             status_raw = str(sol.status)
             mapping = {"Solved": "optimal", "AlmostSolved": "optimal_inaccurate",
                        "PrimalInfeasible": "infeasible", "DualInfeasible": "dual_infeasible",
@@ -291,7 +302,8 @@ class LMIProblem:
 
             data = {"A": A, "b": b, "c": q}
             cone = {"l": n_lin, "s": sizes}
-            solver_obj = scs.SCS(data, cone, verbose=False, eps_abs=max(tol, 1e-9) * 10, eps_rel=max(tol, 1e-9) * 10,
+            tol = max(tol, 1e-9) * SCS_TOL_FACTOR
+            solver_obj = scs.SCS(data, cone, verbose=False, eps_abs=tol, eps_rel=tol,
                                  max_iters=20000, acceleration_lookback=10)
             sol = solver_obj.solve()
             info = sol["info"]
@@ -303,4 +315,4 @@ class LMIProblem:
             obj = float(info["pobj"])
         t2 = time.perf_counter()
         return SolveResult(status, status == "optimal", x, obj, iters, t2 - t1, t1 - t0, solver,
-                           self.nvar, len(self.lmis), A.shape[0])
+                           self.nvar, len(self.lmis), A.shape[0], tol=float(tol))

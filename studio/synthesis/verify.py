@@ -17,7 +17,10 @@ pair):
 
 evaluated (not solved) in the solver's scaled coordinates, normalised by the norm of its data.
 The design is *verified* when all three hold at every point of the dense grid (norms within
-``norm_tol`` relative, the LMI's largest normalised eigenvalue below ``lmi_tol``).
+``norm_tol`` relative, the LMI's largest normalised eigenvalue below ``lmi_tol``). The status
+also records which SDP solver produced each phase of the design, at what tolerance, and whether
+it was a fallback (SCS at a looser tolerance after a failed Clarabel solve): ``solvers`` and
+``solver_notes``.
 """
 
 from __future__ import annotations
@@ -54,6 +57,9 @@ class Verification:
     messages: list[str] = field(default_factory=list)
     seconds: float = 0.0
     mirrored: bool = False
+    #: per design phase: ``{"solver", "tol", "status", "fallback_from"}`` (see :func:`solver_provenance`)
+    solvers: dict = field(default_factory=dict)
+    solver_notes: list[str] = field(default_factory=list)
 
     @property
     def points(self) -> int:
@@ -73,6 +79,18 @@ class Verification:
             if kw.get(k) is not None:
                 kw[k] = np.asarray(kw[k], dtype=bool if k == "stable" else float)
         return cls(**kw)
+
+
+def solver_provenance(solver_stats: dict) -> tuple[dict, list[str]]:
+    """Which solver answered each phase (``solver_stats`` of a design), at what tolerance, and a
+    note for every phase that SCS answered after Clarabel failed."""
+    solvers, notes = {}, []
+    for phase, st in solver_stats.items():
+        solvers[phase] = {k: st.get(k) for k in ("solver", "tol", "status", "fallback_from")}
+        if st.get("fallback_from"):
+            notes.append(f"{phase}: solved by {st.get('solver')} at tolerance {st.get('tol'):.3g} after "
+                         f"{st['fallback_from']}")
+    return solvers, notes
 
 
 def _hinf(A, B, C, D) -> float:
@@ -171,9 +189,11 @@ def verify_design(design, density: int = 10, norm_tol: float = 1e-3, lmi_tol: fl
         messages.append(f"bounded-real LMI with the synthesised Lyapunov matrix not negative at "
                         f"{int((brl > lmi_tol).sum())} points (max normalised eigenvalue {brl[k]:.3g} at rho = {rho[k]:+.4f} m/s)")
     k = int(np.argmax(norms))
+    solvers, notes = solver_provenance(getattr(design, "solver_stats", {}) or {})
     return Verification(verified=not messages, rho=rho, stable=stable, max_real_pole=max_re,
                         frozen_norms=norms, modal_norms=modal, modal_bounds=mbounds, brl_max_eig=brl,
                         gamma=float(design.gamma), worst_rho=float(rho[k]), worst_frozen_norm=float(norms[k]),
                         worst_brl_eig=float(brl.max()), design_grid_points=int(grid.size), density=density,
                         norm_tol=norm_tol, lmi_tol=lmi_tol, messages=messages,
-                        seconds=time.perf_counter() - t0, mirrored=bool(mirror))
+                        seconds=time.perf_counter() - t0, mirrored=bool(mirror), solvers=solvers,
+                        solver_notes=notes)

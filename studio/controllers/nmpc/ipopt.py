@@ -20,6 +20,7 @@ import numpy as np
 from studio.controllers.base import MEASUREMENTS
 from studio.controllers.nmpc.estimator import Estimator
 from studio.controllers.nmpc.model import PredictionModel
+from studio.interrupts import interruptible
 from studio.settings import NMPCSettings
 
 STATUS_OK, STATUS_SHIFTED, STATUS_PASSIVE = 0, 1, 2
@@ -74,7 +75,8 @@ class NMPCIpopt:
         m = self.model
         p = np.concatenate([z_filt[:m.nx], [z_filt[m.nx], z_filt[m.nx + 1], v_prev]])
         t0 = time.perf_counter()
-        sol = self.solver(x0=u0, p=p, lbx=0.0, ubx=m.v_max, lam_x0=lam0 if lam0 is not None else 0.0)
+        with interruptible():
+            sol = self.solver(x0=u0, p=p, lbx=0.0, ubx=m.v_max, lam_x0=lam0 if lam0 is not None else 0.0)
         elapsed = time.perf_counter() - t0
         return np.asarray(sol["x"]).ravel(), np.asarray(sol["lam_x"]).ravel(), self.solver.stats(), elapsed, \
             float(sol["f"])
