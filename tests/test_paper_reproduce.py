@@ -56,6 +56,38 @@ def test_tables_laid_out_like_paper(reproduced):
         assert (out / fig).stat().st_size > 10_000
 
 
+def test_the_run_was_staged_and_moved_into_place(reproduced):
+    from studio.fileio import INCOMPLETE
+
+    out, res = reproduced
+    assert not (out / INCOMPLETE).exists() and not list(out.parent.glob(f"{out.name}.incomplete-*"))
+    text = (out / "results.json").read_text()
+    assert ".incomplete-" not in text and str(out) in text  # paths name the final folder
+    assert all(c["controller_faults"] == 0 and "warnings" in c for c in res["cases"])
+
+
+def test_an_interrupted_reproduce_leaves_the_last_complete_run(tmp_path, monkeypatch, capsys):
+    from studio.fileio import INCOMPLETE
+    from studio.paper import identification
+
+    out = tmp_path / "results"
+    out.mkdir()
+    (out / "results.json").write_text('{"complete": true}')
+
+    def interrupted(problem, folder, quick):
+        (folder / "identification.json").write_text("{")
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(identification, "identify_testbed", interrupted)
+    assert main(["reproduce", "--quick", "--out", str(out)]) == 130
+    assert capsys.readouterr().err.splitlines()[-1] == "studio reproduce: interrupted"
+    assert sorted(p.name for p in out.iterdir()) == ["results.json"]
+    assert json.loads((out / "results.json").read_text()) == {"complete": True}
+    partial, = tmp_path.glob("results.incomplete-*")
+    assert {p.name for p in partial.iterdir()} == {"identification.json", INCOMPLETE}
+    assert "did not finish" in (partial / INCOMPLETE).read_text()
+
+
 # -- the key figures, kept as a snapshot so that later work sees drift ---------------------------
 SNAPSHOT = Path(__file__).resolve().parent / "snapshots" / "reproduce_quick.json"
 TABLE_METRICS = ("peak_acc2_cm_s2", "rms_acc2_cm_s2", "peak_drift_cm", "rms_drift_cm")
