@@ -33,3 +33,4 @@ nav:
       - LPV controller at 500 Hz: lpv-runtime.md
       - Robustness: robustness.md
       - Studies on a Dask cluster: dask-cluster.md
+      - "Nothing silently wrong: errors, faults, interrupts": reliability.md

@@ -11,8 +11,11 @@ the same fault logic: the equality tests and ``codegen_report`` compare the two.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
+import subprocess
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -201,7 +204,8 @@ def save_controller(controller: CasadiController, path: str | Path, problem: Pro
     data = {"format": CONTROLLER_FORMAT, "format_version": CONTROLLER_FORMAT_VERSION, "kind": "casadi",
             "name": controller.name, "class": type(controller).__name__, "n_meas": N_MEAS,
             "x0": np.asarray(controller.x0, dtype=float).tolist(),
-            "step_function": controller.step_function.serialize(),
+            "step_function": (serialized := controller.step_function.serialize()),
+            "step_function_sha256": hashlib.sha256(serialized.encode()).hexdigest(),
             "problem": problem_summary(problem) if problem is not None else None, "meta": meta or {}}
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -228,6 +232,7 @@ def read_controller_file(path: str | Path) -> tuple[CasadiController, dict]:
         raise StudioInputError(f"{path}: field 'x0' is not a list of numbers") from None
     if not np.all(np.isfinite(x0)):
         raise StudioInputError(f"{path}: field 'x0' contains NaN or inf")
+    _check_serialized(path, data)
     try:
         f = ca.Function.deserialize(str(data["step_function"]))
     except RuntimeError as exc:
@@ -239,6 +244,26 @@ def read_controller_file(path: str | Path) -> tuple[CasadiController, dict]:
         raise StudioInputError(f"{path}: field 'x0' has {x0.size} entries, the step function's state has "
                                f"{f.size1_in(0)}")
     return CasadiController(str(data["name"]), f, x0), data
+
+
+def _check_serialized(path: Path, data: dict) -> None:
+    """CasADi's deserializer can crash the process on damaged input: the step function is
+    handed to it only if it matches the checksum written with it, or (files without one) if a
+    separate process deserialised it without crashing."""
+    text = data["step_function"]
+    if not isinstance(text, str):
+        raise StudioInputError(f"{path}: field 'step_function' must be a string (a serialised CasADi Function)")
+    digest = data.get("step_function_sha256")
+    if digest is not None:
+        if digest != hashlib.sha256(text.encode()).hexdigest():
+            raise StudioInputError(f"{path}: field 'step_function' does not match its checksum "
+                                   "'step_function_sha256': the file is damaged")
+        return
+    probe = subprocess.run([sys.executable, "-c", "import sys, casadi; casadi.Function.deserialize(sys.stdin.read())"],
+                           input=text, capture_output=True, text=True)
+    if probe.returncode != 0:
+        raise StudioInputError(f"{path}: field 'step_function' is not a serialised CasADi Function (it cannot be "
+                               "read back)")
 
 
 def load_controller(path: str | Path, problem: Problem | None = None) -> CasadiController:

@@ -194,6 +194,7 @@ def read_at2(path: str | os.PathLike) -> GroundMotion:
     npts, dt = _parse_npts_dt(lines[3], f"{p}: line 4")
 
     values: list[float] = []
+    line_of: list[int] = []
     last_data_line = 4
     first_extra = 0
     for lineno in range(5, n_lines + 1):
@@ -204,6 +205,7 @@ def read_at2(path: str | os.PathLike) -> GroundMotion:
         where = f"{p}: line {lineno}"
         for tok in tokens:
             values.extend(_parse_token(tok, where, len(values) + 1))
+        line_of.extend([lineno] * (len(values) - before))
         last_data_line = lineno
         if before <= npts < len(values):
             first_extra = lineno
@@ -217,5 +219,13 @@ def read_at2(path: str | os.PathLike) -> GroundMotion:
             f"{p}: line {first_extra}: found {len(values)} values, more than NPTS={npts}"
             f" (value {npts + 1} is on line {first_extra})"
         )
-    acc = np.asarray(values, dtype=np.float64) * G_ACC
-    return GroundMotion(name=p.stem, dt=dt, acc=acc, source=str(p))
+    with np.errstate(over="ignore"):
+        acc = np.asarray(values, dtype=np.float64) * G_ACC
+    bad = np.flatnonzero(~np.isfinite(acc))
+    if bad.size:
+        k = int(bad[0])
+        raise StudioInputError(f"{p}: line {line_of[k]}: value {k + 1} ({values[k]:g} g) overflows to inf in m/s^2")
+    try:
+        return GroundMotion(name=p.stem, dt=dt, acc=acc, source=str(p))
+    except StudioInputError as exc:
+        raise StudioInputError(f"{p}: {exc}") from None
