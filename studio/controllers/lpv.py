@@ -29,7 +29,6 @@ acceleration)`` in m/s^2 to the voltage in V) to a discrete controller:
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -183,9 +182,6 @@ class LPVController(CasadiController):
         ``rate_bound`` (m/s^2); the case runner checks a run against them."""
         return {"channel": RHO, "rho_max": float(np.max(np.abs(self.runtime.rho_grid))),
                 "rate_bound": self.runtime.rate_bound}
-
-    def save(self, path: str | Path) -> None:
-        Path(path).write_text(json.dumps({"kind": "lpv-runtime", "name": self.name, **self.runtime.to_dict()}))
 
 
 def interpolation_error(design, runtime: LPVRuntime, factor: int = 10) -> dict:
