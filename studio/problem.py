@@ -165,6 +165,14 @@ def _matrix(table: dict, key: str, where: str, shape: tuple[int, ...] | None = N
     return value
 
 
+def _vector(table: dict, key: str, where: str) -> tuple[float, ...]:
+    """A list of finite numbers (a TOML array)."""
+    value = _matrix(table, key, where)
+    if value.ndim != 1:
+        raise StudioInputError(f"{where}: field '{key}' must be a list of numbers, got {table[key]!r}")
+    return tuple(float(x) for x in value)
+
+
 def _number(table: dict, key: str, where: str, default: float | None = None, positive: bool = True) -> float:
     if key not in table:
         if default is None:
@@ -296,8 +304,8 @@ def problem_from_dict(data: dict, source: str = "<dict>") -> Problem:
     where = f"{source} [passive_sweep]"
     sweep = PassiveSweepSpec(
         str(ps.get("record", "")),
-        tuple(float(x) for x in _matrix(ps, "pga_g", where)) if "pga_g" in ps else (),
-        tuple(float(x) for x in _matrix(ps, "voltages_v", where)) if "voltages_v" in ps else (),
+        _vector(ps, "pga_g", where) if "pga_g" in ps else (),
+        _vector(ps, "voltages_v", where) if "voltages_v" in ps else (),
     )
     design = DesignSettings.from_table(data.get("design", {}), source)
     design.nmpc.validate(v_max=damper.v_max, where=f"{source} [design.nmpc]")

@@ -198,7 +198,11 @@ def _check_design(kind, path):
 @examples(40)
 @given(data=st.data(), kind=st.sampled_from(["lpv", "co", "controller"]))
 def test_design_and_controller_json_mutated(design_files, scratch, data, kind):
+    from studio.fileio import content_hash
+
     doc = data.draw(mutated_data(design_files[kind], values=json_values))
+    if isinstance(doc, dict) and "content_sha256" in design_files[kind] and data.draw(st.booleans()):
+        doc["content_sha256"] = content_hash(doc)  # signed again: past the hash, into the fields
     _check_design(kind, write(scratch, ".json", json.dumps(doc)))
 
 

@@ -119,10 +119,15 @@ def problem_summary(problem: Problem) -> dict:
 def check_problem(summary: dict, problem: Problem, source: str) -> None:
     """Raise :class:`StudioInputError` if ``problem`` samples, filters or saturates differently."""
     here = problem_summary(problem)
+    if not isinstance(summary, dict):
+        raise StudioInputError(f"{source}: field 'problem' must be a table, got {summary!r}")
     for key in ("sample_rate_hz", "lowpass_hz", "v_max"):
         if key not in summary:
             raise StudioInputError(f"{source}: missing field 'problem.{key}'")
-        if abs(float(summary[key]) - float(here[key])) > 1e-12 * max(1.0, abs(here[key])):
+        value = summary[key]
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            raise StudioInputError(f"{source}: field 'problem.{key}' must be a finite number, got {value!r}")
+        if abs(float(value) - float(here[key])) > 1e-12 * max(1.0, abs(here[key])):
             raise StudioInputError(f"{source}: field 'problem.{key}' is {summary[key]}, the problem "
                                    f"{problem.name!r} has {here[key]}")
 

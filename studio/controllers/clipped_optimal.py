@@ -205,7 +205,21 @@ class ClippedOptimalDesign:
                     raise StudioInputError(f"{source}: field '{f.name}' must be a finite 2-D array, "
                                            f"got shape {value.shape}")
             elif f.name == "state_names":
+                if not isinstance(value, list):
+                    raise StudioInputError(f"{source}: field 'state_names' must be a list of names")
                 value = tuple(str(s) for s in value)
+            elif f.name in ("dt", "v_max"):
+                if isinstance(value, bool) or not isinstance(value, (int, float)):
+                    raise StudioInputError(f"{source}: field '{f.name}' must be a number, got {value!r}")
+                value = float(value)
+            elif f.name in ("damper_model", "velocity_source", "force_estimate"):
+                if not isinstance(value, str):
+                    raise StudioInputError(f"{source}: field '{f.name}' must be a string, got {value!r}")
+            elif f.name in ("damper_params", "weights"):
+                if not isinstance(value, dict) or not all(
+                        isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+                        for v in value.values()):
+                    raise StudioInputError(f"{source}: field '{f.name}' must be a table of finite numbers")
             kw[f.name] = value
         design = cls(**kw)
         design.validate(source)
@@ -238,7 +252,11 @@ class ClippedOptimalDesign:
                                    f"known: {', '.join(VELOCITY_SOURCES)}")
         if not (np.isfinite(self.dt) and self.dt > 0 and np.isfinite(self.v_max) and self.v_max > 0):
             raise StudioInputError(f"{source}: fields 'dt' and 'v_max' must be positive, got {self.dt}, {self.v_max}")
-        if not isinstance(make_damper(self.damper_model, self.damper_params), BinghamType):
+        try:
+            model = make_damper(self.damper_model, self.damper_params)
+        except StudioInputError as exc:
+            raise StudioInputError(f"{source}: fields 'damper_model', 'damper_params': {exc}") from None
+        if not isinstance(model, BinghamType):
             raise StudioInputError(f"{source}: field 'damper_model' is {self.damper_model!r}; the force estimate "
                                    f"needs a static Bingham-type model (modified-bingham or bingham)")
 

@@ -87,8 +87,12 @@ def load_design(path):
         raise StudioInputError(f"{path}: malformed design file ({type(exc).__name__}: {exc})") from None
     if not design.verified:
         raise VerificationError(f"{path}: the stored design is not verified")
-    stored = [np.asarray(m, dtype=float) for m in d.get("fingerprint", [])]
-    now = design.controller_matrices(design.rho_max)
+    try:  # rebuilding the controller from inconsistent arrays fails in numpy: a malformed file
+        stored = [np.asarray(m, dtype=float) for m in d.get("fingerprint", [])]
+        now = design.controller_matrices(design.rho_max)
+    except (TypeError, ValueError, IndexError, np.linalg.LinAlgError) as exc:
+        raise StudioInputError(f"{path}: the controller cannot be rebuilt from this file "
+                               f"({type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''})") from None
     if len(stored) != 4 or any(a.shape != b.shape or not np.allclose(a, b, rtol=1e-7, atol=1e-9 * max(1.0, np.abs(a).max()))
                                for a, b in zip(stored, now)):
         raise StudioInputError(f"{path}: the controller rebuilt from this file differs from the one saved "
