@@ -2,7 +2,6 @@
 atomically, and a staged run folder holds one complete run or says it is incomplete."""
 
 import time
-from pathlib import Path
 
 import pytest
 

@@ -150,3 +150,12 @@ def test_structures_the_loop_cannot_resolve_are_refused(problem, tmp_path, capsy
         run_case(_stiff(problem, 600.0, substeps=1), "el-centro", 0.2, "passive:4")
     ok = run_case(_stiff(problem, 600.0, substeps=2), "el-centro", 0.2, "passive:4")
     assert np.isfinite(ok.row["peak_acc2_cm_s2"])
+
+
+def test_generated_c_with_a_deleted_source_is_refused(tmp_path, capsys):
+    assert main(["codegen", "passive:4", "--out", str(tmp_path / "c"), "--no-build", "--json"]) == 0
+    name = json.loads(capsys.readouterr().out)["name"]
+    (tmp_path / "c" / f"{name}.c").unlink()
+    assert main(["simulate", "--controller", f"c:{tmp_path / 'c'}", "--record", "el-centro", "--pga", "0.2"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and f"the generated file {name}.c listed in codegen.json is missing" in err

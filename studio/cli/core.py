@@ -2,13 +2,12 @@
 
 from __future__ import annotations
 
-import json
 import sys
 from pathlib import Path
 
 import numpy as np
 
-from studio.cli.common import add_problem_option
+from studio.cli.common import add_problem_option, finite_json
 from studio.errors import StudioInputError
 from studio.fileio import check_output_dir, check_output_file
 from studio.problem import load_problem
@@ -81,7 +80,7 @@ def cmd_simulate(args) -> int:
     if args.plot:
         run.plot(Path(args.plot), f"{args.record} {args.pga:g} g")
     if args.json:
-        print(json.dumps(row))
+        print(finite_json(row))
     else:
         width = max(len(k) for k in row)
         for k, v in row.items():
@@ -95,14 +94,16 @@ def cmd_modal(args) -> int:
 
     problem = load_problem(args.problem)
     m = ShearBuilding.from_spec(problem.structure).modal()
+    # overdamped modes have no damped frequency: their damping ratio is reported as null (>= 1)
+    zetas = [float(z) if np.isfinite(z) else None for z in m.damping_ratios]
     if args.json:
-        print(json.dumps({"frequencies_hz": m.frequencies_hz.tolist(), "damping_ratios": m.damping_ratios.tolist(),
-                          "undamped_frequencies_hz": m.undamped_frequencies_hz.tolist()}))
+        print(finite_json({"frequencies_hz": m.frequencies_hz.tolist(), "damping_ratios": zetas,
+                           "undamped_frequencies_hz": m.undamped_frequencies_hz.tolist()}))
     else:
         print(f"{problem.name}: modes of the structure without damper")
         print(" mode  frequency (Hz)  damping ratio (%)")
-        for i, (f, z) in enumerate(zip(m.frequencies_hz, m.damping_ratios)):
-            print(f" {i + 1:4d}  {f:14.3f}  {100 * z:17.3f}")
+        for i, (f, z) in enumerate(zip(m.frequencies_hz, zetas)):
+            print(f" {i + 1:4d}  {f:14.3f}  " + (f"{100 * z:17.3f}" if z is not None else f"{'overdamped':>17}"))
     return 0
 
 
@@ -115,7 +116,7 @@ def cmd_records(args) -> int:
         rows.append({"name": name, "file": Path(path).name, "dt_s": m.dt, "points": m.n, "duration_s": m.duration,
                      "pga_g": m.pga_g})
     if args.json:
-        print(json.dumps(rows))
+        print(finite_json(rows))
     else:
         print(f"{'name':<12} {'file':<30} {'dt (s)':>7} {'points':>7} {'duration (s)':>12} {'PGA (g)':>8}")
         for r in rows:
@@ -131,7 +132,7 @@ def cmd_passive_sweep(args) -> int:
         raise StudioInputError(f"--pga values must be positive, got {args.pga}")
     sweep = passive_sweep(problem, record=args.record, pga_g=args.pga, progress=not args.json)
     if args.json:
-        print(json.dumps(sweep.as_dict()))
+        print(finite_json(sweep.as_dict()))
     else:
         print("peak 2nd-floor acceleration (cm/s^2) by voltage")
         print("  pga  " + " ".join(f"{v:6g}V" for v in sweep.voltages_v) + "   best")
@@ -146,7 +147,7 @@ def cmd_fit_time_scale(args) -> int:
     problem = load_problem(args.problem)
     fit = fit_time_scale(problem, progress=not args.json)
     if args.json:
-        print(json.dumps(fit.as_dict()))
+        print(finite_json(fit.as_dict()))
     else:
         print(f"best time scale {fit.best:g}, RMS log residual {fit.best_residual:.3f}")
         for m, r in fit.ratios.items():

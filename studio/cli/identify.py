@@ -10,14 +10,14 @@ simulated paper experiment in the measured layout, to try the first command on.
 
 from __future__ import annotations
 
-import json
+import math
 import sys
 import warnings
 from pathlib import Path
 
 import numpy as np
 
-from studio.cli.common import add_problem_option
+from studio.cli.common import add_problem_option, finite_json
 from studio.errors import StudioInputError
 from studio.fileio import check_output_file
 
@@ -83,6 +83,11 @@ def _nan_rows(data) -> int:
     return len(data.info.get("dropped_lines", []))
 
 
+def _finite_or_none(d: dict) -> dict:
+    """A start's record with the values of a failed start (NaN RMS) as null."""
+    return {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in d.items()}
+
+
 def run_identify(args) -> int:
     from studio.identification.api import compare_models
     from studio.identification.figure import fit_figure
@@ -120,10 +125,11 @@ def run_identify(args) -> int:
            "nan_rows": _nan_rows(data),
            "comparison": {"model": other.model, "params": other.params, "rms_n": other.rms_n},
            "rms_improvement_pct": cmp.rms_improvement_pct,
-           "starts": [s.as_dict() for s in cmp.modified.starts], "best_start": cmp.modified.best_start,
+           "starts": [_finite_or_none(s.as_dict()) for s in cmp.modified.starts],
+           "best_start": cmp.modified.best_start,
            "figure": str(figure) if figure else None}
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(doc, indent=2) + "\n")
+    text = finite_json(doc, indent=2)
+    out.write_text(text + "\n")
     if figure is not None:
         fit_figure(cmp.data, [cmp.modified, cmp.standard], figure, mode_hz=second_mode_hz(problem),
                    title=f"Identification: {data_path.name}")
@@ -131,7 +137,7 @@ def run_identify(args) -> int:
         if issubclass(w.category, IdentifiabilityWarning):
             print(f"studio identify: warning: {w.message}", file=sys.stderr)
     if args.json:
-        print(json.dumps(doc, indent=2))
+        print(text)
     else:
         print(f"{fit.model} ({fit.method}) fitted to {fit.n_samples} of {cmp.data.n} samples "
               f"({doc['form']} form, {data_path})")

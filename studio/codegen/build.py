@@ -55,6 +55,9 @@ def compile_strict(sources, output: Path, extra: list[str] = (), cwd: Path | Non
 def _key(directory: Path, manifest: dict, flags: list[str]) -> str:
     h = hashlib.sha256()
     for f in manifest["files"]["sources"] + manifest["files"]["headers"]:
+        if not (directory / f).is_file():
+            raise StudioInputError(f"{directory}: the generated file {f} listed in codegen.json is missing "
+                                   "(regenerate the folder with studio codegen)")
         h.update((directory / f).read_bytes())
     h.update(" ".join([compiler(), *STRICT_CFLAGS, *flags]).encode())
     return h.hexdigest()[:20]
