@@ -43,6 +43,14 @@ def validate_structure(mass, damping, stiffness, gamma, lam, where: str = "struc
         raise StudioInputError(f"{where}: field 'stiffness_n_m' is not positive definite (eigenvalues {np.linalg.eigvalsh(k)})")
     if np.linalg.eigvalsh(c).min() < -1e-9 * np.abs(c).max():
         raise StudioInputError(f"{where}: field 'damping_n_s_m' is not positive semi-definite")
+    if np.linalg.cond(m) > 1e12:
+        raise StudioInputError(f"{where}: field 'mass_kg' is singular to working precision (condition number "
+                               f"{np.linalg.cond(m):.3g})")
+    with np.errstate(all="ignore"):
+        dyn = np.linalg.solve(m, np.hstack([k, c]))
+    if not np.all(np.isfinite(dyn)) or np.abs(dyn).max() > 1e300:
+        raise StudioInputError(f"{where}: M^-1 K and M^-1 C overflow: mass_kg is far too small for stiffness_n_m "
+                               "and damping_n_s_m (check the units)")
     g, l = (np.asarray(a, dtype=float).reshape(-1) for a in (gamma, lam))
     for name, a in (("damper_location", g), ("ground_influence", l)):
         if a.shape != (n,):
