@@ -143,7 +143,8 @@ def test_makefile_and_cmake_build_the_example(co_dir, tmp_path):
     src = tmp_path / "src"
     shutil.copytree(co_dir, src)
     subprocess.run(["make", "-s", "all", "REAL=float"], cwd=src, check=True, capture_output=True)
-    assert (src / "clipped_optimal_main").exists() and (src / "libclipped_optimal.a").exists()
+    out = src / "build" / "float"
+    assert (out / "clipped_optimal_main").exists() and (out / "libclipped_optimal.a").exists()
     if shutil.which("cmake") is None:
         pytest.skip("no cmake")
     subprocess.run(["cmake", "-S", str(src), "-B", str(tmp_path / "b")], check=True, capture_output=True)

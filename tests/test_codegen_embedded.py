@@ -80,7 +80,8 @@ def test_sources_are_warning_free_in_both_precisions_with_gcc_and_clang(generate
 def test_exports_only_the_entry_points(generated):
     d = generated["lpv"]
     for src, expected in (("lpv_casadi.c", {"lpv_sensors", "lpv_update"}), ("lpv_kernels.c", {"lpv_tables"}),
-                          ("lpv.c", {"lpv_init", "lpv_step", "lpv_state_size", "lpv_get_state", "lpv_design_hash"})):
+                          ("lpv.c", {"lpv_init", "lpv_step", "lpv_state_size", "lpv_get_state", "lpv_design_hash",
+                                    "lpv_real_bytes"})):
         obj = d / (src + ".o")
         subprocess.run(["gcc", *STRICT_CFLAGS, "-c", str(d / src), "-o", str(obj)], check=True)
         nm = subprocess.run(["nm", "-g", "--defined-only", str(obj)], capture_output=True, text=True, check=True).stdout
@@ -174,7 +175,7 @@ def test_cmake_toolchain_and_makefile_build_for_cortex_m(generated, tmp_path):
     shutil.copytree(d, src)
     subprocess.run(["make", "-s", "m4f", "m7"], cwd=src, check=True, capture_output=True)
     # the float build on the single-precision FPU calls no double-precision helpers or math
-    und = subprocess.run(["arm-none-eabi-nm", "-u", str(src / "liblpv_m4f.a")], capture_output=True, text=True,
+    und = subprocess.run(["arm-none-eabi-nm", "-u", str(src / "build" / "m4f" / "liblpv_m4f.a")], capture_output=True, text=True,
                          check=True).stdout.split()
     assert not [s for s in und if s.startswith("__aeabi_d") or s in DOUBLE_MATH], und
 

@@ -180,6 +180,10 @@ class GeneratedController:
 
         dll = ctypes.CDLL(str(self.library))
         self._dll = dll
+        built = ctypes.c_uint.in_dll(dll, f"{cname}_real_bytes").value
+        if built != ctypes.sizeof(creal):
+            raise BuildError(f"{self.library}: built with {built}-byte reals, loaded as {self.real} "
+                             f"({ctypes.sizeof(creal)} bytes)")
         self._init = getattr(dll, f"{cname}_init")
         self._step = getattr(dll, f"{cname}_step")
         self._size = getattr(dll, f"{cname}_state_size")

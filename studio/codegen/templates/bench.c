@@ -36,6 +36,11 @@ int main(int argc, char** argv) {
   long n, k, r, reps, total, idx = 0;
   long long t0, t1, overhead, untimed, wcet;
   double checksum = 0.0;
+  if (!@NAME@_PRECISION_MATCHES()) {
+    fprintf(stderr, "%s: built with %u-byte reals, the library with %u-byte reals\n", argv[0],
+            (unsigned int)sizeof(@name@_real), @name@_real_bytes);
+    return 3;
+  }
   if (argc != 3) {
     fprintf(stderr, "usage: %s FILE REPEATS\n", argv[0]);
     return 2;

@@ -32,6 +32,15 @@ extern "C" {
 #endif
 typedef @NAME@_REAL @name@_real;
 
+/* The fault logic needs IEEE NaN and inf: refuse the options under which the compiler may
+ * assume that neither occurs (isfinite() would then always be true). */
+#if defined(__FAST_MATH__)
+#error "@name@ relies on IEEE NaN and inf semantics: do not compile it with -ffast-math"
+#endif
+#if defined(__FINITE_MATH_ONLY__) && __FINITE_MATH_ONLY__
+#error "@name@ relies on IEEE NaN and inf semantics: do not compile it with -ffinite-math-only"
+#endif
+
 /* @NAME@_SINGLE is 1 when @NAME@_REAL is float: constants and math functions follow it */
 #define @NAME@_REAL_IS_double 0
 #define @NAME@_REAL_IS_float 1
@@ -52,6 +61,12 @@ typedef @NAME@_REAL @name@_real;
 /* SHA-256 of the controller's code: equal hashes, equal steps */
 #define @NAME@_DESIGN_HASH "@design_hash@"
 extern const char @name@_design_hash[65];
+
+/* sizeof(@name@_real) in the library as it was built: a program built against this header
+ * checks it at start (the example does), so that a float program never runs a double library
+ * (or the reverse), which would read every number wrong */
+extern const unsigned int @name@_real_bytes;
+#define @NAME@_PRECISION_MATCHES() (@name@_real_bytes == (unsigned int)sizeof(@name@_real))
 
 #define @NAME@_SAMPLE_RATE_HZ @NAME@_LIT(@sample_rate_hz@)
 #define @NAME@_V_MIN @v_lo@

@@ -4,7 +4,8 @@
  *     @csv_columns@
  * (a first line that does not start with a number is taken as a header and skipped; "nan" and
  * "inf" are accepted) and writes, per sample, "voltage_v,fault" on stdout. Exit status 2 on a
- * malformed line. This file is not part of the controller: it is the only one using stdio.
+ * malformed line, 3 when the library was built in another precision than this program. This
+ * file is not part of the controller: it is the only one using stdio.
  */
 #include <stdio.h>
 #include <stdlib.h>
@@ -39,6 +40,11 @@ int main(void) {
   char line[1024];
   double values[N_COLUMNS];
   long lineno = 0;
+  if (!@NAME@_PRECISION_MATCHES()) {
+    fprintf(stderr, "@name@_main: built with %u-byte reals, the library with %u-byte reals: rebuild both with the "
+            "same @NAME@_REAL\n", (unsigned int)sizeof(@name@_real), @name@_real_bytes);
+    return 3;
+  }
   @name@_init(&st);
   printf("voltage_v,fault\n");
   while (fgets(line, sizeof line, stdin) != NULL) {

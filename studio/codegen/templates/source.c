@@ -7,11 +7,8 @@
 
 #include "@name@_casadi.h"
 
-#if defined(__FAST_MATH__)
-#error "@name@.c relies on IEEE NaN and inf semantics: do not compile it with -ffast-math"
-#endif
-
 const char @name@_design_hash[65] = @NAME@_DESIGN_HASH;
+const unsigned int @name@_real_bytes = (unsigned int)sizeof(@name@_real);
 
 @constants@
 

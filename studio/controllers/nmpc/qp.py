@@ -115,7 +115,9 @@ class BoxQP:
         step = cand - d
         Hs = ca.mtimes(H, step)
         curv = ca.dot(step, Hs)
-        alpha = ca.if_else(curv > 0, ca.fmin(ca.fmax(-ca.dot(G, step) / curv, 0.0), 1.0), 0.0)
+        # the branches of an SX if_else are both evaluated: divide by a curvature that is never 0
+        positive = curv > 0
+        alpha = ca.if_else(positive, ca.fmin(ca.fmax(-ca.dot(G, step) / ca.if_else(positive, curv, 1.0), 0.0), 1.0), 0.0)
         x1 = d + alpha * step
         # 2. projected Newton from there, lowest cost among the step lengths (or no step)
         G1 = G + alpha * Hs
