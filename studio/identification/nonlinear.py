@@ -160,6 +160,11 @@ class FitResult:
         }
 
 
+#: levels of force (N), velocity (m/s) and voltage (V) beyond which data are not a damper test but
+#: an error (the fit squares them: beyond about 1e150 the squares overflow)
+PLAUSIBLE = (1e-30, 1e30)
+
+
 def data_scales(data: ForceData) -> dict[str, float]:
     """Force, velocity and voltage levels of the fitted samples: F_s (N), X_s (m/s), V_s (V)."""
     m = data.used
@@ -170,6 +175,10 @@ def data_scales(data: ForceData) -> dict[str, float]:
         raise StudioInputError(f"{data.source or 'data'}: the force is zero: nothing to identify")
     if not xs > 0:
         raise StudioInputError(f"{data.source or 'data'}: the velocity is zero: the damper never moved")
+    for what, level, unit in (("force", fs, "N"), ("velocity", xs, "m/s"), ("voltage", vs, "V")):
+        if level > 0 and not PLAUSIBLE[0] <= level <= PLAUSIBLE[1]:
+            raise StudioInputError(f"{data.source or 'data'}: the {what} level {level:.3g} {unit} is out of any "
+                                   "physical range (check the units and the file)")
     return {"F_s": fs, "X_s": xs, "V_s": vs if vs > 0 else 1.0}
 
 
@@ -257,7 +266,10 @@ class _Problem:
         Hz = ca.triu(ca.mtimes(ca.mtimes(ca.diag(sc), H + H.T - ca.diag(ca.diag(H))), ca.diag(sc)))
         grad_f = ca.Function("grad_f", [z, P], [f2, g * sc])
         hess_lag = ca.Function("hess_lag", [z, P, lam_f, lam_g], [lam_f * Hz])
-        opts = {"ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False, "grad_f": grad_f,
+        # show_eval_warnings off: IPOPT meets NaN trial points in its line search and backs off;
+        # CasADi's warning about each is noise on the command line
+        opts = {"ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False, "show_eval_warnings": False,
+                "grad_f": grad_f,
                 "hess_lag": hess_lag, "calc_lam_p": False, "calc_lam_x": False, "no_nlp_grad": True,
                 "ipopt.tol": 1e-10, "ipopt.max_iter": 200}
         for k, val in (ipopt_options or {}).items():
@@ -357,8 +369,12 @@ def fit_nonlinear(data: ForceData, model: str = "modified-bingham", starts: int 
     frms = float(np.sqrt(np.sum(data.weight * data.force ** 2) / np.sum(data.weight)))
     results = []
     for i, x0 in enumerate(x0s):
-        with interruptible():
-            sol = prob.solver(x0=x0 / scale, p=P, lbx=lb / scale, ubx=np.inf)
+        try:
+            with interruptible():
+                sol = prob.solver(x0=x0 / scale, p=P, lbx=lb / scale, ubx=np.inf)
+        except RuntimeError as exc:  # CasADi: the problem could not even be set up or evaluated
+            raise SolverError(f"IPOPT failed fitting {model} (start {i + 1}): "
+                              f"{str(exc).strip().splitlines()[-1][:300]}") from None
         st = prob.solver.stats()
         pz = np.asarray(sol["x"]).ravel() * scale
         fval = float(sol["f"])

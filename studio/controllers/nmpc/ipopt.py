@@ -48,7 +48,7 @@ class NMPCIpopt:
         u = ca.SX.sym("u", N)
         p = ca.SX.sym("p", m.nx + 3)  # x0, ag0, dF, v_prev
         J = m.objective(p[:m.nx], p[m.nx], p[m.nx + 1], u, p[m.nx + 2])
-        opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
+        opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "show_eval_warnings": False,
                 "ipopt.max_iter": self.settings.ipopt_max_iter, "ipopt.max_cpu_time": self.settings.ipopt_budget_s,
                 "ipopt.tol": 1e-8, "ipopt.mu_strategy": "adaptive",
                 "ipopt.warm_start_init_point": "yes", "ipopt.warm_start_bound_push": 1e-9,
