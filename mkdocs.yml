@@ -2,6 +2,13 @@ site_name: studio
 site_description: Semi-active MR-damper control of base-isolated structures, centred on CasADi
 theme:
   name: material
+hooks:
+  - docs/hooks/tutorials.py
+exclude_docs: |
+  hooks/
+markdown_extensions:
+  - attr_list
+  - md_in_html
 plugins:
   - search
   - mkdocstrings:

@@ -18,6 +18,7 @@ LAYERS = [
     {"excitation", "synthesis"},
     {"controllers"},
     {"metrics"},
+    {"report"},  # names, intensity measures, figures, the HTML page, progress: presentation of the layers above
     {"simulation"},
     {"identification"},  # its chirp experiment runs in the simulator
     {"codegen"},

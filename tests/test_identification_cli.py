@@ -86,14 +86,19 @@ def test_experiment_csv_round_trip(experiment_csv, tmp_path, capsys):
 
 
 def test_direct_form_bingham_extra_columns_ignored(direct_csv, tmp_path, capsys, monkeypatch):
-    monkeypatch.chdir(tmp_path)
-    code, stdout, _ = run(capsys, "identify", direct_csv, "--model", "bingham", "--no-figure", "--starts", 4)
+    work = tmp_path / "work"
+    work.mkdir()
+    monkeypatch.chdir(work)
+    code, stdout, _ = run(capsys, "identify", direct_csv, "--model", "bingham", "--starts", 4)
     assert code == 0
-    doc = json.loads((tmp_path / "direct-bingham.json").read_text())
+    assert "bingham (linear least squares)" in stdout and "wrote no file" in stdout
+    assert list(work.iterdir()) == []  # no --out: no file, in the current folder or beside the data
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["direct.csv", "work"]
+    code, stdout, _ = run(capsys, "identify", direct_csv, "--model", "bingham", "--starts", 4, "--json")
+    doc = json.loads(stdout)
     assert set(doc) >= {"f_a", "f_b", "c_0", "c_0v", "rms_n"} and "v_0" not in doc
     assert doc["form"] == "direct" and doc["method"] == "linear least squares"
-    assert "bingham (linear least squares)" in stdout
-    assert not (tmp_path / "direct-bingham.png").exists()
+    assert list(work.iterdir()) == []
 
 
 def test_insufficient_excitation_warns(tmp_path, capsys):

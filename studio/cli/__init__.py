@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import sys
 
+from studio import __version__
 from studio.cli import codegen, core, design, identify, sweep
 from studio.errors import StudioError
 
@@ -17,8 +18,14 @@ COMMAND_MODULES = (core, identify, design, codegen, sweep)
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="studio", description="Semi-active MR-damper control of base-isolated structures")
-    sub = parser.add_subparsers(dest="command", required=True)
+    parser = argparse.ArgumentParser(
+        prog="studio", description="Semi-active MR-damper control of base-isolated structures: identify the damper, "
+                                   "design controllers, simulate earthquakes, generate C, reproduce the reference paper.",
+        epilog="Every command takes --problem FILE (default: the paper's testbed) and has its own --help. Bad input "
+               "exits with status 2 and a one-line message.")
+    parser.add_argument("--version", action="version", version=f"studio {__version__}",
+                        help="print the studio version and exit")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND", title="commands")
     for module in COMMAND_MODULES:
         module.register(sub)
     return parser

@@ -13,19 +13,21 @@ def register(sub) -> None:
                        description="Write C99 sources (header, step, CasADi math), a Makefile, a CMakeLists.txt, "
                                    "an example main (CSV on stdin -> voltages) and a timing harness into DIR, then "
                                    "compile them with gcc -std=c99 -pedantic -Wall -Wextra -Werror -O2 and report "
-                                   "code size and static RAM. Run the result with "
-                                   "`studio simulate --controller c:DIR`.")
+                                   "code size and static RAM. Run the result in the loop with "
+                                   "'studio simulate --controller c:DIR'.")
     add_problem_option(p)
     p.add_argument("controller", metavar="CONTROLLER",
                    help="a controller file (JSON, from studio.codegen.save_controller) or a controller spec "
                         "such as clipped_optimal or lpv:results/lpv_design.json")
-    p.add_argument("--out", required=True, metavar="DIR", help="output directory")
-    p.add_argument("--name", default=None, help="C prefix of every symbol (default: from the controller's name)")
+    p.add_argument("--out", required=True, metavar="DIR", help="folder to write the C sources into (required)")
+    p.add_argument("--name", default=None, metavar="PREFIX",
+                   help="C prefix of every symbol (default: from the controller's name)")
     p.add_argument("--single", action="store_true",
                    help="single precision by default (casadi_real = float); either can be chosen at build time "
                         "with -D<NAME>_REAL=float|double")
     p.add_argument("--no-build", action="store_true", help="only write the files, do not compile them")
-    p.add_argument("--json", action="store_true", help="print one JSON object (files, sizes)")
+    p.add_argument("--json", action="store_true",
+                   help="print the files and sizes as one JSON object on stdout instead of text")
     p.set_defaults(handler=cmd_codegen)
 
 

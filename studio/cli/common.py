@@ -1,10 +1,36 @@
-"""Options shared by the ``studio`` subcommands."""
+"""Options shared by the ``studio`` subcommands, and the help texts they share."""
 
 from __future__ import annotations
 
 import argparse
 
+#: every controller spec form the registry knows (``studio.controllers.registry``), for help texts;
+#: tests/test_cli_help.py checks that each registered kind is listed here
+CONTROLLER_FORMS = {
+    "without": "without: the structure without its damper",
+    "passive": "passive:V: constant voltage V (0 to the damper's v_max)",
+    "lpv": "lpv[:FILE]: the LPV controller (the problem's design, cached on disk, or a design file)",
+    "lpv_no_aw": "lpv_no_aw[:FILE]: the same without anti-windup",
+    "clipped_optimal": "clipped_optimal[:FILE]: clipped-optimal (LQG) control, designed or from a saved design",
+    "nmpc_rti": "nmpc_rti[:OPTION=VALUE,...]: NMPC, one real-time iteration per sample ([design.nmpc] options)",
+    "nmpc_ipopt": "nmpc_ipopt[:OPTION=VALUE,...]: NMPC solved by IPOPT at every sample (slow, a reference)",
+    "c": "c:DIR: generated C in the loop (a folder written by 'studio codegen')",
+}
+
+
+def controller_help(prefix: str = "") -> str:
+    """``prefix`` and every spec form, separated by semicolons (argparse wraps the lines)."""
+    return prefix + "; ".join(CONTROLLER_FORMS.values())
+
 
 def add_problem_option(p: argparse.ArgumentParser) -> None:
     p.add_argument("--problem", metavar="FILE", default=None,
                    help="problem file (TOML); default: the paper's two-story testbed")
+
+
+def add_json_option(p: argparse.ArgumentParser, what: str = "the result") -> None:
+    p.add_argument("--json", action="store_true", help=f"print {what} as one JSON object on stdout instead of text")
+
+
+def add_quiet_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--quiet", action="store_true", help="no progress display on stderr")

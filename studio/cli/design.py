@@ -22,35 +22,40 @@ LPV_OPTIONS = {
 def register(subparsers) -> None:
     from studio.cli.common import add_problem_option
 
-    design = subparsers.add_parser("design", help="controller synthesis")
+    design = subparsers.add_parser("design", help="controller synthesis (studio design lpv)",
+                                   description="Controller synthesis. 'studio design lpv --help' for the LPV design.")
     sub = design.add_subparsers(dest="design_command", required=True)
     p = sub.add_parser("lpv", help="gridded, rate-bounded LPV H-infinity output feedback (LMIs)",
-                       description="Design, verify and save the LPV controller. Every setting not given "
-                                   "here comes from the problem's [design.lpv] table.")
+                       description="Design and verify the LPV controller, print its summary as JSON, and save it "
+                                   "with --out. Every setting not given here comes from the problem's [design.lpv] "
+                                   "table.")
     add_problem_option(p)
-    p.add_argument("--out", metavar="FILE", default="lpv_design.json", help="design file to write (JSON; "
-                   "default: lpv_design.json)")
+    p.add_argument("--out", metavar="FILE", default=None,
+                   help="write the verified design to FILE (JSON), for 'lpv:FILE' and 'studio codegen'; default: "
+                        "write no file (the design cache in $STUDIO_CACHE keeps it for 'lpv')")
     for option, (field, kind, text) in LPV_OPTIONS.items():
         p.add_argument(option, dest=field, type=kind, default=None, help=f"{text} (default: the problem's)")
-    p.add_argument("--figure", metavar="PNG", default=None, help="also write frozen-rho frequency responses")
+    p.add_argument("--figure", metavar="FILE", default=None,
+                   help="also write the frozen-rho frequency responses to FILE (PNG)")
     p.set_defaults(handler=run_lpv)
 
 
 def run_lpv(args) -> int:
+    from studio.controllers.design_cache import lpv_design
     from studio.problem import load_problem
-    from studio.synthesis import design_lpv
 
     problem = load_problem(args.problem)
     given = {field: getattr(args, field) for field, _, _ in LPV_OPTIONS.values() if getattr(args, field) is not None}
-    design = design_lpv(problem, **given)
-    summary = design.summary()
+    design, cached = lpv_design(problem, **given)
+    summary = design.summary() | {"from_cache": cached}
     if not design.verified:
         print(json.dumps(summary, indent=1), file=sys.stdout)
         print("studio design lpv: error: the design failed verification and is not saved: "
               + "; ".join(design.verification.messages), file=sys.stderr)
         return 1
-    design.save(args.out)
-    summary["design_file"] = str(args.out)
+    if args.out:
+        design.save(args.out)
+        summary["design_file"] = str(args.out)
     if args.figure:
         from studio.synthesis.figures import plot_frozen_responses
 

@@ -3,9 +3,10 @@
 ``studio identify DATA.csv --model modified-bingham|bingham`` reads measured signals
 (``time_s, base_disp_m, floor1_disp_m, base_acc_m_s2, voltage_v``, optional
 ``table_acc_m_s2``) or the direct form (``time_s, velocity_m_s, voltage_v, force_n``), fits the
-model, writes its parameters as JSON (``f_a, f_b, c_0, c_0v[, v_0]`` in SI units, with ``rms_n``)
-and the fit figure (paper Fig. 2, both models). ``studio identify-experiment OUT.csv`` writes the
-simulated paper experiment in the measured layout, to try the first command on.
+model and prints its parameters (``f_a, f_b, c_0, c_0v[, v_0]`` in SI units, with ``rms_n``);
+with ``--out FILE`` it also writes them as JSON and the fit figure (paper Fig. 2, both models)
+beside it. ``studio identify-experiment OUT.csv`` writes the simulated paper experiment in the
+measured layout, to try the first command on.
 """
 
 from __future__ import annotations
@@ -27,38 +28,43 @@ def register(subparsers) -> None:
 
     p = subparsers.add_parser(
         "identify", help="identify MR-damper parameters from a CSV of measured signals or of velocity/voltage/force",
-        description=__doc__.split("\n\n")[1])
+        description=__doc__.split("\n\n")[1].replace("``", "'"))
     p.add_argument("data", metavar="DATA.csv", help="CSV file with a header row")
     p.add_argument("--model", choices=MODELS, default="modified-bingham",
                    help="modified-bingham (IPOPT multi-start) or bingham (linear least squares)")
-    p.add_argument("--json", action="store_true", help="also print the result as JSON on stdout")
-    p.add_argument("--out", metavar="FILE", help="parameter file to write (JSON); default DATA-MODEL.json here")
-    p.add_argument("--figure", metavar="FILE", help="fit figure (PNG); default: --out with .png")
-    p.add_argument("--no-figure", action="store_true", help="do not write the fit figure")
+    p.add_argument("--json", action="store_true", help="print the result as one JSON object on stdout instead of text")
+    p.add_argument("--out", metavar="FILE", default=None,
+                   help="write the parameters to FILE (JSON), and the fit figure beside it (FILE with .png) unless "
+                        "--figure or --no-figure says otherwise; default: write no file")
+    p.add_argument("--figure", metavar="FILE", default=None,
+                   help="write the fit figure (PNG) to FILE; default: beside --out, or none without --out")
+    p.add_argument("--no-figure", action="store_true", help="write no fit figure")
     p.add_argument("--drop-nan", action="store_true", help="drop rows with NaN or missing values instead of failing")
-    p.add_argument("--starts", type=int, default=None,
+    p.add_argument("--starts", type=int, default=None, metavar="N",
                    help="IPOPT starts (default: the problem's [design.identification] starts)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the Sobol start sequence (default 0)")
-    p.add_argument("--max-iter", type=int, default=None, help="IPOPT iteration limit per start (default 200)")
+    p.add_argument("--seed", type=int, default=0, metavar="N", help="seed of the Sobol start sequence (default: 0)")
+    p.add_argument("--max-iter", type=int, default=None, metavar="N",
+                   help="IPOPT iteration limit per start (default: 200)")
     p.add_argument("--min-speed", type=float, default=None, metavar="M_S",
-                   help="fit only samples with |velocity| >= this (m/s); default 0.01 for measured signals, "
-                        "0.001 for the direct form")
+                   help="fit only samples with |velocity| >= M_S (m/s) (default: 0.01 for measured signals, "
+                        "0.001 for the direct form)")
     p.add_argument("--guard", type=float, default=None, metavar="S",
-                   help="also drop samples within this time (s) of a slow one; default half a period of the "
-                        "low-pass cut-off for measured signals, 0 for the direct form")
+                   help="also drop samples within S seconds of a slow one (default: half a period of the "
+                        "low-pass cut-off for measured signals, 0 for the direct form)")
     add_problem_option(p)
     p.set_defaults(handler=run_identify)
 
     q = subparsers.add_parser("identify-experiment",
                               help="simulate the paper's identification experiment, write its CSV")
     q.add_argument("out", metavar="OUT.csv", help="CSV to write (measured-signal layout)")
-    q.add_argument("--truth", choices=TRUTH_MODELS, default="modified-bingham", help="damper model inside the plant")
-    q.add_argument("--noise-seed", type=int, default=0, help="seed of the sensor noise (default 0)")
+    q.add_argument("--truth", choices=TRUTH_MODELS, default="modified-bingham",
+                   help="damper model inside the plant (default: modified-bingham)")
+    q.add_argument("--noise-seed", type=int, default=0, metavar="N", help="seed of the sensor noise (default: 0)")
     q.add_argument("--noise-free", action="store_true", help="no sensor noise")
     q.add_argument("--peak-acc", type=float, default=None, metavar="M_S2",
-                   help="chirp peak table acceleration (m/s^2; default: the problem's [design.identification])")
+                   help="chirp peak table acceleration (m/s^2) (default: the problem's [design.identification])")
     q.add_argument("--duration", type=float, default=None, metavar="S",
-                   help="chirp duration (s; default: the problem's [design.identification])")
+                   help="chirp duration (s) (default: the problem's [design.identification])")
     q.add_argument("--with-truth", action="store_true",
                    help="add the plant's true_velocity_m_s and true_force_n columns (ignored by identify)")
     add_problem_option(q)
@@ -94,8 +100,8 @@ def run_identify(args) -> int:
         raise StudioInputError(f"--max-iter must be >= 1, got {args.max_iter}")
     data_path = Path(args.data)
     data = load_csv(data_path, drop_nan=args.drop_nan)
-    out = Path(args.out) if args.out else Path(f"{data_path.stem}-{args.model}.json")
-    figure = None if args.no_figure else (Path(args.figure) if args.figure else out.with_suffix(".png"))
+    out = Path(args.out) if args.out else None  # files only where the user asks
+    figure = None if args.no_figure else (Path(args.figure) if args.figure else out.with_suffix(".png") if out else None)
     ipopt = {"max_iter": args.max_iter} if args.max_iter else None
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", IdentifiabilityWarning)
@@ -114,8 +120,9 @@ def run_identify(args) -> int:
            "rms_improvement_pct": cmp.rms_improvement_pct,
            "starts": [s.as_dict() for s in cmp.modified.starts], "best_start": cmp.modified.best_start,
            "figure": str(figure) if figure else None}
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(doc, indent=2) + "\n")
+    if out is not None:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(json.dumps(doc, indent=2) + "\n")
     if figure is not None:
         fit_figure(cmp.data, [cmp.modified, cmp.standard], figure, mode_hz=second_mode_hz(problem),
                    title=f"Identification: {data_path.name}")
@@ -131,7 +138,8 @@ def run_identify(args) -> int:
             print(f"  {k:<5} = {v:12.6g} {UNITS[k]:<10} +- {fit.std_errors[k]:.3g}")
         print(f"  RMS error {fit.rms_n:.4g} N (NRMS {100 * fit.nrms:.2f} %); {other.model}: {other.rms_n:.4g} N; "
               f"modified Bingham {cmp.rms_improvement_pct:.1f} % lower than standard")
-        print(f"wrote {out}" + (f" and {figure}" if figure else ""))
+        written = [str(p) for p in (out, figure) if p is not None]
+        print(f"wrote {' and '.join(written)}" if written else "wrote no file (give --out FILE to keep the result)")
     return 0
 
 

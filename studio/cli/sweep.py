@@ -11,7 +11,9 @@ from studio.errors import StudioInputError
 def register(sub) -> None:
     p = sub.add_parser("sweep", help="a study over records x intensities x controllers x uncertainty, on Dask",
                        description="Run the study SPEC (TOML, see examples/study.toml). Finished cases are stored "
-                                   "in DIR/cases/; rerunning the same command resumes an interrupted study.")
+                                   "in DIR/cases/; rerunning the same command resumes an interrupted study. Writes "
+                                   "index.html (the report), cases.csv/.parquet, summary.csv/.txt and figures/ "
+                                   "into DIR.")
     add_problem_option(p)
     p.add_argument("spec", metavar="SPEC", help="study spec file (TOML)")
     p.add_argument("--out", metavar="DIR", default=None, help="output directory (default: ./<SPEC stem>-study)")
@@ -19,9 +21,11 @@ def register(sub) -> None:
                    help="Dask scheduler address, e.g. tcp://10.0.0.5:8786 (default: a local cluster)")
     p.add_argument("--workers", type=int, default=None, metavar="N",
                    help="local cluster worker processes (default: the number of cores)")
-    p.add_argument("--batch-size", type=int, default=None, metavar="N", help="cases per Dask task (default: auto)")
-    p.add_argument("--retry-failed", action="store_true", help="recompute cases stored as failed")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    p.add_argument("--batch-size", type=int, default=None, metavar="N",
+                   help="cases per Dask task (default: the spec's batch_size, else about 8 tasks per worker, <= 32)")
+    p.add_argument("--retry-failed", action="store_true", help="recompute the cases stored as failed")
+    p.add_argument("--no-progress", "--quiet", dest="no_progress", action="store_true",
+                   help="no progress display on stderr")
     p.set_defaults(handler=cmd_sweep)
 
 
@@ -41,5 +45,8 @@ def cmd_sweep(args) -> int:
     print(result.files["summary_txt"].read_text().split("\nby PGA\n")[0])
     print(f"{len(result.rows)} cases: {result.computed} computed, {result.reused} reused, {result.failed} failed; "
           f"{result.seconds:.1f} s" + (f" on {result.workers} workers" if result.workers else ""))
-    print(f"results in {out}/ (cases.csv, cases.parquet, summary.csv, summary.txt, figures/)")
+    from studio.study.page import write_page
+
+    page = write_page(result)
+    print(f"results in {out}/ ({page.name}, cases.csv, cases.parquet, summary.csv, summary.txt, figures/)")
     return 1 if result.failed else 0

@@ -316,6 +316,18 @@ def design_clipped_optimal(problem, settings: ClippedOptimalSettings | None = No
         ``[design.clipped_optimal]`` (``problem.design.clipped_optimal``)
     **overrides : fields of the settings to replace, e.g. ``drift_weight=2.0``
 
+    Returns
+    -------
+    ClippedOptimalDesign
+
+    Raises
+    ------
+    StudioInputError : a non-positive weight or band, an unknown option, or a damper model
+        without a static force law
+    SolverError : a Riccati equation without a stabilising solution
+
+    Notes
+    -----
     The settings' fields:
 
     acc_weight, drift_weight, force_weight : dimensionless factors on Bryson's-rule weights:
@@ -331,16 +343,6 @@ def design_clipped_optimal(problem, settings: ClippedOptimalSettings | None = No
     velocity_source : ``"measured"`` or ``"estimated"`` base velocity in the force model
     force_estimate : ``"model"`` (the force model alone) or ``"corrected"`` (plus the Kalman
         filter's force-error state) as ``f`` in the switching law
-
-    Returns
-    -------
-    ClippedOptimalDesign
-
-    Raises
-    ------
-    StudioInputError : a non-positive weight or band, an unknown option, or a damper model
-        without a static force law
-    SolverError : a Riccati equation without a stabilising solution
     """
     from studio.excitation import G_ACC
 

@@ -205,12 +205,13 @@ def load_design(path: str | Path):
 
 
 def default_design(problem):
-    """The problem's LPV design with the documented default procedure (cached per problem)."""
-    from studio.synthesis import design_lpv
+    """The problem's LPV design with the documented default procedure (cached per problem in
+    memory and on disk, :mod:`studio.controllers.design_cache`)."""
+    from studio.controllers.design_cache import lpv_design
 
     key = problem.fingerprint()
     if key not in _DESIGNS:
-        _DESIGNS[key] = design_lpv(problem)
+        _DESIGNS[key] = lpv_design(problem)[0]
     return _DESIGNS[key]
 
 

@@ -69,19 +69,20 @@ def fit_figure(data: ForceData, fits: list[FitResult], path: str | Path, mode_hz
         i = int(np.argmax(power))
         lo, hi = float(data.time[i]), float(data.time[min(i + k, data.n - 1)])
     sel = (data.time >= lo) & (data.time <= hi)
-    fig, (ax_t, ax_v) = plt.subplots(1, 2, figsize=(11, 4.2))
+    fig, (ax_t, ax_v) = plt.subplots(1, 2, figsize=(11, 4.6), layout="constrained")
     t = data.time[sel]
-    ax_t.plot(t, data.force[sel], color="0.2", lw=1.6, label="measured" if data.info.get("form") != "measured"
-              else "reconstructed")
+    measured = "measured force" if data.info.get("form") != "measured" else "force reconstructed from the signals"
+    ax_t.plot(t, data.force[sel], color="0.2", lw=1.6, label=measured)
     styles = ["-", "--", ":"]
     for i, fit in enumerate(fits):
         lab = f"{LABELS.get(fit.model, fit.model)} (RMS {fit.rms_n:.3g} N)"
-        ax_t.plot(t, fit.fitted[sel], ls=styles[i % 3], lw=1.3, label=lab)
-        ax_v.plot(data.velocity[sel], fit.fitted[sel], ls=styles[i % 3], lw=1.1, label=LABELS.get(fit.model, fit.model))
+        ax_t.plot(t, fit.fitted[sel], ls=styles[i % 3], lw=1.3, label=lab, color=f"C{i}")
+        ax_v.plot(data.velocity[sel], fit.fitted[sel], ls=styles[i % 3], lw=1.1, color=f"C{i}")
     excluded = sel & ~data.used
     if excluded.any():
-        ax_t.plot(data.time[excluded], data.force[excluded], ".", ms=2, color="0.6", label="not fitted (slow)")
-    ax_v.plot(data.velocity[sel], data.force[sel], color="0.2", lw=1.0, label="measured", zorder=0)
+        ax_t.plot(data.time[excluded], data.force[excluded], ".", ms=2, color="0.6",
+                  label="not fitted (|velocity| too small)")
+    ax_v.plot(data.velocity[sel], data.force[sel], color="0.2", lw=1.0, zorder=0)
     ax_t.set_xlabel("time (s)")
     ax_t.set_ylabel("damper force (N)")
     ax_t.set_title(f"force around {mode_hz:.2f} Hz" if mode_hz else "force, most energetic second")
@@ -90,10 +91,10 @@ def fit_figure(data: ForceData, fits: list[FitResult], path: str | Path, mode_hz
     ax_v.set_title("force vs velocity")
     for ax in (ax_t, ax_v):
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=8, loc="best")
+    handles, labels = ax_t.get_legend_handles_labels()  # one legend for both panels, below them: it covers no data
+    fig.legend(handles, labels, loc="outside lower center", ncol=min(4, len(labels)), fontsize=8.5, frameon=False)
     if title:
         fig.suptitle(title)
-    fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=120)
     plt.close(fig)

@@ -20,7 +20,6 @@ correction for every time scale and controller; it changes no peak).
 
 from __future__ import annotations
 
-import sys
 from dataclasses import dataclass
 
 import numpy as np
@@ -63,17 +62,19 @@ def without_damper_rows(problem: Problem, time_scale: float) -> dict[str, list[f
     return rows
 
 
-def fit_time_scale(problem: Problem, candidates=None, progress: bool = False) -> TimeScaleFit:
+def fit_time_scale(problem: Problem, candidates=None, progress=None) -> TimeScaleFit:
+    """The time-scale factor that best fits the paper's without-damper rows (see the module
+    docstring); ``progress`` (a :class:`~studio.report.progress.Progress`) gets a unit per candidate."""
     candidates = np.asarray(candidates if candidates is not None else np.arange(2.0, 8.01, 0.25), float)
     published = {m: np.array([paper.value(m, r, g, "without") for r, g in paper.CASES]) for m in paper.METRICS}
     residuals, all_rows = [], []
-    for i, s in enumerate(candidates):
+    for s in candidates:
         rows = without_damper_rows(problem, s)
         logs = np.concatenate([np.log(np.array(rows[m]) / published[m]) for m in paper.METRICS])
         residuals.append(float(np.sqrt(np.mean(logs ** 2))))
         all_rows.append(rows)
-        if progress:
-            print(f"  time scale {s:5.2f}: rms log residual {residuals[-1]:.3f}", file=sys.stderr)
+        if progress is not None:
+            progress.advance()
     residuals = np.array(residuals)
     k = int(np.argmin(residuals))
     ratios = {m: (np.array(all_rows[k][m]) / published[m]).round(4).tolist() for m in paper.METRICS}
@@ -97,19 +98,26 @@ class PassiveSweep:
 
 
 def passive_sweep(problem: Problem, record: str | None = None, pga_g=None, voltages=None,
-                  progress: bool = False) -> PassiveSweep:
-    """Peak 2nd-floor acceleration for constant voltages; the best voltage per intensity."""
+                  progress=None, runner=None) -> PassiveSweep:
+    """Peak top-floor acceleration and base drift for constant voltages; the best voltage
+    (lowest peak acceleration) per intensity.
+
+    ``progress`` (a :class:`~studio.report.progress.Progress`) gets a unit per closed loop;
+    ``runner(record, pga_g, spec) -> CaseRun`` runs a loop (default :func:`run_case`; ``reproduce``
+    passes its :class:`~studio.paper.runs.RunCache` so no loop runs twice).
+    """
     spec = problem.sweep_plan()
     record = record or spec.record
     pga_g = list(pga_g if pga_g is not None else spec.pga_g)
     voltages = list(voltages if voltages is not None else spec.voltages_v)
+    run = runner if runner is not None else (lambda rec, g, s: run_case(problem, rec, g, s))
     acc = np.empty((len(pga_g), len(voltages)))
     drift = np.empty_like(acc)
     for i, g in enumerate(pga_g):
         for j, v in enumerate(voltages):
-            row = run_case(problem, record, g, f"passive:{v:g}").row
+            row = run(record, g, f"passive:{v:g}").row
             acc[i, j], drift[i, j] = row["peak_acc2_cm_s2"], row["peak_drift_cm"]
-        if progress:
-            print(f"  passive sweep {record} {g:.2f} g: best {voltages[int(np.argmin(acc[i]))]:g} V", file=sys.stderr)
+            if progress is not None:
+                progress.advance()
     best = [float(voltages[int(np.argmin(acc[i]))]) for i in range(len(pga_g))]
     return PassiveSweep(record, pga_g, voltages, acc, drift, best)

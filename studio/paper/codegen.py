@@ -57,9 +57,12 @@ class RecordingController:
 
 
 def closed_loop_comparison(problem: Problem, controller, directory: str | Path, record: str = "el-centro",
-                           pga_g: float = 0.6, noise_seed: int | None = None, real: str | None = None) -> dict:
+                           pga_g: float = 0.6, noise_seed: int | None = None, real: str | None = None,
+                           python_run=None, python_seconds: float | None = None) -> dict:
     """Run ``record`` at ``pga_g`` with the Python ``controller`` (compiled simulator) and with the
     generated C in ``directory`` in the loop; replay the C's raw inputs through the Python twin.
+    ``python_run``: the Python controller's loop of the same case when it has already run (it
+    took ``python_seconds``).
 
     Returns ``voltage_python``, ``voltage_c``, ``voltage_replay`` (V, per sample), ``raw`` (4 x N),
     the two ``SimulationResult`` s, the ``motion``, ``max_abs_dv_loop_v`` (C vs Python, closed loop),
@@ -69,8 +72,9 @@ def closed_loop_comparison(problem: Problem, controller, directory: str | Path, 
 
     motion = prepare_motion(problem, record, pga_g)
     t0 = time.perf_counter()
-    py = simulate(problem, motion, controller, noise_seed=noise_seed, pga_g=pga_g)
-    t_py = time.perf_counter() - t0
+    py = python_run if python_run is not None else simulate(problem, motion, controller, noise_seed=noise_seed,
+                                                            pga_g=pga_g)
+    t_py = time.perf_counter() - t0 if python_run is None else python_seconds
     rec = RecordingController(GeneratedController(directory, real=real))
     t0 = time.perf_counter()
     c = simulate(problem, motion, rec, noise_seed=noise_seed, pga_g=pga_g)
@@ -127,7 +131,7 @@ def single_precision_error(directory: str | Path, raw: np.ndarray) -> dict:
 
 
 def codegen_report(problem: Problem, controller, out_dir: str | Path, name: str | None = None,
-                   quick: bool = False, log=None) -> dict:
+                   quick: bool = False, log=None, python_run=None, python_seconds: float | None = None) -> dict:
     """Generate, build, measure and verify the C of ``controller``; returns a JSON-ready dict.
 
     Keys: ``directory``, ``files`` (name -> bytes), ``sizes`` (double and float builds: code,
@@ -135,7 +139,9 @@ def codegen_report(problem: Problem, controller, out_dir: str | Path, name: str 
     closed-loop and replay maximum |V_C - V_Python|, tolerance, pass), ``single_precision``
     (float build vs double: replay on the same raw inputs with the relative state error, and the
     closed loop with the peak-response change), ``timing`` and ``timing_float`` (C harness,
-    per-call ns over the record, budget) and ``python_loop_s``.
+    per-call ns over the record, budget) and ``python_loop_s``. ``python_run``: the Python
+    controller's loop on El Centro 0.6 g with sensor noise seed 1, when it has already run
+    (``python_seconds`` long).
     """
     say = log or (lambda msg: print(f"[studio] codegen: {msg}", file=sys.stderr, flush=True))
     out = Path(out_dir)
@@ -144,7 +150,8 @@ def codegen_report(problem: Problem, controller, out_dir: str | Path, name: str 
     files = {p.name: p.stat().st_size for p in sorted(out.iterdir()) if p.is_file()}
     sizes = {real: measure(out, real).as_dict() for real in ("double", "float")}
 
-    cmp = closed_loop_comparison(problem, controller, out, noise_seed=1)
+    cmp = closed_loop_comparison(problem, controller, out, noise_seed=1, python_run=python_run,
+                                 python_seconds=python_seconds)
     equality = {"record": cmp["record"], "pga_g": cmp["pga_g"], "samples": cmp["samples"],
                 "max_abs_dv_loop_v": cmp["max_abs_dv_loop_v"], "max_abs_dv_replay_v": cmp["max_abs_dv_replay_v"],
                 "tolerance_v": EQUALITY_TOL_V,
@@ -199,24 +206,35 @@ def section_specs(out_dir: Path) -> list[str]:
     return specs
 
 
-def reproduce_section(problem: Problem, out_dir: Path, quick: bool, design_problem: Problem | None = None) -> dict:
+def reproduce_section(problem: Problem, out_dir: Path, quick: bool, design_problem: Problem | None = None,
+                      cache=None, progress=None) -> dict:
     """The ``codegen`` section of results.json: one :func:`codegen_report` per available
-    controller (designed on ``design_problem``, default ``problem``; sources in ``out_dir/c/<name>``)."""
-    from studio.controllers.registry import resolve
+    controller (designed on ``design_problem``, default ``problem``; sources in ``out_dir/c/<name>``).
+
+    ``cache`` (:class:`studio.paper.runs.RunCache`) gives the controllers and their Python loops
+    on El Centro 0.6 g with sensor noise (seed 1); ``progress`` gets a note per step and a unit
+    per controller."""
+    from studio.paper.runs import RunCache
 
     out_dir = Path(out_dir)
+    cache = cache if cache is not None else RunCache(problem, design_problem)
+    say = (lambda msg: progress.note(f"codegen: {msg}")) if progress is not None else None
     section = {"budget_ns": BUDGET_NS, "equality_tolerance_v": EQUALITY_TOL_V, "controllers": {}}
     for spec in section_specs(out_dir):
         kind = spec.split(":")[0]
         try:
-            setup = resolve(spec, design_problem if design_problem is not None else problem)
+            setup = cache.controller(spec)
         except StudioError as exc:  # e.g. an LPV design that failed verification: say so, go on
-            print(f"[studio] codegen: {spec}: not generated ({exc})", file=sys.stderr)
+            (say or print)(f"{spec}: not generated ({exc})")
             section["controllers"][kind] = {"spec": spec, "error": str(exc)}
             continue
         if not isinstance(setup, CasadiController):
             section["controllers"][setup.kind] = {"spec": spec, "error": "no CasADi step function"}
             continue
-        rep = codegen_report(problem, setup, out_dir / "c" / setup.kind, name=setup.kind, quick=quick)
+        run = cache.case("el-centro", 0.6, spec, noise_seed=1)
+        rep = codegen_report(problem, setup, out_dir / "c" / setup.kind, name=setup.kind, quick=quick, log=say,
+                             python_run=run.result, python_seconds=cache.seconds("el-centro", 0.6, spec, noise_seed=1))
         section["controllers"][setup.kind] = {"spec": spec, **rep}
+        if progress is not None:
+            progress.advance()
     return section

@@ -37,22 +37,23 @@ def reproduce_section(problem: Problem, out_dir: Path, quick: bool = False) -> d
     return identify_testbed(problem, out_dir, quick)[0]
 
 
-def identify_testbed(problem: Problem, out_dir: Path, quick: bool = False) -> tuple[dict, FitResult]:
+def identify_testbed(problem: Problem, out_dir: Path, quick: bool = False, progress=None) -> tuple[dict, FitResult]:
     """Simulate the identification experiment, fit both models, write the fit figure(s).
 
     Returns the ``identification`` entry of ``results.json``: ``modified`` and ``standard``
     (``params`` in SI, ``rms_n`` in N, ...), ``rms_improvement_pct``, the truth and the
     relative parameter errors (%), and ``bouc_wen_truth`` with both fits under mismatch.
     ``quick`` uses 8 starts instead of the problem's ``[design.identification] starts``. Also
-    returns the modified Bingham fit, the damper the later designs are made on.
+    returns the modified Bingham fit, the damper the later designs are made on. ``progress``
+    (a :class:`~studio.report.progress.Progress`) gets a note and a unit per experiment.
     """
+    say = progress.note if progress is not None else (lambda msg: print(msg, file=sys.stderr))
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     starts = 8 if quick else problem.design.identification.starts
     t0 = time.perf_counter()
     f2 = second_mode_hz(problem)
-    print(f"identification: simulating the chirp experiment (modified Bingham truth), {starts} starts",
-          file=sys.stderr)
+    say(f"identification: the chirp experiment with the modified Bingham damper as truth, {starts} IPOPT starts")
     exp, cmp = _run(problem, "modified-bingham", starts, noise_seed=0)
     fit_figure(cmp.data, [cmp.modified, cmp.standard], out_dir / FIGURE, mode_hz=f2,
                title="Identification, simulated chirp experiment (truth: modified Bingham, sensor noise)")
@@ -72,10 +73,14 @@ def identify_testbed(problem: Problem, out_dir: Path, quick: bool = False) -> tu
         "figure": FIGURE,
         "paper": {"params": dict(paper.DAMPER_PARAMS), "rms_improvement_pct": paper.RMS_IMPROVEMENT_PCT},
     })
-    print("identification: Bouc-Wen truth (model mismatch)", file=sys.stderr)
+    if progress is not None:
+        progress.advance()
+    say("identification: the same experiment with Spencer's Bouc-Wen damper as truth (model mismatch)")
     _, cmp_bw = _run(problem, "bouc-wen", starts, noise_seed=0)
     fit_figure(cmp_bw.data, [cmp_bw.modified, cmp_bw.standard], out_dir / FIGURE_BOUC_WEN, mode_hz=f2,
                title="Identification, simulated chirp experiment (truth: Bouc-Wen, sensor noise)")
     result["bouc_wen_truth"] = {**cmp_bw.as_dict(), "figure": FIGURE_BOUC_WEN}
+    if progress is not None:
+        progress.advance()
     result["seconds"] = time.perf_counter() - t0
     return result, cmp.modified

@@ -2,53 +2,71 @@
 
 Sections run in data-flow order: damper identification (the identified damper flows on into
 every design), the LPV design, the time-scale fit (where the problem has the paper's cases), the
-passive voltage sweep (Fig. 3), the problem's ``[[cases]]`` for every controller of the tables
-(Tables I-II, Figs. 4-5), then sections that build on those (robustness, code generation,
-NMPC). Writes ``results.json``, ``table1.csv``, ``table2.csv`` (and ``.txt``),
-and PNG figures into the output directory.
+passive voltage sweeps (Fig. 3 and one per case), the problem's ``[[cases]]`` for every
+controller of the tables (Tables I-II, Figs. 4-5), then sections that build on those
+(robustness, code generation, NMPC). Every closed loop runs once (:class:`~studio.paper.runs.RunCache`);
+designs come from the design cache when a verified one is stored. One progress display on
+stderr shows the section, its bar and ETA (``quiet`` for none).
+
+Writes into the output folder: ``index.html`` (the report: tables, figures with captions, what
+to take from each section), ``results.json``, ``table1.csv``, ``table2.csv`` (and ``.txt``),
+``records.csv``, ``robustness.csv``/``.txt``, the PNG figures, ``lpv_design.json`` and the
+generated C in ``c/``.
 """
 
 from __future__ import annotations
 
 import json
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
 from studio import __version__
-from studio.controllers.registry import resolve
 from studio.errors import StudioInputError
-from studio.paper import baselines, codegen, identification, lpv, nmpc, report, robustness
-from studio.paper import published as paper
-from studio.paper.controllers import table_controllers
 from studio.fileio import json_default
 from studio.metrics import j_indices
+from studio.paper import baselines, codegen, identification, lpv, nmpc, report, robustness
+from studio.paper import published as paper
+from studio.paper.controllers import SLOW_CONTROLLERS, table_controllers
+from studio.paper.runs import RunCache
 from studio.problem import Problem, load_problem
-from studio.simulation.case import run_case
+from studio.report.progress import Progress
+from studio.simulation.case import prepare_motion
 
 #: where the controllers' damper comes from (see :func:`reproduce`)
 DESIGN_DAMPERS = ("identified", "nominal")
 
+SECTIONS = ("identification", "LPV design", "time-scale fit", "passive sweeps", "closed loops",
+            "NMPC (IPOPT) closed loops", "robustness", "code generation", "NMPC comparison", "report")
 
-def log(msg: str) -> None:
-    print(f"[studio] {msg}", file=sys.stderr, flush=True)
+
+#: results.json ``timings_s`` keys (kept from before the progress display) -> its sections
+TIMING_KEYS = {"identification": ("identification",), "lpv": ("LPV design",), "time_scale_fit": ("time-scale fit",),
+               "passive_sweep": ("passive sweeps",), "cases": ("closed loops", "NMPC (IPOPT) closed loops"),
+               "robustness": ("robustness",), "codegen": ("code generation",), "nmpc": ("NMPC comparison",),
+               "report": ("report",)}
 
 
-def _timed(key: str, timings: dict, fn, *args, **kw):
-    log(f"{key} ...")
-    t0 = time.perf_counter()
-    out = fn(*args, **kw)
-    timings[key] = round(time.perf_counter() - t0, 3)
-    log(f"{key} done in {timings[key]:.1f} s")
+def timings(times: dict[str, float]) -> dict:
+    """``timings_s``: the seconds of each results.json section (same keys as before) and of each
+    progress section (``sections``)."""
+    out = {key: round(sum(times.get(s, 0.0) for s in names), 3) for key, names in TIMING_KEYS.items()
+           if any(s in times for s in names)}
+    out["sections"] = {k: round(v, 3) for k, v in times.items()}
     return out
 
 
+def _samples(problem: Problem, record: str, g: float) -> int:
+    m = prepare_motion(problem, record, g)
+    return int(round(m.duration / problem.sensors.dt)) + 1
+
+
 def reproduce(problem: Problem | str | Path | None = None, out: str | Path = "results", quick: bool = False,
-              design_damper: str = "identified") -> dict:
+              design_damper: str = "identified", quiet: bool = False) -> dict:
     """Run the paper's pipeline on ``problem`` (default: the paper's testbed) and write the
-    results into ``out``: ``results.json``, ``table1.csv``/``table2.csv`` (and ``.txt``), figures.
+    results into ``out``: ``index.html``, ``results.json``, ``table1.csv``/``table2.csv`` (and
+    ``.txt``), figures.
 
     Parameters
     ----------
@@ -58,6 +76,7 @@ def reproduce(problem: Problem | str | Path | None = None, out: str | Path = "re
     design_damper : ``"identified"`` (default): the controllers are designed on the damper the
         identification section identifies (the problem with ``fit.into(problem)``), while every
         closed loop runs on the problem's own damper; ``"nominal"``: designed on the problem's damper
+    quiet : no progress display
 
     Returns
     -------
@@ -72,102 +91,130 @@ def reproduce(problem: Problem | str | Path | None = None, out: str | Path = "re
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     t_start = time.perf_counter()
+    cpu_start = time.process_time()
     results: dict = {"studio_version": __version__, "problem": problem.name, "problem_source": problem.source,
                      "quick": quick, "time_scale": problem.simulation.time_scale, "skipped": []}
-    timings: dict[str, float] = {}
-
-    results["identification"], fit = _timed("identification", timings, identification.identify_testbed,
-                                            problem, out, quick)
-    design_problem = fit.into(problem) if design_damper == "identified" else problem
-    results["design_damper"] = {"source": design_damper, "model": design_problem.damper.model,
-                                "params": dict(design_problem.damper.params)}
-    log(f"controllers are designed on the {design_damper} damper ({design_problem.damper.model}: "
-        + ", ".join(f"{k} = {v:.4g}" for k, v in design_problem.damper.params.items())
-        + "); every closed loop runs on the problem's own damper")
-    results["lpv"] = _timed("lpv", timings, lpv.reproduce_section, problem, out, quick, design_problem)
-
     pairs = [(c.record, c.pga_g) for c in problem.cases]
-    if set(paper.CASES) <= set(pairs):  # the fit is to the paper's without-damper rows
-        log("time-scale fit of the without-damper rows ...")
-        t0 = time.perf_counter()
-        candidates = np.arange(3.0, 7.01, 0.5 if quick else 0.25)
-        fit_ts = baselines.fit_time_scale(problem, candidates)
-        results["time_scale_fit"] = fit_ts.as_dict() | {"used": problem.simulation.time_scale}
-        report.figure_time_scale_fit(fit_ts, out / "time_scale_fit.png")
-        timings["time_scale_fit"] = round(time.perf_counter() - t0, 3)
-        log(f"best time scale {fit_ts.best:g} (residual {fit_ts.best_residual:.3f}); "
-            f"problem uses {problem.simulation.time_scale:g}")
-    else:
-        results["skipped"].append("time_scale_fit")
-
-    log("passive voltage sweep (Fig. 3) ...")
-    t0 = time.perf_counter()
-    voltages = (0, 2, 4, 6, 8) if quick else None
-    sweep = baselines.passive_sweep(problem, voltages=voltages, progress=True)
-    results["passive_sweep"] = sweep.as_dict()
-    report.figure_passive_sweep(sweep, out / "fig3_passive_sweep.png")
-    timings["passive_sweep"] = round(time.perf_counter() - t0, 3)
-
+    fit_time_scale = set(paper.CASES) <= set(pairs)  # the fit is to the paper's without-damper rows
     specs = table_controllers(out, quick)
-    log(f"earthquake cases: {len(pairs)} cases x {len(specs)} controllers ({', '.join(specs)})")
-    t0 = time.perf_counter()
-    controllers = {spec: resolve(spec, design_problem) for spec in specs}
-    cases, runs = [], {}
-    for record, g in pairs:
-        for spec, controller in controllers.items():
-            run = run_case(problem, record, g, controller)
-            run.row["controller_spec"] = spec
-            cases.append(run.row)
-            runs[(record, g, run.row["controller"])] = run.result
-            log(f"  {record} {g:g} g {run.row['controller']:>16}: peak acc2 {run.row['peak_acc2_cm_s2']:7.1f} cm/s^2, "
-                f"peak drift {run.row['peak_drift_cm']:.3f} cm")
-    mass = problem.structure.mass
-    for row in cases:
-        ref = runs.get((row["record"], row["pga_g"], "without"))
-        if ref is not None and row["controller"] != "without":
-            row["j_indices"] = j_indices(runs[(row["record"], row["pga_g"], row["controller"])], ref, mass)
-    results["cases"] = cases
-    timings["cases"] = round(time.perf_counter() - t0, 3)
-    results["paper"] = paper.as_dict()
+    sections = [s for s in SECTIONS if (fit_time_scale or s != "time-scale fit")
+                and not (quick and s == "NMPC (IPOPT) closed loops")]
+    prog = Progress("reproduce --quick" if quick else "reproduce", sections, quiet=quiet)
+    with prog.captured():
+        prog.start("identification", 2, "experiments")
+        results["identification"], fit = identification.identify_testbed(problem, out, quick, progress=prog)
+        design_problem = fit.into(problem) if design_damper == "identified" else problem
+        results["design_damper"] = {"source": design_damper, "model": design_problem.damper.model,
+                                    "params": dict(design_problem.damper.params)}
+        prog.note(f"controllers are designed on the {design_damper} damper ({design_problem.damper.model}: "
+                  + ", ".join(f"{k} = {v:.4g}" for k, v in design_problem.damper.params.items())
+                  + "); every closed loop runs on the problem's own damper")
+        cache = RunCache(problem, design_problem)
 
-    for key, section in (("robustness", robustness.reproduce_section), ("codegen", codegen.reproduce_section),
-                         ("nmpc", nmpc.reproduce_section)):
-        results[key] = _timed(key, timings, section, problem, out, quick, design_problem)
+        prog.start("LPV design", 1, "designs")
+        results["lpv"] = lpv.reproduce_section(problem, out, quick, design_problem, progress=prog)
+        specs = table_controllers(out, quick)  # with the LPV design file now written
 
-    t1, t2 = report.table1(cases), report.table2(cases)
-    report.write_csv(t1, out / "table1.csv")
-    report.write_csv(t2, out / "table2.csv")
-    (out / "table1.txt").write_text("TABLE I: maximum responses (simulated vs paper)\n" + report.text_table(t1) + "\n")
-    (out / "table2.txt").write_text(
-        "TABLE II: RMS responses (simulated vs paper)\n" + report.text_table(t2) + "\n"
-        "Simulated RMS values are over the record itself; the paper's ground row implies a longer averaging window\n"
-        "(0.87x the record RMS for El Centro, 0.61x for Northridge): see docs/baselines.md.\n")
-    _figures(problem, runs, cases, out)
-    timings["total"] = round(time.perf_counter() - t_start, 3)
-    results["timings_s"] = timings
-    (out / "results.json").write_text(json.dumps(results, indent=2, default=json_default))
-    log(f"wrote {out / 'results.json'}, table1.csv, table2.csv and figures in {timings['total']:.1f} s")
+        if fit_time_scale:
+            candidates = np.arange(3.0, 7.01, 0.5 if quick else 0.25)
+            prog.start("time-scale fit", len(candidates), "time scales")
+            fit_ts = baselines.fit_time_scale(problem, candidates, progress=prog)
+            results["time_scale_fit"] = fit_ts.as_dict() | {"used": problem.simulation.time_scale}
+            report.figure_time_scale_fit(fit_ts, out / "time_scale_fit.png")
+            prog.note(f"best time scale {fit_ts.best:g} (residual {fit_ts.best_residual:.3f}); "
+                      f"the problem uses {problem.simulation.time_scale:g}")
+        else:
+            results["skipped"].append("time_scale_fit")
+
+        plan = problem.sweep_plan()
+        voltages = (0, 2, 4, 6, 8) if quick else None
+        n_sweep = len(plan.pga_g) * len(voltages or plan.voltages_v)
+        whole_volts = int(problem.damper.v_max) + 1
+        prog.start("passive sweeps", n_sweep + len(pairs) * whole_volts, "closed loops")
+        sweep = baselines.passive_sweep(problem, voltages=voltages, progress=prog,
+                                        runner=lambda rec, g, s: cache.case(rec, g, s))
+        results["passive_sweep"] = sweep.as_dict()
+        report.figure_passive_sweep(sweep, out / "fig3_passive_sweep.png")
+        case_sweeps = {}
+        for record, g in pairs:
+            case_sweeps[(record, g)] = nmpc.best_passive(problem, cache, record, g, progress=prog)
+        results["passive_by_case"] = report.passive_by_case(problem, cache, pairs)
+
+        fast = [s for s in specs if s.split(":")[0] not in SLOW_CONTROLLERS]
+        slow = [s for s in specs if s.split(":")[0] in SLOW_CONTROLLERS]
+        prog.start("closed loops", len(pairs) * len(fast), "closed loops")
+        for record, g in pairs:
+            for spec in fast:
+                cache.case(record, g, spec)
+                prog.advance()
+        ipopt_logs: dict = {}
+        if slow:
+            prog.start("NMPC (IPOPT) closed loops", sum(_samples(problem, r, g) for r, g in pairs) * len(slow), "samples")
+            for spec in slow:
+                for record, g in pairs:
+                    wrapped = {}
+
+                    def wrap(controller):
+                        wrapped["c"] = nmpc.TickingController(controller, prog.advance)
+                        return wrapped["c"]
+
+                    cache.case(record, g, spec, wrap=wrap)
+                    ipopt_logs[(record, g)] = {k: list(v) for k, v in wrapped["c"].log.items()}
+                    run = cache.case(record, g, spec)
+                    prog.note(f"  {record} {g:g} g {run.row['controller']}: peak top-floor acc. "
+                              f"{run.row['peak_acc2_cm_s2']:.1f} cm/s², in {cache.seconds(record, g, spec):.1f} s")
+        cases, runs = [], {}
+        for record, g in pairs:
+            for spec in specs:
+                run = cache.case(record, g, spec)
+                cases.append(dict(run.row))
+                runs[(record, g, run.row["controller"])] = run.result
+        mass = problem.structure.mass
+        for row in cases:
+            ref = runs.get((row["record"], row["pga_g"], "without"))
+            if ref is not None and row["controller"] != "without":
+                row["j_indices"] = j_indices(runs[(row["record"], row["pga_g"], row["controller"])], ref, mass)
+        results["cases"] = cases
+        results["paper"] = paper.as_dict()
+
+        prog.start("robustness", robustness.n_loops(problem, out, quick), "closed loops")
+        results["robustness"] = robustness.reproduce_section(problem, out, quick, design_problem, cache=cache,
+                                                             progress=prog)
+
+        prog.start("code generation", len(codegen.section_specs(out)) + 1, "controllers")
+        results["codegen"] = codegen.reproduce_section(problem, out, quick, design_problem, cache=cache, progress=prog)
+        rti = cache.controller("nmpc_rti")
+        rti_codegen = codegen.codegen_report(
+            problem, rti, out / "c" / "nmpc_rti", name="nmpc_rti", quick=quick,
+            log=lambda msg: prog.note(f"codegen: {msg}"),
+            python_run=cache.case("el-centro", 0.6, "nmpc_rti", noise_seed=1).result,
+            python_seconds=cache.seconds("el-centro", 0.6, "nmpc_rti", noise_seed=1))
+        prog.advance()
+
+        prog.start("NMPC comparison", 0, "solves and loops")
+        results["nmpc"] = nmpc.reproduce_section(problem, out, quick, design_problem, cache=cache, progress=prog,
+                                                 codegen=rti_codegen, ipopt_log=ipopt_logs.get(("el-centro", 0.6)))
+
+        prog.start("report", 1, "pages")
+        report.write_tables(cases, out)
+        results["records"] = report.record_table(problem, pairs, out)
+        results["controllers"] = report.design_summaries(specs, cache, results)
+        results["closed_loops"] = cache.stats()
+        results["summary"] = report.summary(results)
+        results["timings_s"] = timings(prog.times)
+        figures = report.figures(problem, cache, cases, results, out)
+        results["figures"] = figures
+        results["timings_s"]["total"] = round(time.perf_counter() - t_start, 3)
+        results["timings_s"]["cpu_total"] = round(time.process_time() - cpu_start, 3)
+        results["report"] = "index.html"
+        (out / "results.json").write_text(json.dumps(results, indent=2, default=json_default))
+        from studio.paper.page import write_page
+
+        write_page(results, out)
+        prog.advance()
+    prog.close()
+    s = results["closed_loops"]
+    prog.note(f"wrote {out / 'index.html'}, results.json, tables and {len(figures)} figures in "
+              f"{time.perf_counter() - t_start:.1f} s; {s['closed_loops_run']} closed loops, "
+              f"{s['reused']} reused ({s['seconds_saved']:.1f} s saved)")
     return results
-
-
-def _figure_name(prefix: str, record: str, g: float) -> str:
-    return f"{prefix}_{record.replace('-', '_')}_{g:g}g.png"
-
-
-def _figures(problem: Problem, runs: dict, cases: list[dict], out: Path) -> None:
-    """Fig. 4: the last case, 0 V passive and LPV; Fig. 5: the strongest case of the first
-    record, without damper and LPV (for the paper's testbed: Northridge 0.7 g, El Centro 0.6 g)."""
-    def pick(record, g, names):
-        return {report.CONTROLLER_LABELS.get(n, n): runs[(record, g, n)] for n in names if (record, g, n) in runs}
-
-    last = problem.cases[-1]
-    first = max((c for c in problem.cases if c.record == problem.cases[0].record), key=lambda c: c.pga_g)
-    runs[(last.record, last.pga_g, "passive_0v")] = run_case(problem, last.record, last.pga_g, "passive:0").result
-    report.figure_time_histories(pick(last.record, last.pga_g, ["passive_0v", "lpv"]),
-                                 out / _figure_name("fig4", last.record, last.pga_g),
-                                 f"{report.case_label(last.record, last.pga_g)}: 0 V passive and LPV")
-    report.figure_time_histories(pick(first.record, first.pga_g, ["without", "lpv"]),
-                                 out / _figure_name("fig5", first.record, first.pga_g),
-                                 report.case_label(first.record, first.pga_g))
-    report.bar_comparison(cases, "peak_acc2_cm_s2", out / "peak_acc2_comparison.png", "peak 2nd-floor acc. (cm/s$^2$)")
-    report.bar_comparison(cases, "peak_drift_cm", out / "peak_drift_comparison.png", "peak base drift (cm)")

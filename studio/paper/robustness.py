@@ -16,15 +16,12 @@ in the same case; the table reports its median and worst over cases and samples.
 
 from __future__ import annotations
 
-import sys
 from dataclasses import dataclass
 
 import numpy as np
 
-from studio.controllers.registry import resolve
 from studio.problem import Problem
-from studio.simulation.case import run_case
-from studio.simulation.variants import PlantVariant, variant_plant
+from studio.simulation.variants import PlantVariant
 
 METRICS = ("peak_acc2_cm_s2", "rms_acc2_cm_s2", "peak_drift_cm")
 
@@ -58,24 +55,44 @@ def scenarios(problem: Problem, n_samples: int, seed: int = 2024) -> list[Scenar
 
 
 def robustness_study(problem: Problem, specs: list[str], n_samples: int = 4, cases=None,
-                     progress: bool = False, design_problem: Problem | None = None) -> dict:
+                     progress=None, design_problem: Problem | None = None, cache=None) -> dict:
     """Run every controller spec (designed on ``design_problem``, default ``problem``) under every
-    scenario on ``cases`` (default the problem's); returns rows and a degradation table."""
+    scenario on ``cases`` (default the problem's); returns rows and a degradation table.
+
+    ``cache`` (:class:`studio.paper.runs.RunCache`): the closed loops, so that the nominal and
+    Bouc-Wen loops other sections run are run once; ``progress``: a
+    :class:`~studio.report.progress.Progress` that gets a unit per closed loop.
+    """
+    from studio.paper.runs import RunCache
+
+    cache = cache if cache is not None else RunCache(problem, design_problem)
     rows = []
     scs = scenarios(problem, n_samples)
     cases = cases if cases is not None else [(c.record, c.pga_g) for c in problem.cases]
     for spec in specs:
-        controller = resolve(spec, design_problem if design_problem is not None else problem)
+        kind = cache.controller(spec).kind
         for sc in scs:
-            plant = variant_plant(problem, sc.variant, controller.damper)
             for record, g in cases:
-                row = run_case(problem, record, g, controller, noise_seed=sc.noise_seed, plant=plant).row
-                rows.append({"controller": controller.kind, "scenario": sc.name, "record": record, "pga_g": g,
+                row = cache.case(record, g, spec, variant=sc.variant, noise_seed=sc.noise_seed).row
+                rows.append({"controller": kind, "scenario": sc.name, "record": record, "pga_g": g,
                              **{m: row[m] for m in METRICS}})
-        if progress:
-            print(f"  robustness: {controller.kind} done", file=sys.stderr)
+                if progress is not None:
+                    progress.advance()
     return {"scenarios": [s.as_dict() for s in scs], "rows": rows,
             "degradation": degradation_table(rows)}
+
+
+def section_specs(out_dir) -> list[str]:
+    """The controllers of the robustness section: the tables' without the structure alone and
+    the LPV controller without anti-windup, and without IPOPT in the loop."""
+    from studio.paper.controllers import table_controllers
+
+    return [s for s in table_controllers(out_dir, quick=True) if s != "without" and not s.startswith("lpv_no_aw")]
+
+
+def n_loops(problem: Problem, out_dir, quick: bool) -> int:
+    """Closed loops of :func:`reproduce_section` (for the progress display)."""
+    return len(section_specs(out_dir)) * len(scenarios(problem, 2 if quick else 8)) * len(problem.cases)
 
 
 def degradation_table(rows: list[dict]) -> list[dict]:
@@ -100,12 +117,12 @@ def degradation_table(rows: list[dict]) -> list[dict]:
     return table
 
 
-def reproduce_section(problem: Problem, out_dir, quick: bool, design_problem: Problem | None = None) -> dict:
+def reproduce_section(problem: Problem, out_dir, quick: bool, design_problem: Problem | None = None,
+                      cache=None, progress=None) -> dict:
     from studio.paper import report
-    from studio.paper.controllers import table_controllers
 
-    specs = [s for s in table_controllers(out_dir, quick=True) if s != "without" and not s.startswith("lpv_no_aw")]
-    res = robustness_study(problem, specs, n_samples=2 if quick else 8, progress=True, design_problem=design_problem)
+    res = robustness_study(problem, section_specs(out_dir), n_samples=2 if quick else 8, progress=progress,
+                           design_problem=design_problem, cache=cache)
     cols = ["controller", "scenario"] + [f"{m}_{k}_ratio" for m in METRICS for k in ("median", "worst")]
     text = report.rows_table(res["degradation"], cols)
     (out_dir / "robustness.txt").write_text("Degradation under model mismatch (ratio to nominal)\n" + text + "\n")

@@ -1,6 +1,8 @@
 """Figures of a study (PNG): box plots per controller and intensity, and metric-vs-PGA curves.
 
-Drawn with matplotlib's object interface (no pyplot state), one subplot per time scale.
+Drawn with matplotlib's object interface (no pyplot state), one panel per time scale with a
+shared metric axis, the studio's controller names, one colour, marker and line style per
+controller, and the legend above the panels (it covers no data).
 """
 
 from __future__ import annotations
@@ -9,42 +11,33 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
-from matplotlib.figure import Figure
 
 from studio.metrics import METRICS
-
-
-_SUFFIXES = ("_cm_s2", "_cm", "_n", "_v", "_m_s")
+from studio.report.figures import legend_above, new_figure, palette, save
+from studio.report.labels import axis_label, controller_name
 
 
 def _label(metric: str) -> str:
-    """Short axis label: the metric name without its unit suffix, and the unit."""
-    unit = METRICS.get(metric, ("", ""))[0]
-    short = next((metric[: -len(s)] for s in _SUFFIXES if metric.endswith(s)), metric)
-    return f"{short} [{unit}]" if unit else short
+    """Axis label of a metric: its name and unit (``Peak top-floor acceleration (cm/s²)``)."""
+    return axis_label(metric)
 
 
 def _title(metric: str) -> str:
     return METRICS.get(metric, ("", metric))[1]
 
 
-def _colors(n: int):
-    from matplotlib import colormaps
-
-    cmap = colormaps["tab10"]
-    return [cmap(i % 10) for i in range(n)]
-
-
 def box_plot(rows: pd.DataFrame, metric: str, controllers: list[str], path: Path) -> Path:
     """Boxes of ``metric`` over records and samples, grouped by PGA, one box per controller."""
+    from matplotlib.patches import Patch
+
     ok = rows[rows["status"] == "ok"]
     scales = sorted(ok["time_scale"].unique())
     pgas = sorted(ok["pga_g"].unique())
-    fig = Figure(figsize=(max(6.0, 1.2 * len(pgas) * max(1, len(controllers)) / 2.5), 3.6 * len(scales)))
-    colors = _colors(len(controllers))
+    fig = new_figure(max(6.5, 0.55 * len(pgas) * max(1, len(controllers)) + 1.5), 3.4 * len(scales) + 0.8)
+    axes = np.atleast_1d(fig.subplots(len(scales), 1, sharex=True, sharey=True, squeeze=False)).ravel()
+    style = palette(controllers)
     width = 0.8 / max(1, len(controllers))
-    for r, ts in enumerate(scales):
-        ax = fig.add_subplot(len(scales), 1, r + 1)
+    for ax, ts in zip(axes, scales):
         sub = ok[ok["time_scale"] == ts]
         for j, c in enumerate(controllers):
             data, pos = [], []
@@ -55,48 +48,61 @@ def box_plot(rows: pd.DataFrame, metric: str, controllers: list[str], path: Path
                     pos.append(i - 0.4 + width * (j + 0.5))
             if not data:
                 continue
-            bp = ax.boxplot(data, positions=pos, widths=width * 0.85, patch_artist=True, manage_ticks=False,
-                            flierprops={"markersize": 3}, medianprops={"color": "black"})
+            bp = ax.boxplot(data, positions=pos, widths=width * 0.8, patch_artist=True, manage_ticks=False,
+                            flierprops={"markersize": 2.5, "markeredgecolor": style[c]["color"]},
+                            medianprops={"color": "black", "lw": 1.2})
             for patch in bp["boxes"]:
-                patch.set_facecolor(colors[j])
-                patch.set_alpha(0.75)
-            ax.plot([], [], "s", color=colors[j], label=c)
+                patch.set_facecolor(style[c]["color"])
+                patch.set_alpha(0.8)
         ax.set_xticks(range(len(pgas)), [f"{p:g} g" for p in pgas])
-        ax.set_xlabel("PGA")
-        ax.set_ylabel(_label(metric))
-        ax.set_title(f"{_title(metric)}\ntime scale {ts:g}", fontsize=9)
+        ax.set_ylabel(_label(metric), fontsize=9)
+        ax.set_title(f"records played {ts:g}x faster", fontsize=9)
         ax.grid(True, axis="y", alpha=0.3)
-        ax.legend(fontsize=7, ncol=min(4, len(controllers)))
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    return path
+        ax.set_axisbelow(True)
+    axes[-1].set_xlabel("peak ground acceleration (g)")
+    legend_above(fig, [Patch(color=style[c]["color"]) for c in controllers], [controller_name(c) for c in controllers],
+                 ncol=min(4, len(controllers)), below=True)
+    fig.suptitle(_title(metric)[:1].upper() + _title(metric)[1:] + ": boxes over records and samples", fontsize=10)
+    return save(fig, path, dpi=110)
 
 
 def pga_curves(rows: pd.DataFrame, metric: str, controllers: list[str], path: Path) -> Path:
-    """Median of ``metric`` against PGA per controller, with the 25-75 % band."""
+    """Median of ``metric`` against PGA per controller, with the 25-75 % range as an error bar
+    (controllers offset slightly along the PGA axis so that their bars do not overlap)."""
+    from matplotlib.lines import Line2D
+
     ok = rows[rows["status"] == "ok"]
     scales = sorted(ok["time_scale"].unique())
-    fig = Figure(figsize=(6.4, 3.8 * len(scales)))
-    colors = _colors(len(controllers))
-    for r, ts in enumerate(scales):
-        ax = fig.add_subplot(len(scales), 1, r + 1)
+    pgas = sorted(ok["pga_g"].unique())
+    step = min(np.diff(pgas)) if len(pgas) > 1 else 0.1
+    fig = new_figure(7.0, 3.6 * len(scales) + 0.8)
+    axes = np.atleast_1d(fig.subplots(len(scales), 1, sharex=True, sharey=True, squeeze=False)).ravel()
+    style = palette(controllers)
+    offsets = (np.arange(len(controllers)) - (len(controllers) - 1) / 2) * 0.5 * step / max(1, len(controllers))
+    for ax, ts in zip(axes, scales):
         sub = ok[ok["time_scale"] == ts]
         for j, c in enumerate(controllers):
             g = sub[sub["controller"] == c].groupby("pga_g")[metric]
             if g.ngroups == 0:
                 continue
             q = g.quantile([0.25, 0.5, 0.75]).unstack()
-            x = q.index.to_numpy(dtype=float)
-            ax.plot(x, q[0.5].to_numpy(), "o-", color=colors[j], label=c, markersize=4)
-            ax.fill_between(x, q[0.25].to_numpy(), q[0.75].to_numpy(), color=colors[j], alpha=0.15)
-        ax.set_xlabel("PGA [g]")
-        ax.set_ylabel(_label(metric))
-        ax.set_title(f"{_title(metric)}\nmedian and 25-75 % band, time scale {ts:g}", fontsize=9)
+            x = q.index.to_numpy(dtype=float) + offsets[j]
+            med = q[0.5].to_numpy()
+            err = np.vstack([med - q[0.25].to_numpy(), q[0.75].to_numpy() - med])
+            st = style[c]
+            ax.errorbar(x, med, yerr=err, color=st["color"], marker=st["marker"], linestyle=st["linestyle"],
+                        markersize=5, lw=1.3, capsize=3, elinewidth=1.0)
+        ax.set_ylabel(_label(metric), fontsize=9)
+        ax.set_title(f"records played {ts:g}x faster", fontsize=9)
         ax.grid(True, alpha=0.3)
-        ax.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    return path
+        ax.set_xticks(pgas, [f"{p:g}" for p in pgas])
+    axes[-1].set_xlabel("peak ground acceleration (g)")
+    handles = [Line2D([], [], color=style[c]["color"], marker=style[c]["marker"], linestyle=style[c]["linestyle"])
+               for c in controllers]
+    legend_above(fig, handles, [controller_name(c) for c in controllers], ncol=min(4, len(controllers)), below=True)
+    fig.suptitle(_title(metric)[:1].upper() + _title(metric)[1:] + ": median, bars 25-75 % over records and samples",
+                 fontsize=10)
+    return save(fig, path, dpi=110)
 
 
 def study_figures(rows: pd.DataFrame, metrics: list[str], controllers: list[str], out_dir: Path) -> list[Path]:

@@ -1,52 +1,24 @@
-"""A text progress bar on stderr: redrawn in place on a terminal, a line per 10% otherwise."""
+"""The study's progress bar: the one progress display of long commands
+(:class:`studio.report.progress.Progress`), one section "cases"."""
 
 from __future__ import annotations
 
-import sys
-import time
+from studio.report.progress import Progress
 
 
 class ProgressBar:
-    """Counts finished cases of ``total``; ``initial`` of them were already stored."""
+    """Counts finished cases of ``total``; ``initial`` of them were already stored (the display
+    shows how many are stored and how many this run computed, with the rate and the ETA)."""
 
-    def __init__(self, total: int, initial: int = 0, label: str = "study", stream=None, width: int = 30):
+    def __init__(self, total: int, initial: int = 0, label: str = "study", stream=None, width: int = 30,
+                 quiet: bool = False):
         self.total, self.done, self.initial = total, initial, initial
-        self.label, self.width = label, width
-        self.stream = stream if stream is not None else sys.stderr
-        self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
-        self.t0 = time.perf_counter()
-        self._last_decile = -1
-        self._draw()
+        self._progress = Progress(label, quiet=quiet, stream=stream, width=width, remember=False)
+        self._progress.start("cases", total, "cases", initial=initial)
 
     def update(self, n: int) -> None:
         self.done += n
-        self._draw()
+        self._progress.advance(n)
 
     def close(self) -> None:
-        if self.tty:
-            self.stream.write("\n")
-        elif self._last_decile < 10:
-            self._draw(force=True)
-        self.stream.flush()
-
-    def _line(self) -> str:
-        frac = self.done / self.total if self.total else 1.0
-        filled = int(round(frac * self.width))
-        elapsed = time.perf_counter() - self.t0
-        computed = self.done - self.initial
-        rate = computed / elapsed if elapsed > 0 else 0.0
-        eta = (self.total - self.done) / rate if rate > 0 else float("nan")
-        eta_s = f"eta {eta:5.0f} s" if eta == eta else "eta     ? s"
-        return (f"{self.label}: [{'#' * filled}{'.' * (self.width - filled)}] {self.done}/{self.total} cases "
-                f"({self.initial} stored)  {rate:6.1f} cases/s  {eta_s}")
-
-    def _draw(self, force: bool = False) -> None:
-        if self.tty:
-            self.stream.write("\r" + self._line())
-            self.stream.flush()
-            return
-        decile = int(10 * self.done / self.total) if self.total else 10
-        if force or decile > self._last_decile:
-            self._last_decile = decile
-            self.stream.write(self._line() + "\n")
-            self.stream.flush()
+        self._progress.close()
