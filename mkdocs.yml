@@ -31,6 +31,7 @@ nav:
       - NMPC beside LPV: tutorials/70-nmpc-beside-lpv.md
   - Reference:
       - Architecture: architecture.md
+      - The report: report.md
       - API: api.md
       - Models: models.md
       - Simulator: simulator.md

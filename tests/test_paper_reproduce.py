@@ -5,6 +5,7 @@ import json
 import os
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from studio.cli import main
@@ -13,11 +14,47 @@ CASE_KEYS = {"record", "pga_g", "controller", "peak_acc2_cm_s2", "rms_acc2_cm_s2
              "peak_voltage_v"}
 
 
+LOOPS: list[tuple] = []  # every closed loop reproduce ran: (motion, pga, controller, plant, noise)
+
+
+def _counting(real, problem_keep: list):
+    """``simulate`` that records what each closed loop is (to show none runs twice)."""
+    from studio.simulation.simulate import _plant_signature, build_plant
+
+    def simulate(problem, motion, controller, plant=None, noise_seed=None, pga_g=None, **kw):
+        inner = getattr(controller, "inner", controller)
+        problem_keep.append(inner)  # keeps every controller alive, so that id() stays unique
+        p = plant if plant is not None else build_plant(problem, damper=controller.damper)
+        LOOPS.append((motion.name, motion.n, round(motion.dt, 12), round(float(np.max(np.abs(motion.acc))), 9),
+                      id(inner), _plant_signature(p), tuple(np.round(p.parameter_vector(), 12)), noise_seed))
+        return real(problem, motion, controller, plant=plant, noise_seed=noise_seed, pga_g=pga_g, **kw)
+    return simulate
+
+
 @pytest.fixture(scope="module")
 def reproduced(tmp_path_factory):
+    import studio.paper.codegen
+    import studio.paper.nmpc
+    import studio.simulation.case
+    from studio.simulation import simulate as real
+
     out = tmp_path_factory.mktemp("reproduce")
-    assert main(["reproduce", "--quick", "--out", str(out)]) == 0
+    keep: list = []
+    with pytest.MonkeyPatch.context() as mp:
+        for module in (studio.simulation.case, studio.paper.nmpc, studio.paper.codegen):
+            mp.setattr(module, "simulate", _counting(real, keep))
+        assert main(["reproduce", "--quick", "--out", str(out)]) == 0
     return out, json.loads((out / "results.json").read_text())
+
+
+def test_no_closed_loop_runs_twice(reproduced):
+    """Every closed loop of the run is unique (same motion, controller, plant and noise only once);
+    results.json says how many ran and how many requests were served from memory."""
+    _, res = reproduced
+    assert LOOPS and len(LOOPS) == len(set(LOOPS))
+    stats = res["closed_loops"]
+    assert stats["reused"] > stats["closed_loops_run"] / 2 and stats["seconds_saved"] > 0
+    assert stats["closed_loops_run"] <= len(LOOPS)
 
 
 def test_results_json_contract(reproduced):
@@ -94,3 +131,59 @@ def test_key_figures_match_the_snapshot(reproduced):
             assert a == pytest.approx(b, rel=1e-6, abs=1e-9), f"{path}: {a} now, {b} in the snapshot"
 
     compare(now, kept, "")
+
+
+# -- the report ----------------------------------------------------------------------------------
+def test_report_page_in_a_browser(reproduced, tmp_path):
+    """index.html: no console message, every image decoded, every table there, not blank; each
+    section with its take-away written from this run's numbers."""
+    from browser import check_page, chromium
+
+    out, res = reproduced
+    page = out / "index.html"
+    html = page.read_text()
+    for title in ("Ground motions as played", "Damper identification", "LPV design", "Passive voltage sweep (Fig. 3)",
+                  "Table I: maximum responses", "Table II: RMS responses", "Controllers", "Robustness",
+                  "Code generation", "NMPC beside the other controllers"):
+        assert f">{title}</h2>" in html, title
+    assert html.count('class="takeaway"') >= 10
+    assert html.count("<img ") == len(set(res["figures"].values()))
+    assert 'src="data:image/png;base64,' in html and "<figcaption><b>Figure 1.</b>" in html
+    best = res["passive_sweep"]["best_voltage_v"]
+    assert f"{best[0]:g} V at {res['passive_sweep']['pga_g'][0]:g} g" in html  # the numbers of this run
+    assert "NOT reproduced" in html
+    for name, ok in res["summary"]["generated_c_within_budget"].items():
+        assert ok or "within_budget: false" in html
+    if chromium() is None:
+        pytest.skip("chromium not installed (.ci/setup-system)")
+    check_page(page, tmp_path)
+
+
+def test_results_json_surfaces_the_headline(reproduced):
+    out, res = reproduced
+    s = res["summary"]
+    assert set(s["generated_c_within_budget"]) >= {"lpv", "clipped_optimal", "nmpc_rti"}
+    for name, t in s["generated_c_timing"].items():
+        assert t["within_budget"] == (t["max_ns"] <= t["budget_ns"])
+    assert s["tables_passive_voltage_v"] == 4.0 and len(s["best_voltage_by_case_v"]) == 4
+    assert list(res)[:1] == ["studio_version"] and "summary" in list(res)[:8]
+    recs = {(r["record"], r["pga_g"]): r for r in res["records"]}
+    assert set(recs) == {(c["record"], c["pga_g"]) for c in res["cases"]}
+    for r in recs.values():  # the motions as played: the PGA of the case, I_a and D5-95 > 0
+        assert r["pga_g"] == pytest.approx(r["pga_m_s2"] / 9.81, rel=1e-9) and r["arias_m_s"] > 0
+        assert 0 < r["d5_95_s"] < r["duration_s"]
+    assert (out / "records.csv").exists()
+    assert {"identification", "lpv", "cases", "robustness", "codegen", "nmpc", "total"} <= set(res["timings_s"])
+
+
+def test_text_tables_are_narrow(reproduced):
+    out, _ = reproduced
+    for name in ("table1.txt", "table2.txt"):
+        lines = (out / name).read_text().splitlines()
+        assert max(len(line) for line in lines) <= 130, name
+    rows = list(csv.reader(open(out / "table1.csv")))
+    assert rows[0][-1].endswith("change vs paper (%)")
+    without = next(r for r in rows if r[1] == "Without damper")
+    n = (len(rows[0]) - 2) // 3
+    sim, pub, change = float(without[2]), float(without[3]), float(without[2 + 2 * n])
+    assert change == pytest.approx(100 * (sim - pub) / pub, abs=1e-4)

@@ -57,6 +57,27 @@ def reference(spec, client, tmp_path_factory):
     return run_study(spec, tmp_path_factory.mktemp("ref"), client=client, progress=False)
 
 
+def test_study_page_in_a_browser(reference, tmp_path):
+    """The study's index.html: a section per metric with its take-away from the study's numbers,
+    every figure embedded with a caption; in Chromium no console message, every image decoded,
+    every table there, not blank."""
+    from browser import check_page, chromium
+
+    from studio.report.labels import controller_name
+    from studio.study.page import write_page
+
+    page = write_page(reference)
+    html = page.read_text()
+    assert html.count("<img ") == len(list((reference.out_dir / "figures").glob("*.png"))) == 4
+    assert html.count('class="takeaway"') == 3 and "Passive 8 V" in html and "passive:8" not in html
+    s = reference.summary
+    best = s[s["metric"] == "peak_acc2_cm_s2"].sort_values("median").iloc[0]
+    assert f"the lowest median is {controller_name(best['controller'])}'s ({best['median']:.3g})" in html
+    if chromium() is None:
+        pytest.skip("chromium not installed (.ci/setup-system)")
+    check_page(page, tmp_path)
+
+
 def metrics_by_key(rows: pd.DataFrame) -> pd.DataFrame:
     return rows.set_index("key")[METRIC_COLS].sort_index()
 
@@ -239,6 +260,9 @@ pga_g = [0.3]
     text = capsys.readouterr().out
     assert "4 cases: 4 computed, 0 reused, 0 failed" in text and "on 2 workers" in text
     assert len(pd.read_csv(out / "cases.csv")) == 4 and not (out / "figures").exists()
+    from studio.study.spec import DEFAULT_METRICS
+
+    assert (out / "index.html").read_text().count('class="takeaway"') == 1 + len(DEFAULT_METRICS)
     assert main(["sweep", str(spec), "--out", str(out), "--no-progress"]) == 0
     assert "4 cases: 0 computed, 4 reused" in capsys.readouterr().out
     assert main(["sweep", str(spec), "--out", str(out), "--workers", "0"]) == 2

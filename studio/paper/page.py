@@ -12,7 +12,7 @@ import numpy as np
 from studio.paper import published as paper
 from studio.paper.report import PASSIVE_NOTE, case_label, case_list, metric_blocks
 from studio.report.html import Cell, Section, fmt, pct, write
-from studio.report.labels import case_name, controller_name
+from studio.report.labels import axis_label, case_name, controller_name
 
 
 def _pct(a: float, b: float) -> float:
@@ -54,7 +54,8 @@ def overview(results: dict) -> Section:
     cl = results.get("closed_loops", {})
     if cl:
         text += (f"{cl['closed_loops_run']} closed loops ran once each; {cl['reused']} further requests for the same "
-                 f"loops were served from memory ({cl['seconds_saved']:.0f} s saved).")
+                 f"loops were served from memory, saving {cl['seconds_saved']:.0f} s of wall time "
+                 f"({cl.get('cpu_seconds_saved', float('nan')):.0f} s of CPU time).")
     sec = Section("Overview", text, anchor="overview")
     t = results["timings_s"]
     rows = [["studio version", results["studio_version"]], ["problem", f"{results['problem']} ({results['problem_source']})"],
@@ -62,7 +63,8 @@ def overview(results: dict) -> Section:
             ["controllers designed on", f"the {results['design_damper']['source']} damper "
                                         f"({results['design_damper']['model']})"],
             ["closed loops run / reused", f"{cl.get('closed_loops_run', '–')} / {cl.get('reused', '–')}"],
-            ["wall time (s)", fmt(t.get("total"), 1)], ["CPU time of the process (s)", fmt(t.get("cpu_total"), 1)]]
+            ["wall time (s)", fmt(t.get("total"), 1)], ["CPU time of the process (s)", fmt(t.get("cpu_total"), 1)],
+            ["CPU time of compilers and harnesses (s)", fmt(t.get("cpu_children"), 1)]]
     sec.table("The run", ["item", "value"], rows)
     sec.table("Seconds per section", ["section", "wall time (s)"],
               [[k, fmt(v, 1)] for k, v in t.get("sections", {}).items()])
@@ -161,8 +163,9 @@ def lpv(results: dict, out: Path, files: dict) -> Section:
               [[label, fmt(d.get(k), digits) if digits is not None else fmt(d.get(k))] for k, label, digits in keys])
     if "lpv_frequency_response" in files:
         sec.figure(out / files["lpv_frequency_response"],
-                   "Frozen-rho frequency responses from the ground acceleration to the top-floor acceleration: "
-                   "the LPV closed loop beside passive 0 V and 4 V at three base velocities.")
+                   "Frozen-rho frequency responses at three base velocities rho: top, the top-floor acceleration "
+                   "per ground acceleration of the LPV closed loop beside passive 0 V and 4 V; bottom, the LPV "
+                   "controller's voltage per ground acceleration (before the damper's 0-8 V saturation).")
     return sec
 
 
@@ -179,7 +182,7 @@ def time_scale(results: dict, out: Path, files: dict) -> Section | None:
     sec = Section("Time compression", text, anchor="time-scale")
     sec.table("Simulated / paper at the best factor, without damper",
               ["quantity"] + [case_label(rc, g) for rc, g in paper.CASES],
-              [[k, *[fmt(x, 2) for x in v]] for k, v in r.items()])
+              [[axis_label(k).split(" (")[0], *[fmt(x, 2) for x in v]] for k, v in r.items()])
     if "time_scale_fit" in files:
         sec.figure(out / files["time_scale_fit"],
                    "Misfit of the without-damper rows of Tables I-II against the time-compression factor; the "

@@ -17,6 +17,8 @@ generated C in ``c/``.
 from __future__ import annotations
 
 import json
+import os
+import resource
 import time
 from pathlib import Path
 
@@ -31,6 +33,7 @@ from studio.paper import published as paper
 from studio.paper.controllers import SLOW_CONTROLLERS, table_controllers
 from studio.paper.runs import RunCache
 from studio.problem import Problem, load_problem
+from studio.report.labels import case_name, controller_name
 from studio.report.progress import Progress
 from studio.simulation.case import prepare_motion
 
@@ -60,6 +63,59 @@ def timings(times: dict[str, float]) -> dict:
 def _samples(problem: Problem, record: str, g: float) -> int:
     m = prepare_motion(problem, record, g)
     return int(round(m.duration / problem.sensors.dt)) + 1
+
+
+def _python_loop(problem: Problem, design_problem: Problem, spec: str, record: str, g: float):
+    """One closed loop of a Python-loop controller, in a worker process: (row, result, log,
+    wall seconds, CPU seconds)."""
+    from studio.controllers.registry import resolve
+    from studio.simulation.case import run_case
+
+    controller = resolve(spec, design_problem)
+    t0, c0 = time.perf_counter(), time.process_time()
+    run = run_case(problem, record, g, controller)
+    log = {k: list(v) for k, v in getattr(controller, "log", {}).items()}
+    return run, log, time.perf_counter() - t0, time.process_time() - c0
+
+
+def _python_loops(problem: Problem, design_problem: Problem, cache: RunCache, spec: str, pairs, prog) -> dict:
+    """The closed loops of a controller that runs in a Python loop (IPOPT at every sample: a
+    minute per case), on as many processes as this machine gives the run (at most one per
+    case); returns the controller's log per case. With one process they run here, and the
+    progress bar moves every 100 samples; else it moves as each case ends."""
+    workers = min(len(pairs), len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1)
+    logs = {}
+    if workers <= 1:
+        for record, g in pairs:
+            holder = {}
+
+            def wrap(controller):
+                holder["c"] = nmpc.TickingController(controller, prog.advance)
+                return holder["c"]
+
+            cache.case(record, g, spec, wrap=wrap)
+            logs[(record, g)] = {k: list(v) for k, v in holder["c"].log.items()}
+            prog.note(f"  {case_name(record, g)} {controller_name(spec)}: peak top-floor acc. "
+                      f"{cache.case(record, g, spec).row['peak_acc2_cm_s2']:.1f} cm/s², in "
+                      f"{cache.seconds(record, g, spec):.1f} s")
+        return logs
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    prog.note(f"  {len(pairs)} {controller_name(spec)} closed loops on {workers} processes")
+    with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+        futures = {pool.submit(_python_loop, problem, design_problem, spec, record, g): (record, g)
+                   for record, g in pairs}
+        for fut in as_completed(futures):
+            record, g = futures[fut]
+            run, log, seconds, cpu = fut.result()
+            run.row["controller_spec"] = spec
+            cache.put(record, g, spec, run, seconds, cpu)
+            logs[(record, g)] = log
+            prog.advance(_samples(problem, record, g))
+            prog.note(f"  {case_name(record, g)} {controller_name(spec)}: peak top-floor acc. "
+                      f"{run.row['peak_acc2_cm_s2']:.1f} cm/s², in {seconds:.1f} s")
+    return logs
 
 
 def reproduce(problem: Problem | str | Path | None = None, out: str | Path = "results", quick: bool = False,
@@ -92,6 +148,8 @@ def reproduce(problem: Problem | str | Path | None = None, out: str | Path = "re
     out.mkdir(parents=True, exist_ok=True)
     t_start = time.perf_counter()
     cpu_start = time.process_time()
+    r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu_children0 = r0.ru_utime + r0.ru_stime  # compilers, the C timing harness
     results: dict = {"studio_version": __version__, "problem": problem.name, "problem_source": problem.source,
                      "quick": quick, "time_scale": problem.simulation.time_scale, "skipped": []}
     pairs = [(c.record, c.pga_g) for c in problem.cases]
@@ -151,18 +209,7 @@ def reproduce(problem: Problem | str | Path | None = None, out: str | Path = "re
         if slow:
             prog.start("NMPC (IPOPT) closed loops", sum(_samples(problem, r, g) for r, g in pairs) * len(slow), "samples")
             for spec in slow:
-                for record, g in pairs:
-                    wrapped = {}
-
-                    def wrap(controller):
-                        wrapped["c"] = nmpc.TickingController(controller, prog.advance)
-                        return wrapped["c"]
-
-                    cache.case(record, g, spec, wrap=wrap)
-                    ipopt_logs[(record, g)] = {k: list(v) for k, v in wrapped["c"].log.items()}
-                    run = cache.case(record, g, spec)
-                    prog.note(f"  {record} {g:g} g {run.row['controller']}: peak top-floor acc. "
-                              f"{run.row['peak_acc2_cm_s2']:.1f} cm/s², in {cache.seconds(record, g, spec):.1f} s")
+                ipopt_logs.update(_python_loops(problem, design_problem, cache, spec, pairs, prog))
         cases, runs = [], {}
         for record, g in pairs:
             for spec in specs:
@@ -206,7 +253,11 @@ def reproduce(problem: Problem | str | Path | None = None, out: str | Path = "re
         results["figures"] = figures
         results["timings_s"]["total"] = round(time.perf_counter() - t_start, 3)
         results["timings_s"]["cpu_total"] = round(time.process_time() - cpu_start, 3)
+        children = resource.getrusage(resource.RUSAGE_CHILDREN)
+        results["timings_s"]["cpu_children"] = round(children.ru_utime + children.ru_stime - cpu_children0, 3)
         results["report"] = "index.html"
+        head = ("studio_version", "problem", "problem_source", "quick", "time_scale", "summary", "report")
+        results = {**{k: results[k] for k in head}, **{k: v for k, v in results.items() if k not in head}}
         (out / "results.json").write_text(json.dumps(results, indent=2, default=json_default))
         from studio.paper.page import write_page
 
@@ -216,5 +267,5 @@ def reproduce(problem: Problem | str | Path | None = None, out: str | Path = "re
     s = results["closed_loops"]
     prog.note(f"wrote {out / 'index.html'}, results.json, tables and {len(figures)} figures in "
               f"{time.perf_counter() - t_start:.1f} s; {s['closed_loops_run']} closed loops, "
-              f"{s['reused']} reused ({s['seconds_saved']:.1f} s saved)")
+              f"{s['reused']} requests reused ({s['seconds_saved']:.1f} s wall, {s['cpu_seconds_saved']:.1f} s CPU saved)")
     return results

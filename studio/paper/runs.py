@@ -24,6 +24,7 @@ from studio.simulation.variants import PlantVariant, variant_plant
 class _Entry:
     run: CaseRun
     seconds: float
+    cpu_seconds: float
     hits: int = 0
 
 
@@ -84,13 +85,18 @@ class RunCache:
             return entry.run
         controller = self.controller(spec)
         plant = self._plant(variant, controller.damper) if variant is not None else None
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         run = run_case(self.problem, record, pga_g, wrap(controller) if wrap else controller,
                        noise_seed=noise_seed, plant=plant)
         run.row["controller"] = controller.kind
         run.row["controller_spec"] = spec
-        self._runs[key] = _Entry(run, time.perf_counter() - t0)
+        self._runs[key] = _Entry(run, time.perf_counter() - t0, time.process_time() - c0)
         return run
+
+    def put(self, record: str, pga_g: float, spec: str, run: CaseRun, seconds: float, cpu_seconds: float) -> None:
+        """Keep a loop of the problem's own plant, without noise, that ran elsewhere (e.g. in a
+        worker process) as if it had run here."""
+        self._runs[self._key(record, pga_g, spec, None, None)] = _Entry(run, seconds, cpu_seconds)
 
     def _key(self, record, pga_g, spec, variant, noise_seed) -> tuple:
         variant = variant if variant is not None and not variant.nominal else None
@@ -106,8 +112,12 @@ class RunCache:
 
     def stats(self) -> dict:
         """``closed_loops_run``, ``reused`` (requests served from memory), ``seconds_run`` and
-        ``seconds_saved`` (what the reused requests would have cost)."""
+        ``seconds_saved`` (wall seconds the reused requests would have cost), and the same in
+        CPU seconds of this process (``cpu_seconds_run``, ``cpu_seconds_saved``: steadier on a
+        shared machine)."""
         entries = list(self._runs.values())
         return {"closed_loops_run": len(entries), "reused": sum(e.hits for e in entries),
                 "seconds_run": round(sum(e.seconds for e in entries), 3),
-                "seconds_saved": round(sum(e.hits * e.seconds for e in entries), 3)}
+                "seconds_saved": round(sum(e.hits * e.seconds for e in entries), 3),
+                "cpu_seconds_run": round(sum(e.cpu_seconds for e in entries), 3),
+                "cpu_seconds_saved": round(sum(e.hits * e.cpu_seconds for e in entries), 3)}
