@@ -111,7 +111,7 @@ def test_an_interrupted_reproduce_leaves_the_last_complete_run(tmp_path, monkeyp
     out.mkdir()
     (out / "results.json").write_text('{"complete": true}')
 
-    def interrupted(problem, folder, quick):
+    def interrupted(problem, folder, quick, **kwargs):
         (folder / "identification.json").write_text("{")
         raise KeyboardInterrupt
 
