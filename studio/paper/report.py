@@ -181,15 +181,20 @@ def text_blocks(cases: list[dict], number: int) -> str:
 def write_tables(cases: list[dict], out: Path) -> None:
     """``table1.csv``, ``table2.csv`` (the paper's layout, change columns at the end) and
     ``table1.txt``, ``table2.txt`` (narrow, per quantity)."""
+    import textwrap
+
+    def note(text: str) -> str:
+        return textwrap.fill(text, 100)
+
     write_csv(table1(cases), out / "table1.csv")
     write_csv(table2(cases), out / "table2.csv")
     (out / "table1.txt").write_text("TABLE I: maximum responses, simulated / paper / change of the simulated value\n\n"
-                                    + text_blocks(cases, 1) + "\n\n" + PASSIVE_NOTE + "\n")
+                                    + text_blocks(cases, 1) + "\n\n" + note(PASSIVE_NOTE) + "\n")
     (out / "table2.txt").write_text(
         "TABLE II: RMS responses, simulated / paper / change of the simulated value\n\n" + text_blocks(cases, 2) + "\n\n"
-        + PASSIVE_NOTE + "\n"
-        "Simulated RMS values are over the record itself; the paper's ground row implies a longer averaging window\n"
-        "(0.87x the record RMS for El Centro, 0.61x for Northridge): see docs/baselines.md.\n")
+        + note(PASSIVE_NOTE) + "\n" + note(
+            "Simulated RMS values are over the record itself; the paper's ground row implies a longer averaging "
+            "window (0.87x the record RMS for El Centro, 0.61x for Northridge): see docs/baselines.md.") + "\n")
 
 
 # -- records -------------------------------------------------------------------------------
