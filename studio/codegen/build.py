@@ -10,7 +10,9 @@ shared library (cached in :func:`studio.jit.cache_dir`, keyed by the sources and
 from __future__ import annotations
 
 import ctypes
+import dataclasses
 import hashlib
+import os
 import shutil
 import subprocess
 import tempfile
@@ -85,7 +87,16 @@ def build_program(directory: str | Path, which: str, output: str | Path, real: s
     if which not in ("example", "bench"):
         raise StudioInputError(f"which must be 'example' or 'bench', got {which!r}")
     output = Path(output).resolve()
-    compile_strict([d / m["files"][which], *[d / s for s in m["files"]["sources"]]], output, _real_flag(m, real), cwd=d)
+    flags = _real_flag(m, real)
+    program = hashlib.sha256((d / m["files"][which]).read_bytes()).hexdigest()[:16]
+    cached = jit.cache_dir() / f"codegen_{m['name']}_{which}_{_key(d, m, flags + [program])}"
+    if not cached.exists():  # the same sources and flags compile to the same program: build it once
+        with tempfile.TemporaryDirectory() as tmp:
+            tmp_exe = Path(tmp) / cached.name
+            compile_strict([d / m["files"][which], *[d / s for s in m["files"]["sources"]]], tmp_exe, flags, cwd=d)
+            shutil.move(str(tmp_exe), cached)
+    output.parent.mkdir(parents=True, exist_ok=True)
+    shutil.copy2(cached, output)
     return output
 
 
@@ -117,9 +128,14 @@ class SizeReport:
 def measure(directory: str | Path, real: str | None = None) -> SizeReport:
     """Compile each controller source to an object (strict flags, ``-fstack-usage``) and read
     its sizes with binutils ``size``; sizeof(state) from the built library."""
+    import json
+
     d = Path(directory).resolve()
     m = read_manifest(d)
     name = m["name"]
+    memo = jit.cache_dir() / f"codegen_{name}_sizes_{_key(d, m, _real_flag(m, real) + ['-c', '-fstack-usage'])}.json"
+    if memo.exists():  # sizes are a function of the sources, the flags and the compiler: measured once
+        return SizeReport(**json.loads(memo.read_text()))
     size_tool = shutil.which("size")
     if size_tool is None:
         raise BuildError("binutils 'size' not found: cannot measure code size")
@@ -142,7 +158,11 @@ def measure(directory: str | Path, real: str | None = None) -> SizeReport:
     state = lib.state_bytes
     step = frames.get(f"{name}.c:{name}_step", 0)
     casadi = sum(v for k, v in frames.items() if k.startswith((f"{name}_casadi.c:", f"{name}_kernels.c:")))
-    return SizeReport(text, data, state, state + data, step + casadi, frames)
+    report = SizeReport(text, data, state, state + data, step + casadi, frames)
+    tmp = memo.with_suffix(f".{os.getpid()}.tmp")
+    tmp.write_text(json.dumps(dataclasses.asdict(report)))
+    os.replace(tmp, memo)
+    return report
 
 
 class GeneratedController:
