@@ -12,7 +12,7 @@ import numpy as np
 from studio.paper import published as paper
 from studio.paper.report import PASSIVE_NOTE, case_label, case_list, metric_blocks
 from studio.report.html import Cell, Section, fmt, pct, write
-from studio.report.labels import axis_label, case_name, controller_name
+from studio.report.labels import axis_label, case_name, controller_name, record_name
 
 
 def _pct(a: float, b: float) -> float:
@@ -26,6 +26,14 @@ def _range(values, digits: int = 0, signed: bool = True) -> str:
     lo, hi = min(v), max(v)
     f = (lambda x: f"{x:+.{digits}f}") if signed else (lambda x: f"{x:.{digits}f}")
     return f"{f(lo)} %" if abs(hi - lo) < 10 ** -digits else f"{f(lo)} to {f(hi)} %"
+
+
+SCENARIOS = {"noise": "sensor noise", "bouc_wen": "Bouc-Wen damper as truth", "parameter_samples": "parameter samples"}
+
+
+def name(kind: str) -> str:
+    """A controller kind as printed; the tables' passive row is the paper's 4 V."""
+    return controller_name(f"passive:{paper.PASSIVE_VOLTAGE_V:g}" if kind in ("passive", "passive_4v") else kind)
 
 
 def _row(cases, record, g, controller):
@@ -43,7 +51,7 @@ def overview(results: dict) -> Section:
         ch = [_pct(_row(cases, r, g, k)["peak_acc2_cm_s2"], _row(cases, r, g, "passive")["peak_acc2_cm_s2"])
               for r, g in pairs if _row(cases, r, g, k) and _row(cases, r, g, "passive")]
         if ch:
-            parts.append(f"{controller_name(k)} {_range(ch)}")
+            parts.append(f"{name(k)} {_range(ch)}")
     over = [name for name, ok in s["generated_c_within_budget"].items() if not ok]
     text = (f"{len(pairs)} earthquake cases, {len(set(c['controller'] for c in cases))} controllers. Against the "
             f"tables' passive damping ({paper.PASSIVE_VOLTAGE_V:g} V), the peak top-floor acceleration changes by: "
@@ -212,7 +220,7 @@ def passive(results: dict, out: Path, files: dict) -> Section:
     for g, a, b in zip(ps["pga_g"], ps["peak_acc2_cm_s2"], ps["best_voltage_v"]):
         rows.append([f"{g:g} g"] + [Cell(fmt(x, 1), "good num" if v == b else "num") for x, v in zip(a, volts)]
                     + [f"{b:g}", fmt(pb.get(round(g, 6)))])
-    sec.table(f"Peak top-floor acceleration (cm/s²) by constant voltage, {ps['record']}",
+    sec.table(f"Peak top-floor acceleration (cm/s²) by constant voltage, {record_name(ps['record'])}",
               ["PGA"] + [f"{v:g} V" for v in volts] + ["best here (V)", "paper's best (V)"], rows,
               note=PASSIVE_NOTE)
     if by_case:
@@ -288,19 +296,18 @@ def controllers(results: dict, out: Path, files: dict) -> Section:
     mean_drift = {k: np.mean([_pct(_row(cases, r, g, k)["peak_drift_cm"], _row(cases, r, g, "without")["peak_drift_cm"])
                               for r, g in pairs if _row(cases, r, g, k) and _row(cases, r, g, "without")]) for k in mean_acc}
     order = sorted(mean_acc, key=mean_acc.get)
-    text = ("Against the structure without damper, averaged over the cases, the peak top-floor acceleration falls by "
-            + ", ".join(f"{-mean_acc[k]:.0f} % ({controller_name(k)})" for k in order)
-            + f"; {controller_name(order[0])} does best and {controller_name(order[-1])} least. The base drift falls by "
-            + ", ".join(f"{-mean_drift[k]:.0f} % ({controller_name(k)})" for k in sorted(mean_drift, key=mean_drift.get))
-            + ": no controller wins on both, as the frontier of Fig. 3's section shows.")
+    text = ("Against the structure without damper, averaged over the cases, the peak top-floor acceleration falls by: "
+            + ", ".join(f"{name(k)} {-mean_acc[k]:.0f} %" for k in order)
+            + f"; {name(order[0])} does best and {name(order[-1])} least. The peak base drift falls by: "
+            + ", ".join(f"{name(k)} {-mean_drift[k]:.0f} %" for k in sorted(mean_drift, key=mean_drift.get))
+            + ". No controller wins on both: see the acceleration-drift frontier in the passive sweep section.")
     sec = Section("Controllers", text, anchor="controllers")
-    rows = [[controller_name(d["controller"]) if d["controller"] != "passive" else f"Passive {paper.PASSIVE_VOLTAGE_V:g} V",
-             d["spec"], d["designed_on"], d["summary"]] for d in results.get("controllers", [])]
+    rows = [[name(d["controller"]), d["spec"], d["designed_on"], d["summary"]] for d in results.get("controllers", [])]
     if rows:
         sec.table("Design of each controller", ["controller", "spec", "designed on", "design summary"], rows)
     for key, caption in (
             ("peak_acc2_comparison", "Peak top-floor acceleration per case and controller; black ticks: the paper's "
-                                     "values (Tables I), where it has them."),
+                                     "values (Table I), where it has them."),
             ("peak_drift_comparison", "Peak base drift per case and controller; black ticks: the paper's values."),
             ("fig5", f"Paper Fig. 5: the table acceleration and the responses without damper and with LPV control, "
                      f"record played {results['time_scale']:g}x faster."),
@@ -322,13 +329,13 @@ def robustness(results: dict) -> Section:
         by.setdefault(r["controller"], []).append(r["peak_acc2_cm_s2_worst_ratio"])
     text = (f"Designed on the nominal plant and run unchanged on perturbed ones, the worst peak top-floor "
             f"acceleration rises by up to {100 * (worst['peak_acc2_cm_s2_worst_ratio'] - 1):.0f} % "
-            f"({controller_name(worst['controller'])}, {worst['scenario'].replace('_', ' ')}). Per controller, the worst "
-            "rise over all scenarios: " + ", ".join(f"{controller_name(k)} {100 * (max(v) - 1):+.0f} %" for k, v in by.items())
+            f"({name(worst['controller'])}, {SCENARIOS.get(worst['scenario'], worst['scenario'])}). Per controller, the "
+            "worst change over all scenarios: " + ", ".join(f"{name(k)} {100 * (max(v) - 1):+.0f} %" for k, v in by.items())
             + ".")
     sec = Section("Robustness", text, anchor="robustness")
     sec.table("Degradation under model mismatch: ratio to the nominal run (median / worst over cases and samples)",
               ["controller", "scenario", "peak acc. median", "peak acc. worst", "RMS acc. worst", "peak drift worst"],
-              [[controller_name(r["controller"]), r["scenario"].replace("_", " "), fmt(r["peak_acc2_cm_s2_median_ratio"], 3),
+              [[name(r["controller"]), SCENARIOS.get(r["scenario"], r["scenario"]), fmt(r["peak_acc2_cm_s2_median_ratio"], 3),
                 Cell(fmt(r["peak_acc2_cm_s2_worst_ratio"], 3), "bad num" if r["peak_acc2_cm_s2_worst_ratio"] > 1.1 else "num"),
                 fmt(r["rms_acc2_cm_s2_worst_ratio"], 3), fmt(r["peak_drift_cm_worst_ratio"], 3)] for r in deg],
               note="Scenarios: sensor noise (seeded), Spencer's Bouc-Wen damper as the truth, and seeded samples of "
@@ -352,7 +359,7 @@ def codegen(results: dict) -> Section:
         text += ("But the slowest measured step of " + ", ".join(
             f"{controller_name(k)} ({ok[k]['timing']['max_ns'] / 1e6:.1f} ms)" for k in over)
             + " exceeds the budget: within_budget is false. On this shared host the maxima are scheduler "
-              "outliers (the 99th percentiles are " + ", ".join(f"{ok[k]['timing']['p99_ns'] / 1e3:.0f} µs" for k in over)
+              "outliers (the 99th percentiles are " + ", ".join(f"{ok[k]['timing']['p99_ns'] / 1e3:.3g} µs" for k in over)
             + "), so the worst case of the target, not of this machine, has to be measured before deployment.")
     else:
         text += "Every measured step is within the budget."
@@ -385,10 +392,10 @@ def nmpc(results: dict, out: Path, files: dict) -> Section | None:
     rti = [r for r in rows if r["controller"] == "nmpc_rti"]
     c = n["cost_per_step"]
     sp = n["speed"]
-    text = (f"The RTI NMPC lowers the peak top-floor acceleration to "
-            f"{_range([100 * (r['peak_acc2_cm_s2_vs_passive_4v'] - 1) for r in rti])} of passive 4 V and "
-            f"{_range([100 * (r['peak_acc2_cm_s2_vs_best_passive'] - 1) for r in rti])} of the best constant voltage "
-            f"of each case. From the same estimate its one-iteration plan costs a median "
+    text = (f"The RTI NMPC changes the peak top-floor acceleration by "
+            f"{_range([100 * (r['peak_acc2_cm_s2_vs_passive_4v'] - 1) for r in rti])} against passive 4 V and by "
+            f"{_range([100 * (r['peak_acc2_cm_s2_vs_best_passive'] - 1) for r in rti])} against the best constant "
+            f"voltage of each case. From the same estimate its one-iteration plan costs a median "
             f"{c['same_state']['relative_excess_median']:.1e} (95th percentile {c['same_state']['relative_excess_p95']:.1e}) "
             f"more than IPOPT's optimum, and the two closed loops differ by {c['voltage_difference_v']['rms']:.3f} V RMS; "
             f"the generated RTI step takes a median {sp['rti_median_us']:.0f} µs against IPOPT's "
@@ -397,7 +404,7 @@ def nmpc(results: dict, out: Path, files: dict) -> Section | None:
     sec.table("Closed loops: ratio to passive 4 V and to the best constant voltage of the case",
               ["case", "controller", "peak acc. (cm/s²)", "vs passive 4 V", "vs best passive", "peak drift (cm)",
                "realised cost per step"],
-              [[case_name(r["record"], r["pga_g"]), controller_name(r["controller"]), fmt(r["peak_acc2_cm_s2"], 1),
+              [[case_name(r["record"], r["pga_g"]), name(r["controller"]), fmt(r["peak_acc2_cm_s2"], 1),
                 pct(100 * (r["peak_acc2_cm_s2_vs_passive_4v"] - 1)), pct(100 * (r["peak_acc2_cm_s2_vs_best_passive"] - 1)),
                 fmt(r["peak_drift_cm"], 3), fmt(r["realised_cost_per_step"], 4)] for r in rows])
     sec.table("RTI against IPOPT (El Centro 0.6 g)", ["quantity", "value"],

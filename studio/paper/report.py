@@ -276,8 +276,9 @@ def design_summaries(specs: list[str], cache, results: dict) -> list[dict]:
             c = dp.design.clipped_optimal
             text = (f"LQR on Bryson's weights x (acc {c.acc_weight:g}, drift {c.drift_weight:g}, force "
                     f"{c.force_weight:g}), Kalman estimator with a {c.ground_band_hz:g} Hz ground model, "
-                    f"design PGA {c.design_pga_g if c.design_pga_g is not None else 'mean of the cases'} g; "
-                    f"{c.velocity_source} velocity, {c.force_estimate} force; switches 0 / {dp.damper.v_max:g} V")
+                    + (f"design PGA {c.design_pga_g:g} g; " if c.design_pga_g is not None
+                       else "design PGA: the mean of the cases; ")
+                    + f"{c.velocity_source} velocity, {c.force_estimate} force; switches 0 / {dp.damper.v_max:g} V")
         elif kind in ("nmpc_rti", "nmpc_ipopt"):
             n = dp.design.nmpc
             h = n.interval_samples * dp.sensors.dt
@@ -389,6 +390,7 @@ def figure_frontier(by_case: list[dict], cases: list[dict], path: Path) -> Path:
             (h,) = ax.plot([d], [a], linestyle="none", marker=style[k]["marker"], color=style[k]["color"], ms=7)
             handles[controller_name(k)] = h
         ax.set_title(case_name(pc["record"], pc["pga_g"]), fontsize=9)
+        ax.margins(x=0.1, y=0.08)
         ax.set_xlabel(axis_label("peak_drift_cm"), fontsize=8.5)
         ax.set_ylabel(axis_label("peak_acc2_cm_s2"), fontsize=8.5)
         ax.grid(alpha=0.3)
