@@ -74,8 +74,9 @@ def overview(results: dict) -> Section:
             ["wall time (s)", fmt(t.get("total"), 1)], ["CPU time of the process (s)", fmt(t.get("cpu_total"), 1)],
             ["CPU time of compilers and harnesses (s)", fmt(t.get("cpu_children"), 1)]]
     sec.table("The run", ["item", "value"], rows)
-    sec.table("Seconds per section", ["section", "wall time (s)"],
-              [[k, fmt(v, 1)] for k, v in t.get("sections", {}).items()])
+    cpu = t.get("sections_cpu", {})
+    sec.table("Seconds per section", ["section", "wall time (s)", "CPU time (s), with compilers and workers"],
+              [[k, fmt(v, 1), fmt(cpu.get(k), 1)] for k, v in t.get("sections", {}).items()])
     return sec
 
 

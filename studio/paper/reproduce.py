@@ -249,6 +249,7 @@ def reproduce(problem: Problem | str | Path | None = None, out: str | Path = "re
         results["closed_loops"] = cache.stats()
         results["summary"] = report.summary(results)
         results["timings_s"] = timings(prog.times)
+        results["timings_s"]["sections_cpu"] = {k: round(v, 3) for k, v in prog.cpu_times.items()}
         figures = report.figures(problem, cache, cases, results, out)
         results["figures"] = figures
         results["timings_s"]["total"] = round(time.perf_counter() - t_start, 3)

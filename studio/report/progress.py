@@ -13,11 +13,18 @@ from __future__ import annotations
 import contextlib
 import io
 import json
+import os
 import sys
 import time
 from pathlib import Path
 
 from studio.jit import cache_dir
+
+
+def _cpu() -> float:
+    """CPU seconds of this process and of the children it waited for (compilers, workers)."""
+    t = os.times()
+    return t.user + t.system + t.children_user + t.children_system
 
 
 def _clock(seconds: float) -> str:
@@ -48,6 +55,7 @@ class Progress:
         self.width, self.remember = width, remember
         self.t0 = time.perf_counter()
         self.times: dict[str, float] = {}
+        self.cpu_times: dict[str, float] = {}
         self._previous = self._load() if remember else {}
         self._name, self._total, self._done, self._initial, self._unit = None, 0, 0, 0, ""
         self._t_section, self._last_decile, self._drawn = 0.0, -1, False
@@ -62,6 +70,7 @@ class Progress:
             self.sections.append(name)
         self._name, self._total, self._done, self._initial = name, max(0, int(total)), int(initial), int(initial)
         self._unit, self._t_section, self._last_decile = unit, time.perf_counter(), -1
+        self._cpu_section = _cpu()
         self._draw(force=True)
 
     def advance(self, n: int = 1) -> None:
@@ -80,6 +89,7 @@ class Progress:
             return 0.0
         seconds = time.perf_counter() - self._t_section
         self.times[self._name] = seconds
+        self.cpu_times[self._name] = _cpu() - self._cpu_section
         self._done = max(self._done, self._total)
         if not self.quiet:
             if self.tty:
