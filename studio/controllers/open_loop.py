@@ -1,4 +1,4 @@
-"""Open-loop voltage signals, as used in identification experiments."""
+"""Open-loop voltage signals: sines for identification experiments, and given voltage histories."""
 
 from __future__ import annotations
 
@@ -23,3 +23,37 @@ class SineVoltage(CasadiController):
         v = offset_v + amplitude_v * ca.sin(2 * np.pi * frequency_hz * t)
         f = ca.Function("sine_voltage_step", [t, meas], [t + dt, v], ["xc", "meas"], ["xc_next", "v"])
         super().__init__(f"sine:{frequency_hz:g}Hz", f, [0.0])
+
+
+class VoltageSchedule:
+    """A given voltage history ``v_k`` (V), one value per sample, whatever the measurements.
+
+    For replaying a voltage computed offline (e.g. the clairvoyant optimum of
+    :mod:`studio.bound`) in the exact simulator. Sample ``k`` of a run gets ``voltages[k]``; past
+    the end the last value is held. No ``step_function``: the simulator runs it in its Python loop
+    around the same compiled plant, so the replay is sample for sample what the plant does.
+
+    Parameters
+    ----------
+    voltages : the voltage of each sample (V); saturated to ``[0, v_max]`` by the simulator
+    name : the controller's name in results
+    """
+
+    takes_raw = False
+
+    def __init__(self, voltages, name: str = "voltage_schedule"):
+        v = np.array(voltages, dtype=float).reshape(-1)  # a copy: frozen below
+        if v.size == 0 or not np.all(np.isfinite(v)):
+            raise ValueError("a voltage schedule needs at least one sample, all finite")
+        self.voltages = v
+        self.voltages.setflags(write=False)
+        self.name = name
+        self.reset()
+
+    def reset(self) -> None:
+        self._k = 0
+
+    def step(self, measurements) -> float:
+        v = self.voltages[min(self._k, self.voltages.size - 1)]
+        self._k += 1
+        return float(v)
