@@ -14,7 +14,7 @@ import sys
 from studio.errors import StudioError
 
 COMMAND_MODULES = ("studio.cli_core", "studio.cli_identify", "studio.cli_design", "studio.cli_codegen",
-                   "studio.cli_sweep")
+                   "studio.cli_sweep", "studio.cli_bound")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,6 +1,7 @@
 """Cases of a study: expansion of a spec, per-case keys and seeds, plant variants.
 
-A case is (record, PGA, time scale, controller, uncertainty sample). Its readable ``key`` is
+A case is (record, PGA, time scale, controller, uncertainty sample); a study with a ``[bound]``
+table adds one bound case per case and ``drift_of`` controller, labelled ``bound@<controller>``. Its readable ``key`` is
 ``"record|pga=0.3|ts=4|u=2|passive:4"``; its ``case_id`` is a hash of the key together with
 everything that decides its numbers (the studio version, the problem's model, the record's
 samples, the drawn plant factors, the noise seed, a controller file's contents), so stored
@@ -31,7 +32,7 @@ from studio.errors import StudioInputError
 from studio.excitation import GroundMotion
 from studio.problem import Problem, default_problem, load_problem
 from studio.study.records import load_records, record_fingerprint
-from studio.study.spec import StudySpec
+from studio.study.spec import BOUND_PREFIX, StudySpec
 
 
 def derive_seed(*parts) -> int:
@@ -199,6 +200,31 @@ def _path_fingerprint(p: Path) -> str:
     return h.hexdigest()[:16]
 
 
+# ---- bound tasks -----------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class BoundTask:
+    """A bound task's recipe: the limit is the peak base drift of the study controller
+    ``drift_of`` on the same case; ``objective``, ``substeps`` and ``delta_m_s`` set the solver."""
+
+    drift_of: str
+    objective: str = "peak"
+    substeps: int = 2
+    delta_m_s: float = 1e-3
+
+    @property
+    def label(self) -> str:
+        return BOUND_PREFIX + self.drift_of
+
+
+def bound_tasks(spec: StudySpec) -> dict[str, BoundTask]:
+    """The spec's bound tasks by row label (empty without a ``[bound]`` table)."""
+    if spec.bound is None:
+        return {}
+    b = spec.bound
+    tasks = [BoundTask(c, b.objective, b.substeps, b.delta_mm_s * 1e-3) for c in b.drift_of]
+    return {t.label: t for t in tasks}
+
+
 # ---- the plan -----------------------------------------------------------------------------------
 @dataclass
 class StudyPlan:
@@ -214,10 +240,16 @@ class StudyPlan:
     passive_reference: str | None
     without_reference: str | None
     variants: dict[int, PlantVariant]
+    bound_tasks: dict[str, BoundTask] = field(default_factory=dict)
 
     @property
     def n_cases(self) -> int:
         return len(self.cases)
+
+    @property
+    def labels(self) -> list[str]:
+        """Row labels in table order: the controllers, then the bound tasks."""
+        return list(self.spec.controllers) + list(self.bound_tasks)
 
 
 def _references(spec: StudySpec, setups: dict[str, ControllerSetup]) -> tuple[str | None, str | None]:
@@ -266,6 +298,9 @@ def plan_study(spec: StudySpec, problem: Problem | None = None) -> StudyPlan:
     pfp = problem_fingerprint(problem)
     rfp = {name: record_fingerprint(gm) for name, gm in records.items()}
     variants = {u: draw_variant(spec, problem, u) for u in range(unc.samples)}
+    tasks = bound_tasks(spec)
+    for label, task in tasks.items():
+        ctrl_fp[label] = json.dumps([label, ctrl_fp[task.drift_of], dataclasses.asdict(task)])
     cases = []
     for rec in records:
         for ts in time_scales:
@@ -273,10 +308,11 @@ def plan_study(spec: StudySpec, problem: Problem | None = None) -> StudyPlan:
                 for u in range(unc.samples):
                     noise_seed = (derive_seed(spec.seed, "noise", case_key(rec, pga, ts, u, ""))
                                   if unc.sensor_noise else None)
-                    for label in spec.controllers:
+                    for label in (*spec.controllers, *tasks):
                         key = case_key(rec, pga, ts, u, label)
                         ident = json.dumps([studio.__version__, key, pfp, rfp[rec], ctrl_fp[label], noise_seed,
                                             dataclasses.asdict(variants[u])])
                         cid = hashlib.sha256(ident.encode()).hexdigest()[:24]
                         cases.append(StudyCase(rec, float(pga), float(ts), label, u, key, cid, noise_seed, variants[u]))
-    return StudyPlan(spec, problem, records, setups, specs, cases, tuple(time_scales), passive, without, variants)
+    return StudyPlan(spec, problem, records, setups, specs, cases, tuple(time_scales), passive, without, variants,
+                     tasks)

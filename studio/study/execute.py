@@ -37,7 +37,7 @@ from studio.study.progress import ProgressBar
 from studio.study.runner import case_row, run_batch
 from studio.study.spec import StudySpec
 from studio.study.store import CaseStore
-from studio.study.summary import format_summary, summarise
+from studio.study.summary import format_summary, summarise, with_efficiency
 
 #: cases per task never exceed this (so progress, load balance and lost work stay fine-grained)
 MAX_BATCH = 32
@@ -85,7 +85,8 @@ def make_batches(cases: list[StudyCase], batch_size: int) -> list[list[StudyCase
 
 
 def _shippable(plan: StudyPlan) -> dict:
-    """Resolved controllers that pickle travel with the tasks; others go as spec strings."""
+    """Resolved controllers that pickle travel with the tasks; others go as spec strings. Bound
+    tasks travel as their :class:`~studio.study.cases.BoundTask`."""
     out = {}
     for label, setup in plan.setups.items():
         try:
@@ -93,6 +94,7 @@ def _shippable(plan: StudyPlan) -> dict:
             out[label] = setup
         except Exception:  # noqa: BLE001 - any pickling failure: let the worker resolve it
             out[label] = plan.controller_specs[label]
+    out.update(plan.bound_tasks)
     return out
 
 
@@ -136,13 +138,19 @@ def _dispatch(client, plan: StudyPlan, todo: list[StudyCase], batch_size: int, s
     def submit(batch):
         motions = {r: plan.records[r] for r in dict.fromkeys(c.record for c in batch)}
         labels = dict.fromkeys(c.controller for c in batch)
+        for c in batch:  # a bound task needs the controller whose drift is its limit
+            if c.controller in plan.bound_tasks:
+                labels[plan.bound_tasks[c.controller].drift_of] = None
         fut = client.submit(run_batch, plan.problem, motions, batch, {k: setups[k] for k in labels}, token,
                             key=f"studio-batch-{token}-{next(counter)}", pure=False)
         pending[fut.key] = batch
         live[fut.key] = fut
         return fut
 
-    futures = [submit(b) for b in make_batches(todo, batch_size)]
+    # bound cases are long (an IPOPT solve each): one task per case, submitted first
+    bound = [[c] for c in todo if c.controller in plan.bound_tasks]
+    rest = [c for c in todo if c.controller not in plan.bound_tasks]
+    futures = [submit(b) for b in bound + make_batches(rest, batch_size)]
     done, computed, total = done0, 0, len(plan.cases)
     queue = as_completed(futures)
     try:
@@ -270,7 +278,11 @@ def write_outputs(plan: StudyPlan, out: Path, computed: int = 0, reused: int = 0
     spec = plan.spec
     store = CaseStore(out)
     rows = collect_rows(plan, store)
-    metrics, controllers = list(spec.metrics), list(spec.controllers)
+    metrics, controllers = list(spec.metrics), plan.labels
+    if plan.bound_tasks:
+        objective = next(iter(plan.bound_tasks.values())).objective
+        rows = with_efficiency(rows, plan.bound_tasks, "peak_acc2_cm_s2" if objective == "peak" else "rms_acc2_cm_s2")
+        metrics.append("efficiency")
     summary = summarise(rows, metrics, controllers, plan.passive_reference, plan.without_reference)
     by_pga = summarise(rows, metrics, controllers, plan.passive_reference, plan.without_reference,
                        by=("time_scale", "pga_g"))
@@ -284,11 +296,14 @@ def write_outputs(plan: StudyPlan, out: Path, computed: int = 0, reused: int = 0
     n_rec = len(plan.records)
     title = (f"study {spec.name}: {len(rows)} cases = {n_rec} records x {len(spec.pga_g)} PGA x "
              f"{len(plan.time_scales)} time scales x {len(controllers)} controllers x {spec.uncertainty.samples} samples")
+    if plan.bound_tasks:
+        title += (f" (controllers include {len(plan.bound_tasks)} bound task(s) {', '.join(plan.bound_tasks)}; "
+                  "efficiency = (passive frontier - controller) / (passive frontier - bound) at the controller's drift)")
     text = format_summary(summary, title, plan.passive_reference, plan.without_reference)
     text += "\nby PGA\n" + format_summary(by_pga, "", plan.passive_reference, plan.without_reference).lstrip("\n")
     files["summary_txt"].write_text(text)
     if spec.figures:
-        for p in study_figures(rows, metrics, controllers, out / "figures"):
+        for p in study_figures(rows, [m for m in metrics if m != "efficiency"], controllers, out / "figures"):
             files[p.stem] = p
     failed = int((rows["status"] != "ok").sum())
     return StudyResult(plan, out, rows, summary, by_pga, computed, reused, failed, workers, 0.0, files=files)

@@ -1,4 +1,5 @@
 """Running cases: one case -> one row of metrics; a batch of cases -> rows (the Dask task).
+A bound case (:class:`~studio.study.cases.BoundTask`) runs the clairvoyant bound instead.
 
 A batch carries everything its cases need (the problem, the records, the resolved controllers),
 so a worker needs only the installed package. Controllers are designed for the nominal problem
@@ -7,6 +8,7 @@ so a worker needs only the installed package. Controllers are designed for the n
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import socket
 import threading
@@ -14,13 +16,18 @@ import time
 
 import numpy as np
 
+from studio.bound import BoundSettings, TranscriptionSettings, semi_active_bound
 from studio.controllers.registry import ControllerSetup, resolve
 from studio.errors import StudioError
 from studio.excitation import GroundMotion
 from studio.problem import Problem
 from studio.simulate import build_plant, simulate
-from studio.study.cases import StudyCase, apply_variant, problem_fingerprint
+from studio.study.cases import BoundTask, StudyCase, apply_variant, problem_fingerprint
 from studio.study.metrics import METRICS, case_metrics
+
+#: columns a bound row adds to the metrics (NaN in the rows of controllers)
+BOUND_COLUMNS = ("bound_drift_limit_cm", "bound_solver_cm_s2", "bound_replay_gap_pct", "bound_ipopt_iterations",
+                 "bound_solves", "bound_warm_start_v", "bound_seconds")
 
 _local = threading.local()
 
@@ -72,18 +79,62 @@ def run_case(problem: Problem, motion: GroundMotion, case: StudyCase, setup: Con
     return row
 
 
+def run_bound_case(problem: Problem, motion: GroundMotion, case: StudyCase, task: BoundTask,
+                   reference: ControllerSetup) -> dict:
+    """The bound of one case: the ``drift_of`` controller is simulated first exactly as its own
+    case (same perturbed plant, same noise), its peak base drift is the limit, and
+    :func:`~studio.bound.semi_active_bound` solves on the same perturbed plant. The row's
+    metrics are those of the replayed optimal voltage; a solver failure gives ``status = "error"``."""
+    row = case_row(case)
+    t0 = time.perf_counter()
+    try:
+        ref_row = run_case(problem, motion, dataclasses.replace(case, controller=task.drift_of), reference)
+        if ref_row["status"] != "ok":
+            raise StudioError(f"the drift reference {task.drift_of} failed on this case: {ref_row['error']}")
+        variant, damper_params = apply_variant(problem, case.variant)
+        perturbed = variant.with_damper(**damper_params)
+        settings = BoundSettings(TranscriptionSettings(task.objective, task.substeps, task.delta_m_s))
+        result = semi_active_bound(perturbed, motion, case.pga_g, drift_cm=ref_row["peak_drift_cm"],
+                                   time_scale=case.time_scale, settings=settings)
+        metrics = case_metrics(result.replay)
+        row.update(metrics)
+        row.update(status="ok", error="", controller_name="bound",
+                   duration_s=float(result.time[-1]) if result.time.size else 0.0,
+                   bound_drift_limit_cm=result.drift_limit_cm, bound_solver_cm_s2=result.solver_cm_s2,
+                   bound_replay_gap_pct=result.replay_gap_pct, bound_ipopt_iterations=result.ipopt_iterations,
+                   bound_solves=result.solves, bound_warm_start_v=result.warm_start_voltage_v,
+                   bound_seconds=result.seconds)
+    except StudioError as exc:
+        row.update({k: float("nan") for k in (*METRICS, *BOUND_COLUMNS)})
+        row.update(status="error", error=f"{type(exc).__name__}: {exc}", controller_name="bound",
+                   duration_s=float("nan"))
+    row["wall_s"] = time.perf_counter() - t0
+    return row
+
+
 def run_batch(problem: Problem, motions: dict[str, GroundMotion], cases: list[StudyCase],
-              setups: dict[str, ControllerSetup | str], token: str = "") -> list[dict]:
+              setups: dict[str, ControllerSetup | BoundTask | str], token: str = "") -> list[dict]:
     """Run ``cases`` in order and return their rows (the unit of work of a Dask task).
 
     ``setups[label]`` is the controller resolved on the client, or, when that could not be
     shipped (not picklable), its spec string: then the worker resolves it, once per thread.
-    ``token`` identifies the study run that computed the rows (stored with them).
+    ``token`` identifies the study run that computed the rows (stored with them). A bound case's
+    entry is its :class:`~studio.study.cases.BoundTask`; ``setups`` then holds its ``drift_of``
+    controller too.
     """
     where = f"{socket.gethostname()}:{os.getpid()}"
     rows = []
     for case in cases:
         setup = setups[case.controller]
+        if isinstance(setup, BoundTask):
+            reference = setups[setup.drift_of]
+            if isinstance(reference, str):
+                reference = _resolved(reference, problem)
+            row = run_bound_case(problem, motions[case.record], case, setup, reference)
+            row["worker"] = where
+            row["run_token"] = token
+            rows.append(row)
+            continue
         if isinstance(setup, str):
             setup = _resolved(setup, problem)
         row = run_case(problem, motions[case.record], case, setup)

@@ -27,6 +27,12 @@ file format (all tables except ``[records]`` and ``[intensity]`` optional)::
     pga_g = [0.1, 0.2, 0.3, 0.4]
     time_scale = 4.0                        # or a list; default: the problem's
 
+    [bound]                                 # the clairvoyant semi-active bound (studio.bound), optional
+    drift_of = ["passive:4", "lpv"]         # one bound task per case and entry: drift <= that controller's
+    objective = "peak"                      # or "rms"
+    substeps = 2                            # RK4 substeps per sample in the solver
+    delta_mm_s = 1.0                        # smoothing of the Coulomb sign in the solver (mm/s)
+
     [uncertainty]
     samples = 8                             # uncertainty samples per case
     include_nominal = false                 # sample 0 is the nominal plant
@@ -47,6 +53,7 @@ from pathlib import Path
 
 from studio.fileio import read_toml
 from studio.errors import StudioInputError
+from studio.frontier import passive_voltage
 
 #: kanai_tajimi / suite arguments a stochastic record table may set
 STOCHASTIC_KEYS = ("duration_s", "dt", "omega_g", "zeta_g", "omega_f", "zeta_f", "envelope")
@@ -59,7 +66,10 @@ _TABLES = {
     "records": ("names", "files", "folders", "stochastic"),
     "intensity": ("pga_g", "time_scale"),
     "uncertainty": ("samples", "include_nominal", "damper_pct", "mass_pct", "stiffness_pct", "sensor_noise"),
+    "bound": ("drift_of", "objective", "substeps", "delta_mm_s"),
 }
+#: the label of a bound task in a study's rows: ``bound@<controller whose drift is the limit>``
+BOUND_PREFIX = "bound@"
 
 
 @dataclass(frozen=True)
@@ -106,6 +116,22 @@ class UncertaintySpec:
 
 
 @dataclass(frozen=True)
+class BoundSpec:
+    """Bound tasks of a study: for every case (record, PGA, time scale, uncertainty sample) and
+    every controller of ``drift_of``, the clairvoyant bound with the drift of that controller on
+    that case as the limit (:func:`studio.bound.semi_active_bound`). Each is one Dask task."""
+
+    drift_of: tuple[str, ...]
+    objective: str = "peak"
+    substeps: int = 2
+    delta_mm_s: float = 1.0
+
+    def labels(self) -> tuple[str, ...]:
+        """The rows' controller labels of the bound tasks, ``bound@<controller>``."""
+        return tuple(BOUND_PREFIX + c for c in self.drift_of)
+
+
+@dataclass(frozen=True)
 class StudySpec:
     """A validated study specification (see the module docstring for the file format)."""
 
@@ -122,6 +148,7 @@ class StudySpec:
     without_reference: str | None = None
     batch_size: int | None = None
     figures: bool = True
+    bound: BoundSpec | None = None
     source: str = "<dict>"
     base_dir: Path = field(default_factory=Path.cwd)
 
@@ -339,7 +366,41 @@ def spec_from_dict(data: dict, source: str = "<dict>", base_dir: str | Path | No
         raise StudioInputError(f"{w('samples')} = {unc.samples}: with include_nominal = true, samples counts the "
                                "nominal plant too; use samples >= 2")
 
+    bound = _bound(data, source, controllers, refs.get("passive_reference")) if "bound" in data else None
+
     return StudySpec(name=name, records=records, pga_g=pga, controllers=controllers, time_scales=ts,
                      uncertainty=unc, metrics=metrics, seed=seed, problem=problem,
                      passive_reference=refs.get("passive_reference"), without_reference=refs.get("without_reference"),
-                     batch_size=batch_size, figures=figures, source=source, base_dir=base)
+                     batch_size=batch_size, figures=figures, bound=bound, source=source, base_dir=base)
+
+
+def _bound(data: dict, source: str, controllers: tuple[str, ...], passive_reference: str | None) -> BoundSpec:
+    bt = _table(data, "bound", source)
+    w = lambda key: _where(source, "bound", key)  # noqa: E731
+    # the default follows the plan's passive reference: passive:4 if listed, else the first passive:V
+    passives = [c for c in controllers if passive_voltage(c) is not None]
+    default = passive_reference or next((c for c in passives if passive_voltage(c) == 4.0), None) or \
+        next(iter(passives), None)
+    if "drift_of" in bt:
+        drift_of = _string_list(bt["drift_of"], w("drift_of"))
+    elif default is not None:
+        drift_of = (default,)
+    else:
+        raise StudioInputError(f"{w('drift_of')}: missing, and the study has no passive:V controller to default to")
+    if not drift_of:
+        raise StudioInputError(f"{w('drift_of')}: list at least one controller")
+    for i, c in enumerate(drift_of):
+        if c not in controllers:
+            raise StudioInputError(f"{w('drift_of')}[{i}] = {c!r}: not one of the study's controllers "
+                                   f"({', '.join(controllers)})")
+        if c == "without":
+            raise StudioInputError(f"{w('drift_of')}[{i}] = 'without': the structure without damper has no "
+                                   "semi-active bound")
+    if len(set(drift_of)) != len(drift_of):
+        raise StudioInputError(f"{w('drift_of')}: controllers repeat")
+    objective = _string(bt.get("objective", "peak"), w("objective"))
+    if objective not in ("peak", "rms"):
+        raise StudioInputError(f"{w('objective')} = {objective!r}: must be 'peak' or 'rms'")
+    substeps = _int(bt.get("substeps", 2), w("substeps"), 1)
+    delta = _positive_number(bt.get("delta_mm_s", 1.0), w("delta_mm_s"))
+    return BoundSpec(drift_of, objective, substeps, delta)

@@ -2,6 +2,9 @@
 maximum, and the median and worst ratio to the passive reference and to the structure without
 damper.
 
+With bound tasks (``[bound]`` in the spec), :func:`with_efficiency` adds each controller's share
+of the achievable gain over the passive frontier as a further metric, ``efficiency``.
+
 Ratios are paired: a controller's case is divided by the reference's case with the same record,
 PGA, time scale and uncertainty sample (the same plant and the same noise). All metrics are
 "lower is better", so the worst ratio is the largest one. Cases that failed, and pairs whose
@@ -13,7 +16,31 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from studio.frontier import efficiency_at_drift, frontier_from_rows
+
 PAIR_COLUMNS = ["record", "pga_g", "time_scale", "sample"]
+
+
+def with_efficiency(rows: pd.DataFrame, bound_tasks: dict, metric: str) -> pd.DataFrame:
+    """``rows`` with an ``efficiency`` column: for each controller that a bound task takes its
+    drift from, ``(frontier - controller) / (frontier - bound)`` in ``metric``, the frontier
+    interpolated from the study's ``passive:V`` rows of the same record, PGA, time scale and
+    sample at the controller's drift (see :mod:`studio.frontier`); ``nan`` elsewhere, and where
+    fewer than two passive voltages or no bracketing pair exist."""
+    out = rows.copy()
+    out["efficiency"] = np.nan
+    ok = out[out["status"] == "ok"]
+    for _, group in ok.groupby(PAIR_COLUMNS, sort=False):
+        frontier = frontier_from_rows(group.to_dict("records"), metric=metric, label="controller")
+        if frontier is None:
+            continue
+        for label, task in bound_tasks.items():
+            bound = group.loc[group["controller"] == label, metric]
+            for i, r in group[group["controller"] == task.drift_of].iterrows():
+                if len(bound):
+                    out.at[i, "efficiency"] = efficiency_at_drift(r[metric], r["peak_drift_cm"], frontier,
+                                                                  float(bound.iloc[0]))
+    return out
 
 
 def _ratios(ok: pd.DataFrame, metrics: list[str], reference: str | None, suffix: str) -> pd.DataFrame:
