@@ -31,7 +31,7 @@ from studio.bound import MultipleShooting, semi_active_bound  # noqa: E402
 from studio.bound.solve import _state_scale  # noqa: E402
 from studio.models.plant import CoupledPlant  # noqa: E402
 from studio.problem import default_problem  # noqa: E402
-from studio.runner import prepare_motion  # noqa: E402
+from studio.simulation import prepare_motion  # noqa: E402
 
 RECORD, PGA_G, REPEATS = "el-centro", 0.6, 3
 

@@ -18,8 +18,8 @@ from studio.excitation import GroundMotion, load_record, suite
 from studio.metrics import case_metrics
 from studio.models.plant import CoupledPlant
 from studio.problem import Case
-from studio.runner import prepare_motion, run_case
-from studio.simulate import simulate
+from studio.simulation import prepare_motion, run_case
+from studio.simulation import simulate
 
 PGA = 0.6
 

@@ -12,7 +12,7 @@ from matplotlib.figure import Figure
 from studio.bound.solve import BoundResult
 from studio.metrics import CM
 from studio.problem import Problem
-from studio.runner import run_case
+from studio.simulation import run_case
 
 _MARKERS = "os^vD<>ph*"
 

@@ -30,7 +30,7 @@ from studio.bound.solve import DEFAULT_DRIFT_OF, BoundResult, BoundSettings, sem
 from studio.errors import SolverError
 from studio.frontier import efficiency
 from studio.problem import Problem
-from studio.runner import run_case
+from studio.simulation import run_case
 
 #: constant voltages whose drifts the bound curve passes through (V)
 CURVE_VOLTAGES = (0.0, 2.0, 4.0, 6.0, 8.0)
@@ -80,7 +80,8 @@ def bound_section(problem: Problem, out_dir: str | Path, quick: bool = False, ca
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     settings = settings or BoundSettings()
-    voltages = (0.0, 2.0, 4.0, 6.0, 8.0) if quick else tuple(problem.passive_sweep.voltages_v)
+    # the frontier: every other volt with quick, else the problem's passive sweep voltages
+    voltages = tuple(float(v) for v in np.arange(0.0, problem.damper.v_max + 1e-9, 2.0)) if quick else None
     curve_voltages = [v for v in (QUICK_CURVE_VOLTAGES if quick else CURVE_VOLTAGES) if v <= problem.damper.v_max]
     t0 = time.perf_counter()
     blocks, histories = [], []

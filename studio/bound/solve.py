@@ -37,8 +37,8 @@ from studio.metrics import CM, METRIC_NAMES, case_metrics
 from studio.models.plant import CoupledPlant
 from studio.models.structure import ShearBuilding
 from studio.problem import Problem
-from studio.runner import prepare_motion, run_case
-from studio.simulate import SimulationResult, build_plant, simulate
+from studio.simulation import prepare_motion, run_case
+from studio.simulation import SimulationResult, build_plant, simulate
 from studio.controllers.passive import Passive
 from studio.models.dampers import make_damper
 
@@ -310,7 +310,7 @@ def semi_active_bound(problem: Problem, record: str | GroundMotion, pga_g: float
     time_scale : the record's time-scale factor (default: the problem's)
     settings : :class:`BoundSettings`
     passive_voltages : constant voltages (V) for the warm start and the frontier (default: the
-        problem's passive sweep voltages)
+        problem's passive sweep voltages, else 0 to ``v_max`` in 1 V steps)
     progress : called with one line of text per phase
 
     Returns
@@ -335,7 +335,8 @@ def semi_active_bound(problem: Problem, record: str | GroundMotion, pga_g: float
         raise StudioInputError(f"the bound needs a Bingham-type damper (smoothed Coulomb term); "
                                f"the problem's is {problem.damper.model!r}")
     v_max = problem.damper.v_max
-    voltages = list(passive_voltages if passive_voltages is not None else problem.passive_sweep.voltages_v)
+    voltages = list(passive_voltages if passive_voltages is not None else
+                    problem.passive_sweep.voltages_v or np.arange(0.0, v_max + 1e-9, 1.0))
     if any(not 0 <= v <= v_max for v in voltages):
         raise StudioInputError(f"passive voltages {voltages}: must lie in [0, {v_max:g}] V")
     motion = _motion(problem, record, pga_g, time_scale)

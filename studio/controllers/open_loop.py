@@ -5,8 +5,8 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from studio.controllers.base import CasadiController
-from studio.sensors import N_MEAS
+from studio.controllers.base import CasadiController, PythonController
+from studio.models.sensors import N_MEAS
 
 
 class SineVoltage(CasadiController):
@@ -25,7 +25,7 @@ class SineVoltage(CasadiController):
         super().__init__(f"sine:{frequency_hz:g}Hz", f, [0.0])
 
 
-class VoltageSchedule:
+class VoltageSchedule(PythonController):
     """A given voltage history ``v_k`` (V), one value per sample, whatever the measurements.
 
     For replaying a voltage computed offline (e.g. the clairvoyant optimum of
@@ -36,10 +36,8 @@ class VoltageSchedule:
     Parameters
     ----------
     voltages : the voltage of each sample (V); saturated to ``[0, v_max]`` by the simulator
-    name : the controller's name in results
+    name : the controller's name and kind in results
     """
-
-    takes_raw = False
 
     def __init__(self, voltages, name: str = "voltage_schedule"):
         v = np.array(voltages, dtype=float).reshape(-1)  # a copy: frozen below
