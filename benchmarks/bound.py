@@ -13,9 +13,12 @@ Prints, last, a JSON object: ``intervals``, ``seconds``, ``ipopt_iterations``,
 ``bound_peak_acc2_cm_s2``, ``replay_gap_pct``, ``replay_peak_drift_cm``, ``drift_limit_cm``,
 ``passive_4v_peak_acc2_cm_s2``, ``seconds_runs``, ``ipopt_seconds``, ``baseline_seconds``,
 ``baseline_ipopt_iterations``, ``baseline_objective_cm_s2``, ``speedup_vs_casadi_derivatives``,
-``jacobian_nnz``, ``hessian_nnz``, ``peak_rss_mb``.
+``seconds_per_iteration``, ``baseline_seconds_per_iteration``, ``jacobian_nnz``, ``hessian_nnz``,
+``load_average_1min`` (the machine's load when it finished: timings on a shared machine scale
+with it), ``peak_rss_mb``.
 """
 
+import os
 import statistics
 import sys
 import time
@@ -87,6 +90,9 @@ def main():
         "baseline_seconds": round(base["seconds"], 2), "baseline_ipopt_iterations": base["iterations"],
         "baseline_objective_cm_s2": round(base["objective_cm_s2"], 3),
         "speedup_vs_casadi_derivatives": round(base["seconds"] / ipopt_median, 2),
+        "seconds_per_iteration": round(ipopt_median / r.ipopt_iterations, 3),
+        "baseline_seconds_per_iteration": round(base["seconds"] / base["iterations"], 3),
+        "load_average_1min": round(os.getloadavg()[0], 2),
         "jacobian_nnz": base["jacobian_nnz"], "hessian_nnz": base["hessian_nnz"],
     })
 

@@ -61,6 +61,74 @@ def _case_rows(cases, record: str, pga_g: float) -> list[dict]:
             and r.get("controller") != "without" and math.isfinite(r.get("peak_drift_cm", math.nan))]
 
 
+class _CaseBounds:
+    """The bound of one case at any drift, each drift solved once (a failure kept as its message)."""
+
+    def __init__(self, problem: Problem, record: str, pga_g: float, settings: BoundSettings, voltages):
+        self.problem, self.record, self.pga_g, self.settings, self.voltages = problem, record, pga_g, settings, voltages
+        self.solved: dict[float, BoundResult | str] = {}
+
+    def at(self, drift_cm: float) -> BoundResult | str:
+        key = round(drift_cm, 9)
+        if key not in self.solved:
+            try:
+                r = semi_active_bound(self.problem, self.record, self.pga_g, drift_cm=drift_cm, settings=self.settings,
+                                      passive_voltages=self.voltages)
+                _log(f"{self.record} {self.pga_g:g} g, drift {drift_cm:.4f} cm: {r.bound_cm_s2:.1f} cm/s^2 "
+                     f"({r.ipopt_iterations} iterations, {r.seconds:.1f} s)")
+            except SolverError as exc:
+                r = str(exc)
+                _log(f"{self.record} {self.pga_g:g} g, drift {drift_cm:.4f} cm: failed: {r}")
+            self.solved[key] = r
+        return self.solved[key]
+
+
+def _controller_entry(row: dict, frontier, bounds: _CaseBounds, curve: list[dict], quick: bool) -> dict:
+    drift, value = float(row["peak_drift_cm"]), float(row["peak_acc2_cm_s2"])
+    entry = {"controller": row.get("controller"), "controller_spec": row.get("controller_spec"),
+             "peak_acc2_cm_s2": value, "peak_drift_cm": drift,
+             "passive_frontier_cm_s2": frontier.at(drift) if frontier is not None else math.nan}
+    if quick:
+        entry["bound_cm_s2"], entry["bound_source"] = _interpolate(curve, drift), "interpolated on the curve"
+    else:
+        r = bounds.at(drift)
+        if isinstance(r, BoundResult):
+            entry.update(bound_cm_s2=r.bound_cm_s2, bound_source="solved at this drift", replay_gap_pct=r.replay_gap_pct)
+        else:
+            entry.update(bound_cm_s2=math.nan, bound_source=f"failed: {r}")
+    entry["efficiency"] = efficiency(value, entry["passive_frontier_cm_s2"], entry["bound_cm_s2"])
+    return entry
+
+
+def _case_block(problem: Problem, record: str, g: float, rows: list[dict], quick: bool, settings: BoundSettings,
+                voltages, curve_voltages) -> tuple[dict, BoundResult | None, str]:
+    """One case's block of the section, the bound at the reference drift and the reference's spec."""
+    bounds = _CaseBounds(problem, record, g, settings, voltages)
+    # first the bound at the passive reference's drift; its warm-start sweep is the frontier
+    reference = next((r for r in rows if r.get("controller_spec") == DEFAULT_DRIFT_OF), rows[0])
+    first = bounds.at(float(reference["peak_drift_cm"]))
+    frontier = first.passive if isinstance(first, BoundResult) else None
+    curve = []
+    for v in curve_voltages if frontier is not None else ():
+        i = int(np.argmin(np.abs(frontier.voltages_v - v)))
+        if abs(frontier.voltages_v[i] - v) > 1e-9:
+            continue
+        r = bounds.at(float(frontier.drifts[i]))
+        curve.append({"voltage_v": v, **(_point(r) if isinstance(r, BoundResult)
+                                          else {"drift_cm": float(frontier.drifts[i]), "error": r})})
+    block = {
+        "record": record, "pga_g": g, "time_scale": problem.simulation.time_scale,
+        "intervals": first.intervals if isinstance(first, BoundResult) else None,
+        "passive": ({"voltages_v": frontier.voltages_v.tolist(), "peak_drift_cm": frontier.drifts.tolist(),
+                     "peak_acc2_cm_s2": frontier.values.tolist()} if frontier is not None else None),
+        "bound_curve": curve,
+        "controllers": [_controller_entry(row, frontier, bounds, curve, quick) for row in rows],
+        "at_reference_drift": {"controller": reference.get("controller_spec"),
+                               **(_point(first) if isinstance(first, BoundResult) else {"error": first})},
+    }
+    return block, (first if isinstance(first, BoundResult) else None), reference.get("controller_spec") or "given"
+
+
 def bound_section(problem: Problem, out_dir: str | Path, quick: bool = False, cases: list[dict] | None = None,
                   settings: BoundSettings | None = None) -> dict:
     """The bound and the efficiencies for the problem's cases (see the module docstring).
@@ -87,74 +155,18 @@ def bound_section(problem: Problem, out_dir: str | Path, quick: bool = False, ca
     blocks, histories = [], []
     for case in problem.cases:
         record, g = case.record, float(case.pga_g)
-        rows = _case_rows(cases or [], record, g)
-        if not rows:
-            rows = [run_case(problem, record, g, DEFAULT_DRIFT_OF).row]
-        solved: dict[float, BoundResult | str] = {}
-
-        def bound_at(drift_cm: float):
-            key = round(drift_cm, 9)
-            if key not in solved:
-                try:
-                    solved[key] = semi_active_bound(problem, record, g, drift_cm=drift_cm, settings=settings,
-                                                    passive_voltages=voltages)
-                except SolverError as exc:
-                    solved[key] = str(exc)
-                r = solved[key]
-                _log(f"{record} {g:g} g, drift {drift_cm:.4f} cm: " +
-                     (f"{r.bound_cm_s2:.1f} cm/s^2 ({r.ipopt_iterations} iterations, {r.seconds:.1f} s)"
-                      if isinstance(r, BoundResult) else f"failed: {r}"))
-            return solved[key]
-
-        frontier = None
-        curve = []
-        # first the bound at the passive reference's drift; its warm-start sweep is the frontier
-        reference = next((r for r in rows if r.get("controller_spec") == DEFAULT_DRIFT_OF), rows[0])
-        first = bound_at(float(reference["peak_drift_cm"]))
-        if isinstance(first, BoundResult):
-            frontier = first.passive
-            histories.append((record, g, first, reference.get("controller_spec") or "given"))
-        if frontier is not None:
-            for v in curve_voltages:
-                i = int(np.argmin(np.abs(frontier.voltages_v - v)))
-                if abs(frontier.voltages_v[i] - v) > 1e-9:
-                    continue
-                r = bound_at(float(frontier.drifts[i]))
-                curve.append({"voltage_v": v, **(_point(r) if isinstance(r, BoundResult)
-                                                  else {"drift_cm": float(frontier.drifts[i]), "error": r})})
-        controllers = []
-        for row in rows:
-            drift, value = float(row["peak_drift_cm"]), float(row["peak_acc2_cm_s2"])
-            entry = {"controller": row.get("controller"), "controller_spec": row.get("controller_spec"),
-                     "peak_acc2_cm_s2": value, "peak_drift_cm": drift,
-                     "passive_frontier_cm_s2": frontier.at(drift) if frontier is not None else math.nan}
-            if quick:
-                entry["bound_cm_s2"], entry["bound_source"] = _interpolate(curve, drift), "interpolated on the curve"
-            else:
-                r = bound_at(drift)
-                if isinstance(r, BoundResult):
-                    entry["bound_cm_s2"], entry["bound_source"] = r.bound_cm_s2, "solved at this drift"
-                    entry["replay_gap_pct"] = r.replay_gap_pct
-                else:
-                    entry["bound_cm_s2"], entry["bound_source"] = math.nan, f"failed: {r}"
-            entry["efficiency"] = efficiency(value, entry["passive_frontier_cm_s2"], entry["bound_cm_s2"])
-            controllers.append(entry)
-        blocks.append({
-            "record": record, "pga_g": g, "time_scale": problem.simulation.time_scale,
-            "intervals": first.intervals if isinstance(first, BoundResult) else None,
-            "passive": ({"voltages_v": frontier.voltages_v.tolist(), "peak_drift_cm": frontier.drifts.tolist(),
-                         "peak_acc2_cm_s2": frontier.values.tolist()} if frontier is not None else None),
-            "bound_curve": curve, "controllers": controllers,
-            "at_reference_drift": {"controller": reference.get("controller_spec"),
-                                   **(_point(first) if isinstance(first, BoundResult) else {"error": first})},
-        })
+        rows = _case_rows(cases or [], record, g) or [run_case(problem, record, g, DEFAULT_DRIFT_OF).row]
+        block, first, label = _case_block(problem, record, g, rows, quick, settings, voltages, curve_voltages)
+        blocks.append(block)
+        if first is not None:
+            histories.append((first, label))
     files = {}
     if blocks:
         files["pareto"] = str(figure_pareto(blocks, out / "bound_pareto.png"))
-        if histories:
-            # the strongest case of the longest record: El Centro 0.6 g for the paper's cases
-            record, g, r, label = max(histories, key=lambda h: (h[2].intervals, h[1]))
-            files["voltage"] = str(figure_voltage(problem, r, out / "bound_voltage.png", reference=label))
+    if histories:
+        # the strongest case of the longest record: El Centro 0.6 g for the paper's cases
+        r, label = max(histories, key=lambda h: (h[0].intervals, h[0].pga_g))
+        files["voltage"] = str(figure_voltage(problem, r, out / "bound_voltage.png", reference=label))
     return {"cases": blocks, "objective": settings.objective, "quick": quick,
             "settings": {"substeps": settings.transcription.substeps, "delta_m_s": settings.transcription.delta,
                          "tol": settings.tol},
