@@ -17,10 +17,11 @@ LAYERS = [
     {"problem"},
     {"excitation", "synthesis"},
     {"controllers"},
-    {"metrics"},
+    {"metrics", "frontier"},
     {"report"},  # names, intensity measures, figures, the HTML page, progress: presentation of the layers above
     {"simulation"},
     {"identification"},  # its chirp experiment runs in the simulator
+    {"bound"},  # the clairvoyant bound replays its optimum in the simulator
     {"codegen"},
     {"study"},
     {"paper"},

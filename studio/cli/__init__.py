@@ -11,10 +11,10 @@ import argparse
 import sys
 
 from studio import __version__
-from studio.cli import codegen, core, design, identify, sweep
+from studio.cli import bound, codegen, core, design, identify, sweep
 from studio.errors import StudioError
 
-COMMAND_MODULES = (core, identify, design, codegen, sweep)
+COMMAND_MODULES = (core, identify, design, codegen, sweep, bound)
 
 
 class OneLineErrors(argparse.ArgumentParser):
