@@ -2,6 +2,13 @@ site_name: studio
 site_description: Semi-active MR-damper control of base-isolated structures, centred on CasADi
 theme:
   name: material
+hooks:
+  - docs/hooks/tutorials.py
+exclude_docs: |
+  hooks/
+markdown_extensions:
+  - attr_list
+  - md_in_html
 plugins:
   - search
   - mkdocstrings:
@@ -25,6 +32,7 @@ nav:
       - Bring your own structure: tutorials/80-bring-your-own-structure.md
   - Reference:
       - Architecture: architecture.md
+      - The report: report.md
       - Problem files: problems.md
       - Metrics and benchmark indices: metrics.md
       - "Second testbed: Dyke et al. (1996)": dyke1996.md
@@ -37,4 +45,6 @@ nav:
       - LPV controller at 500 Hz: lpv-runtime.md
       - Generated C on a microcontroller: embedded.md
       - Robustness: robustness.md
+      - "How good can it get? The bound": bound.md
       - Studies on a Dask cluster: dask-cluster.md
+      - "Nothing silently wrong: errors, faults, interrupts": reliability.md

@@ -51,6 +51,10 @@ METRICS: dict[str, tuple[str, str]] = {
 METRIC_NAMES = tuple(METRICS)
 
 #: per-level arrays (bottom up: the levels' and the stories' names in ``levels`` and ``stories``)
+#: metrics that are NaN where they have no meaning (no damper force at the ground, no damper
+#: energy, e.g. the structure without damper): not a sign of a diverged simulation
+OPTIONAL_METRICS = ("damper_force_ratio", "damper_energy_ratio")
+
 FLOOR_METRICS: dict[str, tuple[str, str]] = {
     "peak_disp_cm": ("cm", "peak displacement of each level relative to the ground"),
     "rms_disp_cm": ("cm", "RMS displacement of each level"),

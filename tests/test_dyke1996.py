@@ -70,8 +70,11 @@ def test_reproduce_writes_the_comparison(reproduced):
     assert [c["label"] for c in res["cases"]] == ["uncontrolled", "passive-off", "passive-on", "clipped-optimal"]
     assert res["sections"] == ["cases"] and "lpv" not in res and "identification" not in res
     for f in ("table_floors.csv", "table_floors.txt", "time_histories_el_centro_0.348g.png",
-              "peak_floors_el_centro_0.348g.png"):
+              "peak_floors_el_centro_0.348g.png", "index.html"):
         assert (out / f).stat().st_size > 1000, f
+    page = (out / "index.html").read_text()
+    assert "Simulated against published" in page and "Per-floor responses" in page and "J5" in page
+    assert res["figures"]["peak_floors_el_centro_0.348g"] == "peak_floors_el_centro_0.348g.png"
     comparison = res["published"]["comparison"]
     assert len(comparison) == 9 * 4 + 3  # three quantities on three floors for four rows, three forces
     ratios = np.array([c["ratio"] for c in comparison])

@@ -103,14 +103,14 @@ def test_bad_general_fields_are_named(change, message):
 def test_the_loop_refuses_what_it_cannot_resolve():
     stiff = copy.deepcopy(FIVE_STOREY)
     stiff["structure"]["story_stiffnesses_n_m"] = [4.0e9] * 5   # modes far above the 250 Hz Nyquist frequency
-    with pytest.raises(StudioInputError, match="at or above the Nyquist frequency 250 Hz.*raise \\[sensors\\] "
+    with pytest.raises(StudioInputError, match="above the Nyquist frequency 250 Hz.*raise \\[sensors\\] "
                                                "sample_rate_hz above"):
         problem_from_dict(stiff, "five.toml")
     # a mode below Nyquist but too fast for one RK4 step per sample: the message names the substeps needed
     fast = copy.deepcopy(FIVE_STOREY)
     fast["structure"]["story_stiffnesses_n_m"] = [7.0e7] * 5   # about 150 Hz: below Nyquist
     fast["simulation"] = {"substeps": 1}
-    with pytest.raises(StudioInputError, match="raise \\[simulation\\] substeps to at least (\\d+)") as exc:
+    with pytest.raises(StudioInputError, match="set \\[simulation\\] substeps >= (\\d+)") as exc:
         problem_from_dict(fast, "five.toml")
     needed = int(str(exc.value).rsplit(" ", 1)[-1])
     fast["simulation"] = {"substeps": needed}

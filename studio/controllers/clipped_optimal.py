@@ -38,6 +38,7 @@ Design (formulas, reasons and measured figures in ``docs/clipped-optimal.md``):
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 
@@ -289,18 +290,50 @@ class ClippedOptimalDesign:
                                    f"known: {', '.join(VELOCITY_SOURCES)}")
         if not (np.isfinite(self.dt) and self.dt > 0 and all(np.isfinite(v) and v > 0 for v in self.v_max)):
             raise StudioInputError(f"{source}: fields 'dt' and 'v_max' must be positive, got {self.dt}, {self.v_max}")
-        for model, params in zip(self.damper_models, self.damper_params):
-            make_damper(model, params)  # an unknown model or parameter raises StudioInputError
+        for j, (model, params) in enumerate(zip(self.damper_models, self.damper_params)):
+            try:
+                make_damper(model, params)
+            except StudioInputError as exc:
+                raise StudioInputError(f"{source}: fields 'damper_models', 'damper_params' (damper {j + 1}): {exc}") \
+                    from None
+
+
+def _finite_numbers(value) -> bool:
+    """A number, or lists and tables of them, all finite."""
+    if isinstance(value, dict):
+        return all(_finite_numbers(v) for v in value.values())
+    if isinstance(value, (list, tuple)):
+        return all(_finite_numbers(v) for v in value)
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
 
 
 def _field_value(name: str, value):
-    """A design file's list field as the dataclass holds it."""
+    """A design file's field as the dataclass holds it, type-checked (TypeError or ValueError
+    when it is malformed)."""
     if name in ("state_names", "damper_models", "estimator_inputs", "velocity_inputs", "force_inputs",
                 "displacement_inputs"):
-        return tuple(str(s) for s in value)
+        if not isinstance(value, list) or not all(isinstance(s, str) for s in value):
+            raise TypeError(name)
+        return tuple(value)
+    if name == "dt":
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise TypeError(name)
+        return float(value)
     if name == "v_max":
+        if not isinstance(value, list) or not _finite_numbers(value):
+            raise TypeError(name)
         return tuple(float(v) for v in value)
+    if name in ("velocity_source", "force_estimate"):
+        if not isinstance(value, str):
+            raise TypeError(name)
+        return value
+    if name == "weights":
+        if not isinstance(value, dict) or not _finite_numbers(value):
+            raise TypeError(name)
+        return value
     if name == "damper_params":
+        if not isinstance(value, list) or not all(isinstance(p, dict) and _finite_numbers(p) for p in value):
+            raise TypeError(name)
         return tuple(dict(p) for p in value)
     if name == "damper_between":
         return tuple(tuple(int(i) for i in b) if b is not None else None for b in value)
@@ -393,6 +426,18 @@ def design_clipped_optimal(problem, settings: ClippedOptimalSettings | None = No
         ``[design.clipped_optimal]`` (``problem.design.clipped_optimal``)
     **overrides : fields of the settings to replace, e.g. ``drift_weight=2.0``
 
+    Returns
+    -------
+    ClippedOptimalDesign
+
+    Raises
+    ------
+    StudioInputError : a non-positive weight or band, an unknown option, or a damper model
+        without a static force law
+    SolverError : a Riccati equation without a stabilising solution
+
+    Notes
+    -----
     The settings' fields:
 
     acc_weight, drift_weight, force_weight : dimensionless factors on Bryson's-rule weights:

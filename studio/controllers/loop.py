@@ -13,6 +13,7 @@ controller's step, one voltage per damper.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import casadi as ca
@@ -42,10 +43,40 @@ def voltage_range(v_max):
     return 0.0, float(hi[0]) if hi.size == 1 else tuple(float(x) for x in hi)
 
 
+#: the voltage applied when a controller's command is NaN or infinite (V): the damper's passive,
+#: least-force state, as generated C applies on a fault
+SAFE_VOLTAGE = 0.0
+
+
+def finite(v):
+    """1 where ``v`` is finite, 0 where it is NaN or +-inf (CasADi expression)."""
+    return ca.fabs(v) < ca.inf
+
+
 def saturate(v, v_max):
-    """The command clipped to :func:`voltage_range` (CasADi or float; one range per damper)."""
+    """The command clipped to :func:`voltage_range` (one range per damper); a NaN or infinite
+    command gives :data:`SAFE_VOLTAGE` (CasADi expression)."""
     lo, hi = voltage_range(v_max)
-    return ca.fmin(ca.fmax(v, lo), hi if isinstance(hi, float) else ca.DM(hi))
+    return ca.if_else(finite(v), ca.fmin(ca.fmax(v, lo), hi if isinstance(hi, float) else ca.DM(hi)), SAFE_VOLTAGE)
+
+
+def applied_voltage(v_cmd, v_max):
+    """``(voltage, fault)`` of a command from a Python controller: clipped to
+    :func:`voltage_range`, or :data:`SAFE_VOLTAGE` with ``fault=True`` where it is not a finite
+    number. One damper: a float; several: an array (one command per damper)."""
+    lo, hi = voltage_range(v_max)
+    if isinstance(hi, float):
+        v = float(v_cmd)
+        if not math.isfinite(v):
+            return SAFE_VOLTAGE, True
+        return min(max(v, lo), hi), False
+    v = np.asarray(v_cmd, dtype=float).ravel()
+    bad = ~np.isfinite(v)
+    if v.size != len(hi):
+        return v, bool(bad.any())
+    out = np.clip(np.where(bad, SAFE_VOLTAGE, v), lo, np.asarray(hi))
+    out[bad] = SAFE_VOLTAGE
+    return out, bool(bad.any())
 
 
 def sensor_stage(sensors: SensorModel) -> Stage:
@@ -116,7 +147,8 @@ def bound_step(controller: CasadiController, sensors: SensorModel) -> ca.Functio
 
 def sensed_step(controller: CasadiController, sensors: SensorModel, v_max) -> ca.Function:
     """``(s, xc, raw) -> (s_next, xc_next, v_cmd, v, meas)``: :func:`loop_stages` (unsplit)
-    evaluated in order, and the command ``v_cmd`` saturated to ``v`` (V, per damper)."""
+    evaluated in order, and the command ``v_cmd`` saturated to ``v`` (V, per damper;
+    :data:`SAFE_VOLTAGE` where ``v_cmd`` is not finite)."""
     sf = controller.step_function
     b = _evaluate(loop_stages(controller, sensors, split=False),
                   {"sensors": ca.SX.sym("s", sensors.n_states), "controller": ca.SX.sym("xc", sf.size1_in(0)),

@@ -151,6 +151,14 @@ def validate_structure(mass, damping, stiffness, gamma, lam, where: str = "struc
         raise StudioInputError(f"{where}: field 'stiffness_n_m' is not positive definite (eigenvalues {np.linalg.eigvalsh(k)})")
     if np.linalg.eigvalsh(c).min() < -1e-9 * np.abs(c).max():
         raise StudioInputError(f"{where}: field 'damping_n_s_m' is not positive semi-definite")
+    if np.linalg.cond(m) > 1e12:
+        raise StudioInputError(f"{where}: field 'mass_kg' is singular to working precision (condition number "
+                               f"{np.linalg.cond(m):.3g})")
+    with np.errstate(all="ignore"):
+        dyn = np.linalg.solve(m, np.hstack([k, c]))
+    if not np.all(np.isfinite(dyn)) or np.abs(dyn).max() > 1e300:
+        raise StudioInputError(f"{where}: M^-1 K and M^-1 C overflow: mass_kg is far too small for stiffness_n_m "
+                               "and damping_n_s_m (check the units)")
     g = np.asarray(gamma, dtype=float)
     g = g.reshape(-1, 1) if g.ndim == 1 else g
     l = np.asarray(lam, dtype=float).reshape(-1)
@@ -296,17 +304,19 @@ def check_loop_resolution(structure: StructureSpec | ShearBuilding, sample_rate_
     :data:`RK4_MAX_LAMBDA_H`). The message says what to raise."""
     sb = structure if isinstance(structure, ShearBuilding) else ShearBuilding.from_spec(structure)
     r = sb.loop_resolution(sample_rate_hz, substeps)
+    if not (np.isfinite(r.highest_mode_hz) and np.isfinite(r.max_rate_1_s)):
+        raise StudioInputError(f"{where}: the structure's natural frequencies are not finite")
     if r.highest_mode_hz >= r.nyquist_hz:
         raise StudioInputError(
-            f"{where}: the structure's highest mode, {r.highest_mode_hz:.4g} Hz, is at or above the Nyquist frequency "
-            f"{r.nyquist_hz:.4g} Hz of the {sample_rate_hz:g} Hz loop: the sampled sensors and controller cannot "
-            f"resolve it; raise [sensors] sample_rate_hz above {r.min_sample_rate_hz:.4g} Hz (or check the structure's "
-            "units: masses in kg, stiffnesses in N/m)")
+            f"{where}: the highest natural frequency, {r.highest_mode_hz:.4g} Hz, is above the Nyquist frequency "
+            f"{r.nyquist_hz:g} Hz of the {sample_rate_hz:g} Hz loop: the sampled sensors and controller cannot "
+            f"resolve it; raise [sensors] sample_rate_hz above {r.min_sample_rate_hz:.4g} Hz (or check the units: "
+            "mass_kg in kg, stiffness_n_m in N/m)")
     if r.lambda_h > RK4_MAX_LAMBDA_H:
         raise StudioInputError(
-            f"{where}: the structure's fastest eigenvalue, |lambda| = {r.max_rate_1_s:.4g} 1/s, is too fast for "
-            f"{substeps} RK4 substeps per {1.0 / sample_rate_hz:g} s sample (|lambda| h = {r.lambda_h:.3g}, limit "
-            f"{RK4_MAX_LAMBDA_H}): raise [simulation] substeps to at least {r.min_substeps}")
+            f"{where}: RK4 with {substeps} substep(s) per {1e3 / sample_rate_hz:g} ms sample cannot resolve the "
+            f"structure's fastest eigenvalue, |lambda| = {r.max_rate_1_s:.4g} 1/s (|lambda| h = {r.lambda_h:.3g} > "
+            f"{RK4_MAX_LAMBDA_H}); set [simulation] substeps >= {r.min_substeps}")
     return r
 
 

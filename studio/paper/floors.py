@@ -13,9 +13,10 @@ from pathlib import Path
 
 import numpy as np
 
-from studio.metrics import DAMPER_METRICS, FLOOR_METRICS, METRICS
-from studio.paper.report import _plt, text_table, write_csv
-from studio.simulation.figures import time_histories
+from studio.metrics import BENCHMARK_INDICES, DAMPER_METRICS, FLOOR_METRICS, METRICS
+from studio.paper.report import text_table, write_csv
+from studio.report import figures as rfig
+from studio.report.labels import case_name
 
 #: the per-floor rows of the tables, in order, with their labels
 TABLE_ROWS = (("peak_disp_cm", "peak displacement (cm)"), ("peak_interstory_drift_cm", "peak drift (cm)"),
@@ -116,38 +117,104 @@ def _case_name(record: str, g: float) -> str:
     return f"{record.replace('-', '_')}_{g:g}g"
 
 
-def figures(problem, runs: dict, cases: list[dict], out: Path) -> list[Path]:
+def figures(problem, runs: dict, cases: list[dict], out: Path) -> dict[str, str]:
     """Per case: time histories of every controller, and the peak per-floor responses as bars
-    with the published values as black marks."""
-    plt = _plt()
-    paths = []
+    with the published values as black marks; returns figure name -> file."""
+    files = {}
+    ts = problem.simulation.time_scale
     pairs = list(dict.fromkeys((c["record"], c["pga_g"]) for c in cases))
     for record, g in pairs:
         rows = [r for r in cases if r["record"] == record and abs(r["pga_g"] - g) < 1e-9]
-        path = out / f"time_histories_{_case_name(record, g)}.png"
-        time_histories({_label(r): runs[(record, g, _label(r))] for r in rows}, path,
-                       f"{record} {g:g} g, played {problem.simulation.time_scale:g}x faster")
-        paths.append(path)
+        # colours by controller (the without-damper row grey, passive voltages in blues), names by label
+        by_spec = rfig.palette([r["controller_spec"] for r in rows])
+        colors = {_label(r): by_spec[r["controller_spec"]] for r in rows}
+        name = f"time_histories_{_case_name(record, g)}.png"
+        rfig.time_histories({_label(r): runs[(record, g, _label(r))] for r in rows}, out / name,
+                            case_name(record, g), ts, styles={k: {"color": v["color"]} for k, v in colors.items()})
+        files[f"time_histories_{_case_name(record, g)}"] = name
         metrics = ("peak_disp_cm", "peak_interstory_drift_cm", "peak_abs_acc_cm_s2")
-        fig, axes = plt.subplots(1, len(metrics), figsize=(4.0 * len(metrics), 3.4))
+        fig = rfig.new_figure(4.0 * len(metrics), 3.6)
+        axes = fig.subplots(1, len(metrics))
         width = 0.8 / max(1, len(rows))
         for ax, metric in zip(axes, metrics):
             names = _names(rows[0], metric)
             x = np.arange(len(names))
             for i, r in enumerate(rows):
-                ax.bar(x + i * width, simulated(r, metric), width, label=_label(r), color=f"C{i}")
+                ax.bar(x + i * width, simulated(r, metric), width, label=_label(r), color=colors[_label(r)]["color"])
                 for k in range(len(names)):
                     p = _published_value(problem, r, metric, k)
                     if p is not None:
                         ax.plot([x[k] + i * width - width / 2, x[k] + i * width + width / 2], [p, p], "k-", lw=1.5)
             ax.set_xticks(x + width * (len(rows) - 1) / 2, names, fontsize=8)
             ax.set_title(FLOOR_METRICS[metric][1].split(" of ")[0] + f" ({FLOOR_METRICS[metric][0]})", fontsize=9)
-        axes[0].legend(fontsize=7)
-        fig.suptitle(f"{record} {g:g} g: simulated (bars)" + (" and published (black lines)"
-                                                               if problem.reproduce.published else ""), fontsize=10)
-        fig.tight_layout()
-        path = out / f"peak_floors_{_case_name(record, g)}.png"
-        fig.savefig(path, dpi=120)
-        plt.close(fig)
-        paths.append(path)
-    return paths
+            ax.grid(alpha=0.3, axis="y")
+        handles, labels = axes[0].get_legend_handles_labels()
+        rfig.legend_above(fig, handles, labels, below=True)
+        fig.suptitle(f"{case_name(record, g)}: simulated (bars)" + (" and published (black lines)"
+                                                                   if problem.reproduce.published else ""),
+                     fontsize=10)
+        name = f"peak_floors_{_case_name(record, g)}.png"
+        rfig.save(fig, out / name, dpi=120)
+        files[f"peak_floors_{_case_name(record, g)}"] = name
+    return files
+
+
+def write_page(problem, results: dict, out: Path) -> Path:
+    """``index.html`` of a ``studio reproduce`` run of a problem's ``[reproduce]`` controllers:
+    the run, the per-floor table of every case (with the published values), the comparison with
+    the published numbers, the benchmark indices and the figures."""
+    from studio.report.html import Section, fmt, write
+
+    cases = results["cases"]
+    files = results.get("figures", {})
+    comp = results.get("published", {}).get("comparison", [])
+    ratios = [c["ratio"] for c in comp if c["ratio"] == c["ratio"]]
+    text = (f"{len(set((c['record'], c['pga_g']) for c in cases))} earthquake case(s), "
+            f"{len(set(_label(c) for c in cases))} controllers, every record played "
+            f"{problem.simulation.time_scale:g}x faster. ")
+    if ratios:
+        text += (f"{len(ratios)} published numbers: simulated / published from {min(ratios):.2f} to "
+                 f"{max(ratios):.2f} (median {float(np.median(ratios)):.2f}).")
+    sec = Section("Overview", text, anchor="overview")
+    sec.table("The run", ["item", "value"],
+              [["problem", f"{results['problem']} ({results['problem_source']})"],
+               ["sections", ", ".join(results.get("sections", []))],
+               ["controllers designed on", f"the {results['design_damper']['source']} damper "
+                                           f"({results['design_damper']['model']})"],
+               ["controllers", ", ".join(f"{_label(c)} ({c['controller_spec']})"
+                                         for c in cases if (c["record"], c["pga_g"]) ==
+                                         (cases[0]["record"], cases[0]["pga_g"])) if cases else "-"],
+               ["wall time (s)", fmt(results["timings_s"].get("total"), 1)]])
+    sections = [sec]
+    for record, g in dict.fromkeys((c["record"], c["pga_g"]) for c in cases):
+        t = floor_table(problem, cases, record, g)
+        s = Section(f"Per-floor responses, {case_name(record, g)}",
+                    "Peak and RMS responses of every level (displacement relative to the ground, interstory "
+                    "drift, absolute acceleration) and each damper's peak force, one column per controller"
+                    + (", the published value beside it." if problem.reproduce.published else "."),
+                    anchor=f"floors-{_case_name(record, g)}")
+        s.table("Per-floor responses", t[0], [[line[0], line[1]] + [fmt(v, 4) if isinstance(v, float) else
+                                                                   ("–" if v is None else v) for v in line[2:]]
+                                               for line in t[1:]])
+        rows = [r for r in cases if r["record"] == record and r["pga_g"] == g and "j_indices" in r]
+        if rows:
+            keys = [k for k in BENCHMARK_INDICES if k in rows[0]["j_indices"]]
+            s.table("Benchmark indices J1-J9 (normalised by the structure without damper; docs/metrics.md)",
+                    ["controller"] + keys, [[_label(r)] + [fmt(r["j_indices"][k], 3) for k in keys] for r in rows])
+        for key in (f"time_histories_{_case_name(record, g)}", f"peak_floors_{_case_name(record, g)}"):
+            if key in files:
+                s.figure(out / files[key], "Time histories of every controller (table motion above)."
+                         if key.startswith("time") else "Peak per-floor responses, simulated (bars)"
+                         + (" and published (black lines)." if problem.reproduce.published else "."))
+        sections.append(s)
+    if comp:
+        s = Section("Simulated against published", f"Published values: {problem.reproduce.source}",
+                    anchor="published")
+        s.table("Every published number", ["controller", "case", "quantity", "at", "simulated", "published",
+                                           "simulated / published"],
+                [[c["label"], case_name(c["record"], c["pga_g"]), c["metric"], c["at"], fmt(c["simulated"], 4),
+                  fmt(c["published"], 4), fmt(c["ratio"], 3)] for c in comp])
+        sections.append(s)
+    return write(out / "index.html", f"studio reproduce: {results['problem']}", sections,
+                 "Every number below comes from this run (results.json beside this page).",
+                 meta=f"studio {results['studio_version']}")

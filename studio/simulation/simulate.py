@@ -23,11 +23,11 @@ import numpy as np
 
 from studio import jit
 from studio.controllers.base import RAW, CasadiController, Controller
-from studio.controllers.loop import sensed_step
+from studio.controllers.loop import applied_voltage, finite, sensed_step
 from studio.errors import StudioInputError
 from studio.models.dampers import make_damper
 from studio.models.plant import CoupledPlant
-from studio.models.structure import ShearBuilding
+from studio.models.structure import ShearBuilding, check_loop_resolution
 from studio.problem import Problem
 from studio.models.sensors import MEASUREMENT_NAMES, SensorModel
 
@@ -124,9 +124,10 @@ def _sample_function(plant: CoupledPlant, sensors: SensorModel, controller, dt: 
         return sense, advance
     loop = sensed_step(controller, sensors, v_max)
     xc = ca.SX.sym("xc", loop.size1_in(1))
-    s_next, xc_next, _, v, meas = loop(s, xc, raw)
+    s_next, xc_next, v_cmd, v, meas = loop(s, xc, raw)
     y = outputs(x, v, u[0])
-    out = ca.vertcat(y, v, meas)
+    bad = 1 - finite(v_cmd) if plant.n_v == 1 else ca.mmax(1 - finite(v_cmd))
+    out = ca.vertcat(y, v, meas, bad)  # the last: a non-finite command this sample
     return ca.Function("closed_loop_sample", [ca.vertcat(x, s, xc, v_prev), u, theta],
                        [ca.vertcat(step(x, v, u[0], u[1]), s_next, xc_next, v), out], ["carry", "u", "theta"],
                        ["carry_next", "out"])
@@ -172,18 +173,34 @@ def simulate(problem: Problem, motion: "GroundMotion", controller: Controller, *
         noise = np.random.default_rng(noise_seed).standard_normal((sensors.n_raw, N)) * sensors.noise_std()[:, None]
     U = np.vstack([ag, np.append(ag[1:], ag[-1]), noise])
     v_max = problem.v_max
+    check_resolved(plant, problem.sensors.sample_rate_hz, plant.substeps_for(substeps), problem.source)
     controller.reset()
     if isinstance(controller, CasadiController):
-        Y, V, MEAS, X = _run_compiled(plant, sensors, controller, dt, substeps, v_max, U, compiled)
+        Y, V, MEAS, X, F = _run_compiled(plant, sensors, controller, dt, substeps, v_max, U, compiled)
     else:
-        Y, V, MEAS, X = _run_python_loop(plant, sensors, controller, dt, substeps, v_max, U, compiled)
+        Y, V, MEAS, X, F = _run_python_loop(plant, sensors, controller, dt, substeps, v_max, U, compiled)
     outputs = {n: Y[i] for i, n in enumerate(plant.output_names)}
     st = problem.structure
     return SimulationResult(np.arange(N) * dt, ag, outputs, V[0] if V.shape[0] == 1 else V, MEAS, X, controller.name,
                             record=motion.name, pga_g=pga_g, dt=dt,
-                            info={"substeps": plant.substeps_for(substeps), "noise_seed": noise_seed},
+                            info={"substeps": plant.substeps_for(substeps), "noise_seed": noise_seed,
+                                  "controller_faults": int(np.count_nonzero(F)), "fault_samples": F},
                             measurement_names=sensors.measurement_names, levels=st.levels, stories=st.stories,
                             damper_names=tuple(d.name for d in problem.dampers))
+
+
+def check_resolved(plant: CoupledPlant, sample_rate_hz: float, substeps: int, source: str = "") -> None:
+    """Refuse a structure whose modes the sampled loop cannot resolve
+    (:func:`studio.models.structure.check_loop_resolution`, also run when a problem is loaded;
+    here for plants built in code, e.g. a study's stiffness variant).
+
+    The highest natural frequency of the structure must lie below the Nyquist frequency of the
+    loop (the sensors and the controller see nothing faster), and the RK4 substep ``h`` must
+    resolve the fastest eigenvalue of the state matrix (``|lambda| h <= 0.8``,
+    :data:`~studio.models.structure.RK4_MAX_LAMBDA_H`). Raises :class:`StudioInputError` naming
+    the mode and the remedy.
+    """
+    check_loop_resolution(plant.structure, sample_rate_hz, substeps, f"{source} [structure]" if source else "[structure]")
 
 
 _ROLLOUTS: dict[tuple, tuple] = {}
@@ -215,7 +232,7 @@ def _run_compiled(plant, sensors, controller, dt, substeps, v_max, U, compiled):
         carry, out = (np.asarray(a) for a in F.mapaccum("closed_loop", N)(carry0, U, np.repeat(theta[:, None], N, axis=1)))
     ny = len(plant.output_names)
     X = np.hstack([plant.initial_state()[:, None], carry[:plant.nx, :-1]])
-    return out[:ny], out[ny:ny + nv], out[ny + nv:], X
+    return out[:ny], out[ny:ny + nv], out[ny + nv:-1], X, out[-1] > 0.5
 
 
 def _run_python_loop(plant, sensors, controller, dt, substeps, v_max, U, compiled):
@@ -229,20 +246,25 @@ def _run_python_loop(plant, sensors, controller, dt, substeps, v_max, U, compile
     ny = len(plant.output_names)
     Y, V = np.empty((ny, N)), np.empty((nv, N))
     MEAS, X = np.empty((sensors.n_meas, N)), np.empty((plant.nx, N))
+    F = np.zeros(N, dtype=bool)
     raw_input = controller.reads == RAW
-    vmax = np.asarray(v_max, dtype=float).ravel()
     for k in range(N):
         # sensors first (they do not depend on the new voltage), then the controller, then the plant
         s_next, meas, raw = sense(x, s, v_prev, U[:, k], theta)
         meas = np.asarray(meas).ravel()
-        cmd = np.asarray(controller.step(np.asarray(raw).ravel() if raw_input else meas), dtype=float).ravel()
-        if cmd.size != nv:
-            raise StudioInputError(f"controller {controller.name!r} commanded {cmd.size} voltage(s), the problem has "
-                                   f"{nv} damper(s)")
-        v = np.clip(cmd, 0.0, vmax)
-        v[~np.isfinite(v)] = 0.0
+        command = controller.step(np.asarray(raw).ravel() if raw_input else meas)
+        try:
+            v, F[k] = applied_voltage(command, v_max)
+        except (TypeError, ValueError):
+            raise StudioInputError(f"controller {controller.name!r}: step() returned {command!r}, "
+                                   "not a voltage (a number, or one per damper)") from None
+        if np.size(v) != nv:
+            raise StudioInputError(f"controller {controller.name!r} commanded {np.size(v)} voltage(s), the problem "
+                                   f"has {nv} damper(s)")
+        # generated C reports its own faults (it applies 0 V itself)
+        F[k] |= bool(getattr(controller, "fault_code", 0))
         x_next, y = advance(x, v, U[:, k], theta)
         X[:, k] = x
         Y[:, k], V[:, k], MEAS[:, k] = np.asarray(y).ravel(), v, meas
         x, s, v_prev = np.asarray(x_next).ravel(), np.asarray(s_next).ravel(), v
-    return Y, V, MEAS, X
+    return Y, V, MEAS, X, F

@@ -20,6 +20,7 @@ import numpy as np
 from studio.controllers.base import MEASUREMENTS
 from studio.controllers.nmpc.estimator import Estimator
 from studio.controllers.nmpc.model import PredictionModel
+from studio.interrupts import interruptible
 from studio.settings import NMPCSettings
 
 STATUS_OK, STATUS_SHIFTED, STATUS_PASSIVE = 0, 1, 2
@@ -54,7 +55,7 @@ class NMPCIpopt:
         p = ca.SX.sym("p", m.nx + 1 + 2 * nd)  # x0, ag0, dF, v_prev
         dF, v_prev = p[m.nx + 1:m.nx + 1 + nd], p[m.nx + 1 + nd:]
         J = m.objective(p[:m.nx], p[m.nx], dF[0] if nd == 1 else dF, u, v_prev[0] if nd == 1 else v_prev)
-        opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
+        opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "show_eval_warnings": False,
                 "ipopt.max_iter": self.settings.ipopt_max_iter, "ipopt.max_cpu_time": self.settings.ipopt_budget_s,
                 "ipopt.tol": 1e-8, "ipopt.mu_strategy": "adaptive",
                 "ipopt.warm_start_init_point": "yes", "ipopt.warm_start_bound_push": 1e-9,
@@ -90,7 +91,8 @@ class NMPCIpopt:
         p = np.concatenate([z_filt[:m.nx], [z_filt[m.nx]], z_filt[m.nx + 1:m.nx + 1 + m.nd], np.ravel(v_prev)])
         t0 = time.perf_counter()
         ubx = m.v_max if m.nd == 1 else self._ub
-        sol = self.solver(x0=u0, p=p, lbx=0.0, ubx=ubx, lam_x0=lam0 if lam0 is not None else 0.0)
+        with interruptible():
+            sol = self.solver(x0=u0, p=p, lbx=0.0, ubx=ubx, lam_x0=lam0 if lam0 is not None else 0.0)
         elapsed = time.perf_counter() - t0
         return np.asarray(sol["x"]).ravel(), np.asarray(sol["lam_x"]).ravel(), self.solver.stats(), elapsed, \
             float(sol["f"])
