@@ -58,15 +58,18 @@ def test_ctrl_c_inside_ipopt_stops_it_at_once():
             solver(x0=np.full(n, -1.2))
         print("finished", solver.stats()["return_status"], flush=True)
     except KeyboardInterrupt:
-        print(f"interrupted {time.perf_counter() - t0:.3f} {interrupts.interrupted()}", flush=True)
+        # perf_counter is the system-wide monotonic clock on Linux: the parent compares it
+        print(f"interrupted {time.perf_counter() - t0:.3f} {interrupts.interrupted()} {time.perf_counter():.6f}",
+              flush=True)
     """)
     wait_line(proc, "solving")
     time.sleep(1.5)  # well inside the solve
     t_sig = time.perf_counter()
     proc.send_signal(signal.SIGINT)
     out, err = proc.communicate(timeout=60)
-    latency = time.perf_counter() - t_sig
     assert out.startswith("interrupted") and out.split()[2] == "True", out + err
+    # from the signal to the KeyboardInterrupt in the solving process (its exit is not counted)
+    latency = float(out.split()[3]) - t_sig
     assert latency < 1.5, f"IPOPT took {latency:.2f} s to stop"
     assert "KeyboardInterruptException" not in err and "WARNING" not in err
 
