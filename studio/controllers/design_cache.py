@@ -1,7 +1,8 @@
 """Designs kept on disk, so that a second ``studio simulate --controller lpv`` costs about the
 simulation.
 
-A design is stored in ``$STUDIO_CACHE/designs/`` (default ``~/.cache/studio/designs``) under a
+A design is stored in ``$STUDIO_CACHE/designs/`` (default ``~/.cache/studio/designs``; or
+``$STUDIO_DESIGN_CACHE`` when set) under a
 key made of the problem's :meth:`~studio.problem.Problem.fingerprint` (structure, damper,
 sensors, simulation and the ``[design.*]`` settings), the explicit settings of the call, the
 studio version and a hash of the source files that decide a design (synthesis, models, problem,
@@ -54,8 +55,14 @@ def _explicit(problem, settings: dict) -> dict:
     return {k: v for k, v in sorted(settings.items()) if not (hasattr(own, k) and getattr(own, k) == v)}
 
 
+def designs_dir() -> Path:
+    d = Path(os.environ["STUDIO_DESIGN_CACHE"]) if os.environ.get("STUDIO_DESIGN_CACHE") else cache_dir() / "designs"
+    d.mkdir(parents=True, exist_ok=True)
+    return d
+
+
 def lpv_path(problem, settings: dict) -> Path:
-    return cache_dir() / "designs" / f"lpv-{design_key(problem, _explicit(problem, settings))}.json"
+    return designs_dir() / f"lpv-{design_key(problem, _explicit(problem, settings))}.json"
 
 
 def _load_verified(path: Path, problem):
