@@ -37,7 +37,8 @@ def test_the_readme_session_runs(tmp_path, monkeypatch):
     assert (tmp_path / "out" / "lpv_c" / "codegen.json").exists()
     # a case plots itself
     fig = run.plot(tmp_path / "case.png")
-    assert (tmp_path / "case.png").stat().st_size > 10_000 and len(fig.axes) == 4
+    assert (tmp_path / "case.png").stat().st_size > 10_000 and len(fig.axes) == 5
+    assert fig.axes[0].get_ylabel().startswith("table acc.") and "5.25x faster" in fig.axes[0].get_title()
 
 
 def test_public_names_are_documented():

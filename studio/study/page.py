@@ -66,7 +66,7 @@ def metric_section(result, metric: str, out: Path) -> Section:
                for _, r in s.iterrows()],
               note="Changes are paired: each case against the reference's case with the same record, PGA, time scale "
                    "and plant sample; worst = the largest ratio.")
-    by = result.by_pga
+    by = result.summary_by_pga
     by = by[by["metric"] == metric] if not by.empty else by
     if not by.empty:
         pgas = sorted(by["pga_g"].unique())
