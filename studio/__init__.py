@@ -22,13 +22,15 @@ The packages, in the order data flows: :mod:`studio.models` (dampers, structure,
 plant, as CasADi expressions), :mod:`studio.problem` and :mod:`studio.settings` (the problem
 and its design settings, as data), :mod:`studio.excitation`, :mod:`studio.identification`,
 :mod:`studio.synthesis`, :mod:`studio.controllers` (runtimes), :mod:`studio.simulation`,
-:mod:`studio.metrics`, :mod:`studio.codegen`, :mod:`studio.study`, :mod:`studio.paper`
+:mod:`studio.metrics`, :mod:`studio.bound` (the clairvoyant limit of semi-active control),
+:mod:`studio.codegen`, :mod:`studio.study`, :mod:`studio.paper`
 (everything specific to the reference paper), :mod:`studio.cli`.
 """
 
 __version__ = "0.2.0"
 
 from studio.api import controller, generate_c, load_c, lpv_controller, reproduce, run_study
+from studio.bound import semi_active_bound
 from studio.controllers.base import CasadiController, Controller, PythonController
 from studio.controllers.clipped_optimal import design_clipped_optimal
 from studio.errors import SolverError, StudioError, StudioInputError
@@ -43,5 +45,5 @@ __all__ = [
     "CasadiController", "Controller", "GroundMotion", "METRICS", "Problem", "PythonController", "SolverError",
     "StudioError", "StudioInputError", "controller", "design_clipped_optimal", "design_lpv", "generate_c",
     "identify", "load_c", "load_csv", "load_problem", "load_record", "lpv_controller", "reproduce", "run_case",
-    "run_study", "simulate", "simulate_experiment",
+    "run_study", "semi_active_bound", "simulate", "simulate_experiment",
 ]

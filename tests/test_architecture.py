@@ -11,16 +11,17 @@ STUDIO = Path(__file__).resolve().parent.parent / "studio"
 
 #: the layers, bottom first; a module may import from its own layer or the ones before it
 LAYERS = [
-    {"errors", "fileio", "jit"},
+    {"errors", "fileio", "interrupts", "jit"},
     {"models"},
     {"settings"},
     {"problem"},
     {"excitation", "synthesis"},
     {"controllers"},
-    {"metrics"},
+    {"metrics", "frontier"},
     {"report"},  # names, intensity measures, figures, the HTML page, progress: presentation of the layers above
     {"simulation"},
     {"identification"},  # its chirp experiment runs in the simulator
+    {"bound"},  # the clairvoyant bound replays its optimum in the simulator
     {"codegen"},
     {"study"},
     {"paper"},

@@ -11,14 +11,22 @@ import argparse
 import sys
 
 from studio import __version__
-from studio.cli import codegen, core, design, identify, sweep
+from studio.cli import bound, codegen, core, design, identify, sweep
 from studio.errors import StudioError
 
-COMMAND_MODULES = (core, identify, design, codegen, sweep)
+COMMAND_MODULES = (core, identify, design, codegen, sweep, bound)
+
+
+class OneLineErrors(argparse.ArgumentParser):
+    """An argument parser whose errors are one line on stderr with exit status 2 (argparse's own
+    print the usage first)."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {' '.join(message.split())} (see {self.prog} --help)\n")
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = OneLineErrors(
         prog="studio", description="Semi-active MR-damper control of base-isolated structures: identify the damper, "
                                    "design controllers, simulate earthquakes, generate C, reproduce the reference paper.",
         epilog="Every command takes --problem FILE (default: the paper's testbed) and has its own --help. Bad input "
@@ -33,14 +41,17 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # argparse: --help (0) or a bad argument (2, one line printed)
+        return int(exc.code or 0)
     try:
         return int(args.handler(args) or 0)
     except StudioError as exc:
         print(f"studio {args.command}: error: {exc}".splitlines()[0], file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print("interrupted", file=sys.stderr)
+        print(f"studio {args.command}: interrupted", file=sys.stderr)
         return 130
 
 

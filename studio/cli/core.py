@@ -2,14 +2,14 @@
 
 from __future__ import annotations
 
-import json
 import sys
 from pathlib import Path
 
 import numpy as np
 
-from studio.cli.common import add_json_option, add_problem_option, add_quiet_option, controller_help
+from studio.cli.common import add_json_option, add_problem_option, add_quiet_option, controller_help, finite_json
 from studio.errors import StudioInputError
+from studio.fileio import check_output_dir, check_output_file
 from studio.problem import load_problem
 
 
@@ -82,6 +82,7 @@ def register(sub) -> None:
 def cmd_reproduce(args) -> int:
     from studio.paper.reproduce import reproduce
 
+    check_output_dir(args.out, "--out")
     reproduce(args.problem, args.out, quick=args.quick, design_damper=args.design_damper, quiet=args.quiet)
     return 0
 
@@ -89,20 +90,24 @@ def cmd_reproduce(args) -> int:
 def cmd_simulate(args) -> int:
     from studio.simulation.case import run_case
 
+    if args.plot:
+        check_output_file(args.plot, "--plot")
     problem = load_problem(args.problem)
     run = run_case(problem, args.record, args.pga, args.controller, time_scale=args.time_scale,
                    noise_seed=args.noise_seed)
+    run.require_finite()
     row = dict(run.row)
-    if row.get("shaker_exceeded"):
-        print(f"warning: {row['shaker_message']}", file=sys.stderr)
+    for w in run.warnings:
+        print(f"studio simulate: warning: {w}", file=sys.stderr)
     if args.plot:
         run.plot(Path(args.plot), f"{args.record} {args.pga:g} g")
     if args.json:
-        print(json.dumps(row))
+        print(finite_json(row))
     else:
         width = max(len(k) for k in row)
         for k, v in row.items():
-            print(f"{k:<{width}}  {v:.4g}" if isinstance(v, float) else f"{k:<{width}}  {v}")
+            if k != "warnings":
+                print(f"{k:<{width}}  {v:.4g}" if isinstance(v, float) else f"{k:<{width}}  {v}")
     return 0
 
 
@@ -111,14 +116,16 @@ def cmd_modal(args) -> int:
 
     problem = load_problem(args.problem)
     m = ShearBuilding.from_spec(problem.structure).modal()
+    # overdamped modes have no damped frequency: their damping ratio is reported as null (>= 1)
+    zetas = [float(z) if np.isfinite(z) else None for z in m.damping_ratios]
     if args.json:
-        print(json.dumps({"frequencies_hz": m.frequencies_hz.tolist(), "damping_ratios": m.damping_ratios.tolist(),
-                          "undamped_frequencies_hz": m.undamped_frequencies_hz.tolist()}))
+        print(finite_json({"frequencies_hz": m.frequencies_hz.tolist(), "damping_ratios": zetas,
+                           "undamped_frequencies_hz": m.undamped_frequencies_hz.tolist()}))
     else:
         print(f"{problem.name}: modes of the structure without damper")
         print(" mode  frequency (Hz)  damping ratio (%)")
-        for i, (f, z) in enumerate(zip(m.frequencies_hz, m.damping_ratios)):
-            print(f" {i + 1:4d}  {f:14.3f}  {100 * z:17.3f}")
+        for i, (f, z) in enumerate(zip(m.frequencies_hz, zetas)):
+            print(f" {i + 1:4d}  {f:14.3f}  " + (f"{100 * z:17.3f}" if z is not None else f"{'overdamped':>17}"))
     return 0
 
 
@@ -138,7 +145,7 @@ def cmd_records(args) -> int:
                      "played_arias_m_s": played["arias_m_s"],
                      "cases_pga_g": [c.pga_g for c in problem.cases if c.record == name]})
     if args.json:
-        print(json.dumps(rows))
+        print(finite_json(rows))
     else:
         print(f"{problem.name}: records played {ts:g}x faster; Arias intensity and 5-95 % duration as played, "
               "at the recorded PGA")
@@ -167,7 +174,7 @@ def cmd_passive_sweep(args) -> int:
     sweep = passive_sweep(problem, record=args.record, pga_g=args.pga, progress=progress)
     progress.close()
     if args.json:
-        print(json.dumps(sweep.as_dict()))
+        print(finite_json(sweep.as_dict()))
     else:
         print("peak 2nd-floor acceleration (cm/s^2) by voltage")
         print("  pga  " + " ".join(f"{v:6g}V" for v in sweep.voltages_v) + "   best")
@@ -188,7 +195,7 @@ def cmd_fit_time_scale(args) -> int:
     fit = fit_time_scale(problem, candidates, progress=progress)
     progress.close()
     if args.json:
-        print(json.dumps(fit.as_dict()))
+        print(finite_json(fit.as_dict()))
     else:
         print(f"best time scale {fit.best:g}, RMS log residual {fit.best_residual:.3f}")
         for m, r in fit.ratios.items():

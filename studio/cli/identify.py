@@ -11,13 +11,16 @@ measured layout, to try the first command on.
 
 from __future__ import annotations
 
-import json
+import math
 import sys
 import warnings
 from pathlib import Path
 
-from studio.cli.common import add_problem_option
+import numpy as np
+
+from studio.cli.common import add_problem_option, finite_json
 from studio.errors import StudioInputError
+from studio.fileio import check_output_file
 
 UNITS = {"f_a": "N", "f_b": "N/V", "c_0": "N s/m", "c_0v": "N s/(m V)", "v_0": "m/s"}
 
@@ -86,6 +89,11 @@ def _nan_rows(data) -> int:
     return len(data.info.get("dropped_lines", []))
 
 
+def _finite_or_none(d: dict) -> dict:
+    """A start's record with the values of a failed start (NaN RMS) as null."""
+    return {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in d.items()}
+
+
 def run_identify(args) -> int:
     from studio.identification.api import compare_models
     from studio.identification.figure import fit_figure
@@ -93,21 +101,28 @@ def run_identify(args) -> int:
     from studio.identification.signals import load_csv
     from studio.identification.uncertainty import IdentifiabilityWarning
 
-    problem = _problem(args)
     if args.starts is not None and args.starts < 1:
         raise StudioInputError(f"--starts must be >= 1, got {args.starts}")
     if args.max_iter is not None and args.max_iter < 1:
         raise StudioInputError(f"--max-iter must be >= 1, got {args.max_iter}")
     data_path = Path(args.data)
+    # files only where the user asks, each checked before any work starts
+    out = check_output_file(args.out, "--out") if args.out else None
+    figure = None if args.no_figure else (
+        check_output_file(args.figure, "--figure") if args.figure
+        else check_output_file(out.with_suffix(".png"), "--figure") if out else None)
+    problem = _problem(args)
     data = load_csv(data_path, drop_nan=args.drop_nan)
-    out = Path(args.out) if args.out else None  # files only where the user asks
-    figure = None if args.no_figure else (Path(args.figure) if args.figure else out.with_suffix(".png") if out else None)
     ipopt = {"max_iter": args.max_iter} if args.max_iter else None
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", IdentifiabilityWarning)
         cmp = compare_models(data, problem, starts=args.starts, seed=args.seed, min_speed=args.min_speed,
                              guard_s=args.guard, ipopt_options=ipopt)
     fit, other = (cmp.modified, cmp.standard) if args.model == "modified-bingham" else (cmp.standard, cmp.modified)
+    errors = np.array(list(fit.std_errors.values()), dtype=float)
+    if fit.stats.rank < len(fit.params) or not np.all(np.isfinite(errors)):
+        raise StudioInputError(f"{data_path}: the data do not determine the {fit.model} parameters, nothing written: "
+                               + "; ".join(fit.warnings or ["unbounded standard errors"]))
     doc = {**fit.params, "rms_n": fit.rms_n, "model": fit.model, "units": {k: UNITS[k] for k in fit.params},
            "nrms": fit.nrms, "std_errors": fit.std_errors,
            "correlation": fit.as_dict()["correlation"], "condition_number": fit.stats.condition_number,
@@ -118,11 +133,12 @@ def run_identify(args) -> int:
            "nan_rows": _nan_rows(data),
            "comparison": {"model": other.model, "params": other.params, "rms_n": other.rms_n},
            "rms_improvement_pct": cmp.rms_improvement_pct,
-           "starts": [s.as_dict() for s in cmp.modified.starts], "best_start": cmp.modified.best_start,
+           "starts": [_finite_or_none(s.as_dict()) for s in cmp.modified.starts],
+           "best_start": cmp.modified.best_start,
            "figure": str(figure) if figure else None}
+    text = finite_json(doc, indent=2)
     if out is not None:
-        out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(json.dumps(doc, indent=2) + "\n")
+        out.write_text(text + "\n")
     if figure is not None:
         fit_figure(cmp.data, [cmp.modified, cmp.standard], figure, mode_hz=second_mode_hz(problem),
                    title=f"Identification: {data_path.name}")
@@ -130,7 +146,7 @@ def run_identify(args) -> int:
         if issubclass(w.category, IdentifiabilityWarning):
             print(f"studio identify: warning: {w.message}", file=sys.stderr)
     if args.json:
-        print(json.dumps(doc, indent=2))
+        print(text)
     else:
         print(f"{fit.model} ({fit.method}) fitted to {fit.n_samples} of {cmp.data.n} samples "
               f"({doc['form']} form, {data_path})")
@@ -147,6 +163,7 @@ def run_experiment(args) -> int:
     from studio.identification.experiment import NoiseLevels, simulate_experiment
     from studio.identification.signals import write_csv
 
+    check_output_file(args.out, "OUT.csv")
     problem = _problem(args)
     noise = NoiseLevels() if args.noise_free else None
     exp = simulate_experiment(problem, truth=args.truth, noise=noise, noise_seed=args.noise_seed,

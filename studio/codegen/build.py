@@ -57,6 +57,9 @@ def compile_strict(sources, output: Path, extra: list[str] = (), cwd: Path | Non
 def _key(directory: Path, manifest: dict, flags: list[str]) -> str:
     h = hashlib.sha256()
     for f in manifest["files"]["sources"] + manifest["files"]["headers"]:
+        if not (directory / f).is_file():
+            raise StudioInputError(f"{directory}: the generated file {f} listed in codegen.json is missing "
+                                   "(regenerate the folder with studio codegen)")
         h.update((directory / f).read_bytes())
     h.update(" ".join([compiler(), *STRICT_CFLAGS, *flags]).encode())
     return h.hexdigest()[:20]
@@ -197,6 +200,10 @@ class GeneratedController:
 
         dll = ctypes.CDLL(str(self.library))
         self._dll = dll
+        built = ctypes.c_uint.in_dll(dll, f"{cname}_real_bytes").value
+        if built != ctypes.sizeof(creal):
+            raise BuildError(f"{self.library}: built with {built}-byte reals, loaded as {self.real} "
+                             f"({ctypes.sizeof(creal)} bytes)")
         self._init = getattr(dll, f"{cname}_init")
         self._step = getattr(dll, f"{cname}_step")
         self._size = getattr(dll, f"{cname}_state_size")

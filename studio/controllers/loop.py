@@ -9,6 +9,7 @@ offers for code generation, ``codegen_pieces``) and saturates to :func:`voltage_
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import casadi as ca
@@ -34,10 +35,31 @@ def voltage_range(v_max: float) -> tuple[float, float]:
     return 0.0, float(v_max)
 
 
+#: the voltage applied when a controller's command is NaN or infinite (V): the damper's passive,
+#: least-force state, as generated C applies on a fault
+SAFE_VOLTAGE = 0.0
+
+
+def finite(v):
+    """1 where ``v`` is finite, 0 where it is NaN or +-inf (CasADi expression)."""
+    return ca.fabs(v) < ca.inf
+
+
 def saturate(v, v_max: float):
-    """The command clipped to :func:`voltage_range` (CasADi or float)."""
+    """The command clipped to :func:`voltage_range`; a NaN or infinite command gives
+    :data:`SAFE_VOLTAGE` (CasADi expression)."""
     lo, hi = voltage_range(v_max)
-    return ca.fmin(ca.fmax(v, lo), hi)
+    return ca.if_else(finite(v), ca.fmin(ca.fmax(v, lo), hi), SAFE_VOLTAGE)
+
+
+def applied_voltage(v_cmd: float, v_max: float) -> tuple[float, bool]:
+    """``(voltage, fault)`` of a command from a Python controller: clipped to
+    :func:`voltage_range`, or :data:`SAFE_VOLTAGE` with ``fault=True`` if it is not a finite number."""
+    v = float(v_cmd)
+    if not math.isfinite(v):
+        return SAFE_VOLTAGE, True
+    lo, hi = voltage_range(v_max)
+    return min(max(v, lo), hi), False
 
 
 def sensor_stage(sensors: SensorModel) -> Stage:
@@ -62,7 +84,8 @@ def loop_stages(controller: CasadiController, sensors: SensorModel, split: bool 
 
 def sensed_step(controller: CasadiController, sensors: SensorModel, v_max: float) -> ca.Function:
     """``(s, xc, raw[4]) -> (s_next, xc_next, v_cmd, v, meas)``: :func:`loop_stages` (unsplit)
-    evaluated in order, and the command ``v_cmd`` saturated to ``v`` (V)."""
+    evaluated in order, and the command ``v_cmd`` saturated to ``v`` (V; :data:`SAFE_VOLTAGE` if
+    ``v_cmd`` is not finite)."""
     sf = controller.step_function
     buffers = {"sensors": ca.SX.sym("s", sensors.n_states), "controller": ca.SX.sym("xc", sf.size1_in(0)),
                "raw": ca.SX.sym("raw", N_RAW)}

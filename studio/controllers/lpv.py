@@ -90,6 +90,7 @@ class LPVRuntime:
     zero_velocity_threshold: float = ZERO_VELOCITY_THRESHOLD
     mirror: np.ndarray | None = None     # (n,) state signs +-1
     transform: np.ndarray | None = None  # (n, n)
+    rate_bound: float = float("inf")     # m/s^2, the design's bound on |d rho/dt|
 
     @property
     def n_states(self) -> int:
@@ -103,7 +104,7 @@ class LPVRuntime:
     def to_dict(self) -> dict:
         out = {k: (getattr(self, k).tolist() if isinstance(getattr(self, k), np.ndarray) else getattr(self, k))
                for k in ("rho_grid", "Ad", "Bd", "Cd", "Dd", "L", "dt", "v_max", "zero_velocity_threshold",
-                         "mirror", "transform")}
+                         "mirror", "transform", "rate_bound")}
         return out
 
     @classmethod
@@ -111,7 +112,8 @@ class LPVRuntime:
         arr = {k: np.asarray(d[k], dtype=float) for k in ("rho_grid", "Ad", "Bd", "Cd", "Dd", "L")}
         opt = {k: (np.asarray(d[k], dtype=float) if d.get(k) is not None else None) for k in ("mirror", "transform")}
         return cls(**arr, dt=float(d["dt"]), v_max=float(d["v_max"]),
-                   zero_velocity_threshold=float(d["zero_velocity_threshold"]), **opt)
+                   zero_velocity_threshold=float(d["zero_velocity_threshold"]), **opt,
+                   rate_bound=float(d.get("rate_bound", float("inf"))))
 
 
 #: Largest relative interpolation error of the tables (2-norm of the interpolated discrete
@@ -284,7 +286,8 @@ def runtime_from_design(design, dt: float, v_max: float, grid_points: int | None
     Ad, Bd, Cd, Dd, L = (np.asarray(a, dtype=TABLE_DTYPE).astype(float) for a in (
         np.einsum("ij,gjk,kl->gil", Ti, Ad, T), np.einsum("ij,gjk->gik", Ti, Bd), np.einsum("gij,jk->gik", Cd, T),
         Dd, np.einsum("ij,gjk->gik", Ti, L)))
-    return LPVRuntime(rho, Ad, Bd, Cd, Dd, L, dt, v_max, zero_velocity_threshold, mirror, T)
+    return LPVRuntime(rho, Ad, Bd, Cd, Dd, L, dt, v_max, zero_velocity_threshold, mirror, T,
+                      float(getattr(design, "rate_bound", float("inf"))))
 
 
 #: Half-width (m/s) of the grid interval that straddles rho = 0: the input matrix has the Coulomb
@@ -478,6 +481,14 @@ class LPVController(CasadiController):
         self.codegen_pieces = (
             (table_function(runtime), ("meas",), ("tables",), "tables", kernel),
             (update_function(runtime), ("controller", "meas", "tables"), ("controller_next", "v"), "update", None))
+
+    @property
+    def scheduling(self) -> dict:
+        """What the design assumed of its scheduling parameter: the measurement it is
+        (``channel``, an index into :data:`MEASUREMENT_NAMES`), its range ``rho_max`` (m/s) and
+        ``rate_bound`` (m/s^2); the case runner checks a run against them."""
+        return {"channel": RHO, "rho_max": float(np.max(np.abs(self.runtime.rho_grid))),
+                "rate_bound": self.runtime.rate_bound}
 
 
 def interpolation_error(design, runtime: LPVRuntime, factor: int = 10) -> dict:

@@ -19,6 +19,7 @@ from __future__ import annotations
 import json
 import os
 import resource
+import sys
 import time
 from pathlib import Path
 
@@ -26,7 +27,7 @@ import numpy as np
 
 from studio import __version__
 from studio.errors import StudioInputError
-from studio.fileio import json_default
+from studio.fileio import check_output_dir, json_default, staged_dir
 from studio.metrics import j_indices
 from studio.paper import baselines, codegen, identification, lpv, nmpc, report, robustness
 from studio.paper import published as paper
@@ -138,14 +139,26 @@ def reproduce(problem: Problem | str | Path | None = None, out: str | Path = "re
     -------
     dict
         The contents of ``results.json``.
+
+    The run is written into a staging folder beside ``out`` and moved to ``out`` when it is
+    complete (:func:`studio.fileio.staged_dir`): ``out`` holds one complete run, and an
+    interrupted run leaves ``out`` as it was and a ``<out>.incomplete-*`` folder that says so.
     """
     problem = problem if isinstance(problem, Problem) else load_problem(problem)
     if design_damper not in DESIGN_DAMPERS:
         raise StudioInputError(f"design_damper must be one of {', '.join(DESIGN_DAMPERS)}, got {design_damper!r}")
     if not problem.cases:
         raise StudioInputError(f"{problem.source}: the problem has no [[cases]] to reproduce")
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    target = check_output_dir(out)
+    # written into a staging folder beside the target, moved into place only when complete
+    with staged_dir(target, "reproduce run") as work:
+        results = _reproduce_into(problem, work, quick, design_damper, quiet)
+    if not quiet:
+        print(f"[studio] moved the complete run to {target}", file=sys.stderr, flush=True)
+    return results
+
+
+def _reproduce_into(problem: Problem, out: Path, quick: bool, design_damper: str, quiet: bool) -> dict:
     t_start = time.perf_counter()
     cpu_start = time.process_time()
     r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
@@ -214,6 +227,9 @@ def reproduce(problem: Problem | str | Path | None = None, out: str | Path = "re
         for record, g in pairs:
             for spec in specs:
                 run = cache.case(record, g, spec)
+                run.require_finite()
+                for w in run.warnings:
+                    prog.note(f"  warning: {case_name(record, g)} {controller_name(spec)}: {w}")
                 cases.append(dict(run.row))
                 runs[(record, g, run.row["controller"])] = run.result
         mass = problem.structure.mass
