@@ -66,8 +66,10 @@ def test_study_page_in_a_browser(reference, tmp_path):
     from studio.report.labels import controller_name
     from studio.study.page import write_page
 
+    import html as htmllib
+
     page = write_page(reference)
-    html = page.read_text()
+    html = htmllib.unescape(page.read_text())
     assert html.count("<img ") == len(list((reference.out_dir / "figures").glob("*.png"))) == 4
     assert html.count('class="takeaway"') == 3 and "Passive 8 V" in html and "passive:8" not in html
     s = reference.summary
