@@ -232,8 +232,10 @@ def test_progress_bar_without_a_terminal_prints_tenths():
         bar.update(1)
     bar.close()
     lines = buf.getvalue().splitlines()
-    assert 8 <= len(lines) <= 10 and lines[0].startswith("s: [") and "20/100 cases (20 stored)" in lines[0]
-    assert "100/100" in lines[-1]
+    # one progress display for every command: "[label section/sections] what [bar] done/total ..."
+    assert 8 <= len(lines) <= 10 and lines[0].startswith("[s 1/1] cases [")
+    assert "20/100 cases (20 stored, 0 new)" in lines[0]
+    assert "100/100 cases (20 stored, 80 new)" in lines[-2] and "done, 100 cases" in lines[-1]
 
 
 def test_problem_from_the_spec_and_outputs_without_dask(tmp_path):
