@@ -265,7 +265,10 @@ def design_summaries(specs: list[str], cache, results: dict) -> list[dict]:
         if kind == "without":
             text, designed_on = "the structure alone, damper removed", "-"
         elif kind == "passive":
-            text, designed_on = f"constant {float(spec.split(':')[1]):g} V (the paper's 'passive damping')", "-"
+            volts = spec.partition(":")[2] or f"{paper.PASSIVE_VOLTAGE_V:g}"
+            text = f"constant {volts.replace(',', ' / ')} V" + (" (the paper's 'passive damping')"
+                                                                 if volts == f"{paper.PASSIVE_VOLTAGE_V:g}" else "")
+            designed_on = "-"
         elif kind in ("lpv", "lpv_no_aw"):
             text = (f"gamma {lpv.get('gamma', float('nan')):.4f} (minimum {lpv.get('gamma_opt', float('nan')):.4f}), "
                     f"{lpv.get('grid_points')} grid points over |rho| <= {lpv.get('rho_max')} m/s, rate <= "
