@@ -196,8 +196,10 @@ def test_cli_bound_json_and_bad_input(at2_segment, capsys):
     assert main(["bound", "--record", str(at2_segment), "--pga", "0.6", "--drift-cm", "-1"]) == 2
     assert "--drift-cm" in capsys.readouterr().err
     assert main(["bound", "--record", "no-such-record", "--pga", "0.6", "--quiet"]) == 2
-    with pytest.raises(SystemExit):
-        main(["bound", "--record", str(at2_segment), "--pga", "0.6", "--drift-cm", "0.3", "--drift-of", "passive:4"])
+    # mutually exclusive options: one line, exit 2 (the CLI's argument errors)
+    assert main(["bound", "--record", str(at2_segment), "--pga", "0.6", "--drift-cm", "0.3", "--drift-of",
+                 "passive:4"]) == 2
+    assert "not allowed with" in capsys.readouterr().err
 
 
 def test_cli_bound_text_and_voltage_file(at2_segment, tmp_path, capsys):

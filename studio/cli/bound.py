@@ -18,7 +18,7 @@ def register(sub) -> None:
                                    "or --drift-cm; solved by IPOPT on the smoothed plant and replayed in the exact "
                                    "simulator. The replayed figure is the bound. Progress goes to stderr.")
     add_problem_option(p)
-    p.add_argument("--record", required=True, help="packaged record name (see `studio records`) or an AT2 file")
+    p.add_argument("--record", required=True, help="packaged record name (see 'studio records') or an AT2 file")
     p.add_argument("--pga", type=float, required=True, metavar="G", help="peak ground acceleration (g)")
     p.add_argument("--time-scale", type=float, default=None, metavar="S",
                    help="play the record S times faster (default: the problem's)")

@@ -11,8 +11,11 @@ the same fault logic: the equality tests and ``codegen_report`` compare the two.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
+import subprocess
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -115,10 +118,15 @@ def problem_summary(problem: Problem) -> dict:
 def check_problem(summary: dict, problem: Problem, source: str) -> None:
     """Raise :class:`StudioInputError` if ``problem`` samples, filters or saturates differently."""
     here = problem_summary(problem)
+    if not isinstance(summary, dict):
+        raise StudioInputError(f"{source}: field 'problem' must be a table, got {summary!r}")
     for key in ("sample_rate_hz", "lowpass_hz", "v_max"):
         if key not in summary:
             raise StudioInputError(f"{source}: missing field 'problem.{key}'")
-        if abs(float(summary[key]) - float(here[key])) > 1e-12 * max(1.0, abs(here[key])):
+        value = summary[key]
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            raise StudioInputError(f"{source}: field 'problem.{key}' must be a finite number, got {value!r}")
+        if abs(float(value) - float(here[key])) > 1e-12 * max(1.0, abs(here[key])):
             raise StudioInputError(f"{source}: field 'problem.{key}' is {summary[key]}, the problem "
                                    f"{problem.name!r} has {here[key]}")
 
@@ -200,7 +208,8 @@ def save_controller(controller: CasadiController, path: str | Path, problem: Pro
     data = {"format": CONTROLLER_FORMAT, "format_version": CONTROLLER_FORMAT_VERSION, "kind": "casadi",
             "name": controller.name, "class": type(controller).__name__, "n_meas": N_MEAS,
             "x0": np.asarray(controller.x0, dtype=float).tolist(),
-            "step_function": controller.step_function.serialize(),
+            "step_function": (serialized := controller.step_function.serialize()),
+            "step_function_sha256": hashlib.sha256(serialized.encode()).hexdigest(),
             "problem": problem_summary(problem) if problem is not None else None, "meta": meta or {}}
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -227,6 +236,7 @@ def read_controller_file(path: str | Path) -> tuple[CasadiController, dict]:
         raise StudioInputError(f"{path}: field 'x0' is not a list of numbers") from None
     if not np.all(np.isfinite(x0)):
         raise StudioInputError(f"{path}: field 'x0' contains NaN or inf")
+    _check_serialized(path, data)
     try:
         f = ca.Function.deserialize(str(data["step_function"]))
     except RuntimeError as exc:
@@ -238,6 +248,26 @@ def read_controller_file(path: str | Path) -> tuple[CasadiController, dict]:
         raise StudioInputError(f"{path}: field 'x0' has {x0.size} entries, the step function's state has "
                                f"{f.size1_in(0)}")
     return CasadiController(str(data["name"]), f, x0), data
+
+
+def _check_serialized(path: Path, data: dict) -> None:
+    """CasADi's deserializer can crash the process on damaged input: the step function is
+    handed to it only if it matches the checksum written with it, or (files without one) if a
+    separate process deserialised it without crashing."""
+    text = data["step_function"]
+    if not isinstance(text, str):
+        raise StudioInputError(f"{path}: field 'step_function' must be a string (a serialised CasADi Function)")
+    digest = data.get("step_function_sha256")
+    if digest is not None:
+        if digest != hashlib.sha256(text.encode()).hexdigest():
+            raise StudioInputError(f"{path}: field 'step_function' does not match its checksum "
+                                   "'step_function_sha256': the file is damaged")
+        return
+    probe = subprocess.run([sys.executable, "-c", "import sys, casadi; casadi.Function.deserialize(sys.stdin.read())"],
+                           input=text, capture_output=True, text=True)
+    if probe.returncode != 0:
+        raise StudioInputError(f"{path}: field 'step_function' is not a serialised CasADi Function (it cannot be "
+                               "read back)")
 
 
 def load_controller(path: str | Path, problem: Problem | None = None) -> CasadiController:
