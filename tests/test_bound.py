@@ -18,8 +18,8 @@ from studio.excitation import GroundMotion, load_record, suite
 from studio.metrics import case_metrics
 from studio.models.plant import CoupledPlant
 from studio.problem import Case
-from studio.simulation import prepare_motion, run_case
-from studio.simulation import simulate
+from studio.simulation import prepare_motion, run_case, simulate
+from studio.simulation.case import CHECKS
 
 PGA = 0.6
 
@@ -67,6 +67,9 @@ def test_replay_is_the_exact_simulator_within_the_drift_limit(problem, segment, 
     assert again["peak_drift_cm"] == pytest.approx(peak.peak_drift_cm, rel=1e-12)
     assert peak.voltage.min() >= 0 and peak.voltage.max() <= problem.damper.v_max
     assert peak.intervals == motion.resampled(problem.sensors.dt).n
+    # and it carries the same checks as any case
+    assert set(CHECKS) <= set(peak.checks)
+    assert peak.checks["controller_faults"] == 0 and not peak.checks["stroke_exceeded"]
 
 
 def test_optimal_voltage_is_not_a_constant(peak):

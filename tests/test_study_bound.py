@@ -39,6 +39,7 @@ def test_bound_tasks_run_store_resume_and_rate_the_controllers(client, tmp_path)
             assert b["peak_acc2_cm_s2"] < c["peak_acc2_cm_s2"]
             assert b["peak_drift_cm"] <= c["peak_drift_cm"] * (1 + 1e-4)
             assert abs(b["bound_replay_gap_pct"]) < 5.0 and b["bound_ipopt_iterations"] > 0  # the accepted gap
+            assert b["controller_faults"] == 0 and not b["stroke_exceeded"]
         assert rows.loc[(rec, "passive:4"), "efficiency"] == pytest.approx(0.0, abs=1e-9)
         eff = rows.loc[(rec, "clipped_optimal"), "efficiency"]
         assert np.isnan(eff) or eff < 1  # nan where its drift lies outside the passive range

@@ -39,6 +39,7 @@ from studio.models.structure import ShearBuilding
 from studio.problem import Problem
 from studio.simulation import prepare_motion, run_case
 from studio.simulation import SimulationResult, build_plant, simulate
+from studio.simulation.case import CHECKS
 from studio.controllers.passive import Passive
 from studio.models.dampers import make_damper
 
@@ -114,6 +115,8 @@ class BoundResult:
     ipopt_iterations : IPOPT iterations, summed over the solves
     ipopt_status : IPOPT's return status of the last solve
     v_max : the voltage limit (V)
+    checks : the replay's :data:`studio.simulation.case.CHECKS` flags and ``warnings`` (stroke,
+        shaker, the PGA the loop sees), as for any case
     solves : how many solves the drift verification took
     seconds : wall time of everything (s); ``timings`` splits it
     time, voltage : the optimal voltage history (s, V)
@@ -141,6 +144,7 @@ class BoundResult:
     timings: dict
     settings: BoundSettings
     v_max: float
+    checks: dict
     time: np.ndarray = field(repr=False)
     voltage: np.ndarray = field(repr=False)
     replay: SimulationResult = field(repr=False)
@@ -225,7 +229,7 @@ class BoundResult:
                "timings_s": self.timings,
                "settings": {"substeps": self.settings.transcription.substeps, "delta_m_s": self.settings.transcription.delta,
                             "tol": self.settings.tol},
-               "metrics": dict(self.metrics)}
+               "metrics": dict(self.metrics), "checks": dict(self.checks)}
         if with_voltage:
             out["voltage_v"] = self.voltage.tolist()
         return out
@@ -378,9 +382,10 @@ def semi_active_bound(problem: Problem, record: str | GroundMotion, pga_g: float
         say(f"IPOPT: {status} in {n_iter} iterations, solver's figure {solver_value:.2f} cm/s^2")
         t0 = time.perf_counter()
         V = np.clip(ms.unpack(nlp.w)[1], 0.0, v_max)
-        replay = simulate(problem, motion, VoltageSchedule(V, name="bound"), plant=plant, pga_g=pga_g)
+        run = run_case(problem, record, pga_g, VoltageSchedule(V, name="bound"), time_scale=time_scale, plant=plant)
+        replay = run.result
         timings["replay_s"] = timings.get("replay_s", 0.0) + time.perf_counter() - t0
-        metrics = case_metrics(replay)
+        metrics = dict(run.metrics)
         say(f"replay: {metrics[metric]:.2f} cm/s^2 at {metrics['peak_drift_cm']:.4f} cm peak drift "
             f"(limit {D_cm:.4f} cm)")
         if metrics["peak_drift_cm"] <= D_cm * (1 + settings.drift_rtol):
@@ -407,7 +412,8 @@ def semi_active_bound(problem: Problem, record: str | GroundMotion, pga_g: float
                        replay_gap_pct=float(gap), metrics=metrics, warm_start_voltage_v=float(start["voltage_v"]),
                        passive=frontier, intervals=ms.N, ipopt_iterations=nlp.iterations, ipopt_status=status,
                        solves=solves, seconds=seconds, timings={k: round(v, 3) for k, v in timings.items()},
-                       settings=settings, v_max=float(v_max), time=replay.time.copy(), voltage=V, replay=replay)
+                       settings=settings, v_max=float(v_max), checks={k: run.row[k] for k in CHECKS},
+                       time=replay.time.copy(), voltage=V, replay=replay)
 
 
 def _drift_limit(problem: Problem, record, pga_g: float, drift_cm: float | None, drift_of: str | None,

@@ -61,6 +61,8 @@ def cmd_bound(args) -> int:
         path = Path(args.voltage_csv)
         lines = ["time_s,voltage_v"] + [f"{t:.6f},{v:.6f}" for t, v in zip(result.time, result.voltage)]
         path.write_text("\n".join(lines) + "\n")
+    for warning in result.checks.get("warnings", []):
+        print(f"warning: {warning}", file=sys.stderr)
     figures = result.as_dict()
     if args.json:
         print(json.dumps(figures))

@@ -21,7 +21,7 @@ from studio.controllers.base import Controller
 from studio.controllers.registry import resolve
 from studio.errors import StudioError
 from studio.excitation import GroundMotion
-from studio.metrics import METRICS, case_metrics
+from studio.metrics import METRICS
 from studio.problem import Problem
 from studio.simulation.case import run_case
 from studio.simulation.variants import apply_variant, variant_plant
@@ -115,8 +115,8 @@ def run_bound_case(problem: Problem, motion: GroundMotion, case: StudyCase, task
         settings = BoundSettings(TranscriptionSettings(task.objective, task.substeps, task.delta_m_s))
         result = semi_active_bound(perturbed, motion, case.pga_g, drift_cm=ref_row["peak_drift_cm"],
                                    time_scale=case.time_scale, settings=settings)
-        metrics = case_metrics(result.replay)
-        row.update(metrics)
+        row.update(result.metrics)
+        row.update(check_columns(result.checks))
         row.update(status="ok", error="", controller_name="bound",
                    duration_s=float(result.time[-1]) if result.time.size else 0.0,
                    bound_drift_limit_cm=result.drift_limit_cm, bound_solver_cm_s2=result.solver_cm_s2,
@@ -125,6 +125,7 @@ def run_bound_case(problem: Problem, motion: GroundMotion, case: StudyCase, task
                    bound_seconds=result.seconds)
     except StudioError as exc:
         row.update({k: float("nan") for k in (*METRICS, *BOUND_COLUMNS)})
+        row.update(check_columns({}))
         row.update(status="error", error=f"{type(exc).__name__}: {exc}", controller_name="bound",
                    duration_s=float("nan"))
     row["wall_s"] = time.perf_counter() - t0
