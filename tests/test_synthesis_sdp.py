@@ -64,7 +64,7 @@ def test_a_rust_panic_inside_clarabel_is_a_solver_failure(monkeypatch):
     from studio.errors import SolverError
     from studio.synthesis.sdp import _rust_panics
 
-    panic, = _rust_panics()
+    panic = _rust_panics()[0]  # (each pyo3 extension loaded has its own PanicException class)
 
     class Panics:
         def __init__(self, *args):
