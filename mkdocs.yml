@@ -41,5 +41,6 @@ nav:
       - LPV controller at 500 Hz: lpv-runtime.md
       - Generated C on a microcontroller: embedded.md
       - Robustness: robustness.md
+      - "How good can it get? The bound": bound.md
       - Studies on a Dask cluster: dask-cluster.md
       - "Nothing silently wrong: errors, faults, interrupts": reliability.md
