@@ -83,6 +83,7 @@ def test_an_interrupted_run_leaves_the_target_and_says_it_is_incomplete(tmp_path
     ["reproduce", "--out", "FILE"],
     ["reproduce", "--out", "MISSING/results"],
     ["sweep", "SPEC", "--out", "FILE"],
+    ["bound", "--record", "el-centro", "--pga", "0.2", "--voltage-csv", "MISSING/v.csv"],
 ])
 def test_every_command_checks_its_outputs_before_working(argv, tmp_path, capsys):
     (tmp_path / "file.txt").write_text("an existing file")

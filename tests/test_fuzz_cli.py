@@ -19,7 +19,7 @@ from studio.cli import build_parser, main
 pytestmark = pytest.mark.fuzz
 
 COMMANDS = ["reproduce", "simulate", "modal", "records", "passive-sweep", "fit-time-scale", "identify",
-            "identify-experiment", "design", "codegen", "sweep"]
+            "identify-experiment", "design", "codegen", "sweep", "bound"]
 OPTIONS = ["--problem", "--out", "--quick", "--record", "--pga", "--time-scale", "--controller", "--noise-seed",
            "--json", "--plot", "--model", "--starts", "--seed", "--max-iter", "--min-speed", "--guard", "--grid",
            "--rho-max", "--rate-bound", "--solver", "--workers", "--batch-size", "--name", "--single", "lpv", "-h"]

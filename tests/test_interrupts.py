@@ -186,3 +186,20 @@ def test_no_handler_catches_keyboard_interrupt():
                                                           and rel != "studio/cli/__init__.py"):
                 offenders.append(f"{rel}:{node.lineno}")
     assert offenders == [], offenders
+
+
+def test_ctrl_c_during_the_semi_active_bound_exits_130(tmp_path):
+    """The bound is one long IPOPT solve (with a Python iteration callback): one Ctrl-C stops it."""
+    proc = start(_cli(["bound", "--record", "northridge", "--pga", "0.7", "--drift-of", "passive:4", "--substeps", "4"]))
+    wait_line(proc, "ready")
+    deadline = time.time() + 120
+    line = ""
+    while "IPOPT iteration" not in line and time.time() < deadline:  # inside the solve
+        line = proc.stderr.readline()
+        assert line or proc.poll() is None, "the bound ended before IPOPT started"
+    t_sig = time.perf_counter()
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    latency = time.perf_counter() - t_sig
+    assert proc.returncode == 130 and err.splitlines()[-1] == "studio bound: interrupted", err[-500:]
+    assert "Traceback" not in err and "KeyboardInterruptException" not in err and latency < 2.0

@@ -32,6 +32,7 @@ from studio.bound.transcription import MultipleShooting, TranscriptionSettings
 from studio.controllers.open_loop import VoltageSchedule
 from studio.errors import SolverError, StudioInputError
 from studio.excitation import GroundMotion
+from studio.interrupts import interruptible
 from studio.frontier import PassiveFrontier, efficiency, passive_frontier
 from studio.metrics import CM, METRIC_NAMES, case_metrics
 from studio.models.plant import CoupledPlant
@@ -473,7 +474,8 @@ class _BoundNLP:
         t0 = time.perf_counter()
         solver = ca.nlpsol("semi_active_bound", "ipopt", ms.nlp, opts)
         t1 = time.perf_counter()
-        sol = solver(x0=self.w, p=self.ag_nodes, **ms.bounds(self.x0, drift_limit_m, self.v_max), **warm)
+        with interruptible():  # IPOPT would swallow a first Ctrl-C
+            sol = solver(x0=self.w, p=self.ag_nodes, **ms.bounds(self.x0, drift_limit_m, self.v_max), **warm)
         self.setup_s += t1 - t0
         self.ipopt_s += time.perf_counter() - t1
         stats = solver.stats()

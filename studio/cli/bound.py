@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-import json
 import math
 import sys
 from pathlib import Path
 
-from studio.cli.common import add_problem_option
+from studio.cli.common import add_problem_option, finite_json
 from studio.errors import StudioInputError
+from studio.fileio import check_output_file
 
 
 def register(sub) -> None:
@@ -45,6 +45,8 @@ def cmd_bound(args) -> int:
 
     if args.drift_cm is not None and (not math.isfinite(args.drift_cm) or args.drift_cm <= 0):
         raise StudioInputError(f"--drift-cm {args.drift_cm:g}: must be a positive number of cm")
+    if args.voltage_csv:
+        check_output_file(args.voltage_csv, "--voltage-csv")
     defaults = TranscriptionSettings()
     transcription = TranscriptionSettings(
         objective=args.objective, substeps=args.substeps if args.substeps is not None else defaults.substeps,
@@ -63,7 +65,7 @@ def cmd_bound(args) -> int:
         path.write_text("\n".join(lines) + "\n")
     figures = result.as_dict()
     if args.json:
-        print(json.dumps(figures))
+        print(finite_json(figures))
         return 0
     what = "peak" if result.objective == "peak" else "RMS"
     vs = figures["voltage"]
