@@ -19,7 +19,9 @@ def test_a_study_killed_twice_completes_once_with_the_same_numbers(tmp_path, cap
     figures = bench.main(["--records", "3", "--samples", "2", "--duration", "8", "--keep", str(tmp_path)])
     killed = figures["interrupted"]
     assert figures["cases"] == 48
-    assert 0 < killed["worker_killed_at_cases"] < killed["scheduler_killed_at_cases"] < 48
+    # both kills land mid-study, the worker's first; on a loaded host no case may finish between
+    # the two kills, so the counts can be equal
+    assert 0 < killed["worker_killed_at_cases"] <= killed["scheduler_killed_at_cases"] < 48
     assert killed["workers_left_behind"] == 0
     assert figures["resume"]["reused"] == killed["stored_after_kill"]
     assert figures["resume"]["computed"] == 48 - killed["stored_after_kill"]
