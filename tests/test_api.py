@@ -37,9 +37,9 @@ def test_the_readme_session_runs(tmp_path, monkeypatch):
     assert (tmp_path / "out" / "lpv_c" / "codegen.json").exists()
     # a case plots itself
     fig = run.plot(tmp_path / "case.png")
-    # the table motion above the four responses
+    # the table motion above the four responses, the time compression in the title
     assert (tmp_path / "case.png").stat().st_size > 10_000 and len(fig.axes) == 5
-    assert "table acc" in fig.axes[0].get_ylabel()
+    assert fig.axes[0].get_ylabel().startswith("table acc.") and "5.25x faster" in fig.axes[0].get_title()
 
 
 def test_public_names_are_documented():
