@@ -53,8 +53,10 @@ def cmd_bound(args) -> int:
         delta=args.delta_mm_s * 1e-3 if args.delta_mm_s is not None else defaults.delta)
     problem = load_problem(args.problem)
 
+    stream = sys.stderr  # bound now: the solver's own stderr is held back while IPOPT runs, progress is not
+
     def progress(line: str) -> None:
-        print(f"[bound] {line}", file=sys.stderr, flush=True)
+        print(f"[bound] {line}", file=stream, flush=True)
 
     result = semi_active_bound(problem, args.record, args.pga, drift_cm=args.drift_cm, drift_of=args.drift_of,
                                time_scale=args.time_scale, settings=BoundSettings(transcription),
