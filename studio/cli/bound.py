@@ -6,7 +6,7 @@ import math
 import sys
 from pathlib import Path
 
-from studio.cli.common import add_problem_option, finite_json
+from studio.cli.common import add_case_options, add_problem_option, finite_json
 from studio.errors import StudioInputError
 from studio.fileio import check_output_file
 
@@ -18,10 +18,7 @@ def register(sub) -> None:
                                    "or --drift-cm; solved by IPOPT on the smoothed plant and replayed in the exact "
                                    "simulator. The replayed figure is the bound. Progress goes to stderr.")
     add_problem_option(p)
-    p.add_argument("--record", required=True, help="packaged record name (see 'studio records') or an AT2 file")
-    p.add_argument("--pga", type=float, required=True, metavar="G", help="peak ground acceleration (g)")
-    p.add_argument("--time-scale", type=float, default=None, metavar="S",
-                   help="play the record S times faster (default: the problem's)")
+    add_case_options(p)
     drift = p.add_mutually_exclusive_group()
     drift.add_argument("--drift-cm", type=float, default=None, metavar="D", help="peak base drift allowed (cm)")
     drift.add_argument("--drift-of", default=None, metavar="CONTROLLER",

@@ -27,6 +27,15 @@ def controller_help(prefix: str = "") -> str:
     return prefix + "; ".join(CONTROLLER_FORMS.values())
 
 
+def add_case_options(p: argparse.ArgumentParser) -> None:
+    """``--record``, ``--pga`` and ``--time-scale``: one earthquake case, as ``studio simulate``
+    and ``studio bound`` take it."""
+    p.add_argument("--record", required=True, help="a packaged record name (see 'studio records') or an AT2 file")
+    p.add_argument("--pga", type=float, required=True, metavar="G", help="peak ground acceleration (g)")
+    p.add_argument("--time-scale", type=float, default=None, metavar="S",
+                   help="play the record S times faster (default: the problem's [simulation] time_scale)")
+
+
 def add_problem_option(p: argparse.ArgumentParser) -> None:
     p.add_argument("--problem", metavar="FILE", default=None,
                    help="problem file (TOML); default: the paper's two-story testbed")

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from studio.cli.common import add_json_option, add_problem_option, add_quiet_option, controller_help, finite_json
+from studio.cli.common import add_case_options, add_json_option, add_problem_option, add_quiet_option, controller_help, finite_json
 from studio.errors import StudioInputError
 from studio.fileio import check_output_dir, check_output_file
 from studio.problem import load_problem
@@ -34,10 +34,7 @@ def register(sub) -> None:
                                    "time scale faster, the controller in the compiled 500 Hz loop; prints the "
                                    "case's metrics.")
     add_problem_option(p)
-    p.add_argument("--record", required=True, help="a packaged record name (see 'studio records') or an AT2 file")
-    p.add_argument("--pga", type=float, required=True, metavar="G", help="peak ground acceleration (g)")
-    p.add_argument("--time-scale", type=float, default=None, metavar="S",
-                   help="play the record S times faster (default: the problem's [simulation] time_scale)")
+    add_case_options(p)
     p.add_argument("--controller", default="passive:4", metavar="SPEC",
                    help=controller_help("controller spec (default: passive:4): "))
     p.add_argument("--noise-seed", type=int, default=None, metavar="N",
