@@ -96,14 +96,16 @@ def settings_as_table(settings) -> dict:
     return out
 
 
-def _check_numbers(settings, where: str, positive=(), nonneg=(), positive_int=()) -> None:
+def _check_numbers(settings, where: str, positive=(), nonneg=(), positive_int=(), optional=()) -> None:
+    """Raise naming the first field that is not a positive integer (``positive_int``), a
+    positive or a non-negative finite number; the fields in ``optional`` may also be ``None``."""
     for name in positive_int:
         value = getattr(settings, name)
         if isinstance(value, bool) or not isinstance(value, int) or value < 1:
             raise StudioInputError(f"{where}: field '{name}' must be a positive integer, got {value!r}")
     for name in tuple(positive) + tuple(nonneg):
         value = getattr(settings, name)
-        if value is None:
+        if value is None and name in optional:
             continue
         ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
         if not ok or (value <= 0 if name in positive else value < 0):
@@ -117,13 +119,20 @@ def _check_choice(settings, name: str, choices, where: str) -> None:
         raise StudioInputError(f"{where}: field '{name}' is {value!r}; known: {', '.join(choices)}")
 
 
+class _Settings:
+    """The common method of the settings dataclasses: ``replace`` returns a validated copy."""
+
+    def replace(self, **changes):
+        return dataclasses.replace(self, **changes).validate()
+
+
 LPV_OBJECTIVES = ("modal", "gamma")
 LPV_BASES = ("abs", "affine", "constant", "quadratic")
 LPV_SOLVERS = ("CLARABEL", "SCS")
 
 
 @dataclass(frozen=True)
-class LPVSettings:
+class LPVSettings(_Settings):
     """The gridded, rate-bounded LPV H-infinity design (:func:`studio.synthesis.design_lpv`).
 
     grid_points : design grid points, uniform in ``[-rho_max, rho_max]``
@@ -154,11 +163,9 @@ class LPVSettings:
     sensor_noise: float = 0.1
     solver: str = "CLARABEL"
 
-    def replace(self, **changes) -> "LPVSettings":
-        return dataclasses.replace(self, **changes).validate()
-
     def validate(self, where: str = "LPV settings") -> "LPVSettings":
         _check_numbers(self, where, positive=("rho_max", "rate_bound", "eps"), nonneg=("backoff", "sensor_noise"),
+                       optional=("eps",),
                        positive_int=("grid_points",))
         if self.grid_points < 3:
             raise StudioInputError(f"{where}: field 'grid_points' must be at least 3, got {self.grid_points}")
@@ -173,7 +180,7 @@ class LPVSettings:
 
 
 @dataclass(frozen=True)
-class IdentificationSettings:
+class IdentificationSettings(_Settings):
     """The damper identification experiment (simulated, :func:`studio.identification.simulate_experiment`)
     and its fit (:func:`studio.identification.identify`).
 
@@ -194,9 +201,6 @@ class IdentificationSettings:
     voltage_noise_v: float = 0.01
     starts: int = 20
 
-    def replace(self, **changes) -> "IdentificationSettings":
-        return dataclasses.replace(self, **changes).validate()
-
     def validate(self, where: str = "identification settings") -> "IdentificationSettings":
         _check_numbers(self, where, positive=("chirp_f0_hz", "chirp_f1_hz", "duration_s", "peak_table_acc_m_s2",
                                               "voltage_freq_hz"),
@@ -212,7 +216,7 @@ CLIPPED_FORCE_ESTIMATES = ("model", "corrected")
 
 
 @dataclass(frozen=True)
-class ClippedOptimalSettings:
+class ClippedOptimalSettings(_Settings):
     """The clipped-optimal (LQG) design (:func:`studio.controllers.clipped_optimal.design_clipped_optimal`).
 
     acc_weight, drift_weight, force_weight : dimensionless factors on Bryson's-rule weights of
@@ -232,11 +236,9 @@ class ClippedOptimalSettings:
     velocity_source: str = "measured"
     force_estimate: str = "model"
 
-    def replace(self, **changes) -> "ClippedOptimalSettings":
-        return dataclasses.replace(self, **changes).validate()
-
     def validate(self, where: str = "clipped-optimal settings") -> "ClippedOptimalSettings":
         _check_numbers(self, where, positive=("acc_weight", "force_weight", "ground_band_hz", "design_pga_g"),
+                       optional=("design_pga_g",),
                        nonneg=("drift_weight",))
         _check_choice(self, "velocity_source", CLIPPED_VELOCITY_SOURCES, where)
         _check_choice(self, "force_estimate", CLIPPED_FORCE_ESTIMATES, where)
@@ -247,7 +249,7 @@ GROUND_PREDICTIONS = ("decay", "zero", "hold")
 
 
 @dataclass(frozen=True)
-class NMPCSettings:
+class NMPCSettings(_Settings):
     """One NMPC design.
 
     Prediction model
@@ -314,35 +316,21 @@ class NMPCSettings:
     ipopt_max_iter: int = 100
     ipopt_budget_s: float = 1.0
 
-    def replace(self, **changes) -> NMPCSettings:
-        out = dataclasses.replace(self, **changes)
-        out.validate()
-        return out
-
     def passive_voltage(self, v_max: float) -> float:
         """The fallback voltage: ``passive_voltage_v``, or half of ``v_max`` when it is ``None``."""
         return 0.5 * float(v_max) if self.passive_voltage_v is None else float(self.passive_voltage_v)
 
     def validate(self, v_max: float | None = None, where: str = "NMPC settings") -> NMPCSettings:
         """Check every field; raise :class:`StudioInputError` naming the first bad one."""
-        for name in ("horizon", "interval_samples", "rk4_substeps", "qp_iterations", "ipopt_max_iter"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise StudioInputError(f"{where}: field '{name}' must be a positive integer, got {value!r}")
+        _check_numbers(self, where, positive_int=("horizon", "interval_samples", "rk4_substeps", "qp_iterations",
+                                                  "ipopt_max_iter"))
         if self.horizon < 2:
             raise StudioInputError(f"{where}: field 'horizon' must be at least 2, got {self.horizon}")
-        positive = ("smooth_delta_m_s", "acc_scale_m_s2", "drift_scale_m", "energy_scale_j", "design_pga_g",
-                    "ground_band_hz", "peak_factor", "force_error_time_s", "qp_tolerance", "ipopt_budget_s",
-                    "rate_weight")
-        nonneg = ("drift_weight", "stroke_weight", "terminal_weight", "passive_voltage_v")
-        for name in positive + nonneg:
-            value = getattr(self, name)
-            if value is None and name == "passive_voltage_v":
-                continue
-            ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
-            if not ok or (value <= 0 if name in positive else value < 0):
-                kind = "positive" if name in positive else "non-negative"
-                raise StudioInputError(f"{where}: field '{name}' must be a {kind} number, got {value!r}")
+        _check_numbers(self, where, positive=("smooth_delta_m_s", "acc_scale_m_s2", "drift_scale_m", "energy_scale_j",
+                                              "design_pga_g", "ground_band_hz", "peak_factor", "force_error_time_s",
+                                              "qp_tolerance", "ipopt_budget_s", "rate_weight"),
+                       nonneg=("drift_weight", "stroke_weight", "terminal_weight", "passive_voltage_v"),
+                       optional=("passive_voltage_v",))
         if self.ground_prediction not in GROUND_PREDICTIONS:
             raise StudioInputError(f"{where}: field 'ground_prediction' is {self.ground_prediction!r}; "
                                    f"known: {', '.join(GROUND_PREDICTIONS)}")
