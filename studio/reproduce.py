@@ -30,8 +30,8 @@ DESIGN_SECTIONS = (("identification", "studio.identify"), ("lpv", "studio.synthe
 #: run after the cases
 LATER_SECTIONS = (("robustness", "studio.robustness"), ("codegen", "studio.codegen"), ("nmpc", "studio.nmpc_report"))
 #: controllers of Tables I-II, in row order, as registry specs (lpv gets its design file)
-TABLE_CONTROLLERS = ("without", f"passive:{paper.PASSIVE_VOLTAGE_V:g}", "lpv", "lpv_no_aw", "clipped_optimal",
-                     "nmpc_ipopt", "nmpc_rti")
+TABLE_CONTROLLERS = ("without", f"passive:{paper.PASSIVE_VOLTAGE_V:g}", "lpv", "lpv_no_aw", "lpv_paper",
+                     "clipped_optimal", "nmpc_ipopt", "nmpc_rti")
 
 
 def log(msg: str) -> None:

@@ -48,6 +48,11 @@ def run_case(problem: Problem, record: str | GroundMotion, pga_g: float, control
            "controller_spec": controller if isinstance(controller, str) else setup.controller.name,
            "time_scale": float(problem.simulation.time_scale if time_scale is None else time_scale)}
     row.update(case_metrics(result))
+    bound = getattr(setup.controller, "design_rate_bound", None)
+    if bound is not None:  # an LPV controller: was its design's rate assumption true here?
+        from studio.synthesis.rate import rate_assumption
+
+        row.update(rate_assumption(result, bound).row())
     shaker = check_shaker(motion, ShakerLimits(**problem.shaker) if problem.shaker else ShakerLimits())
     row["shaker_exceeded"] = list(shaker.exceeded)
     if not shaker.ok:

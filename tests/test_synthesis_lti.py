@@ -4,12 +4,13 @@ import control
 import numpy as np
 import pytest
 
-from studio.errors import StudioInputError
+from studio.errors import SolverError, StudioInputError
 from studio.models.plant import CoupledPlant
 from studio.problem import default_problem
 from studio.synthesis import lmi
 from studio.synthesis import reconstruct as rc
-from studio.synthesis.lti import check_stabilisable_detectable, hinf_lmi
+from studio.synthesis import lti
+from studio.synthesis.lti import LTI_BACKOFF, RECONSTRUCTION_SLACK, check_stabilisable_detectable, hinf_lmi
 from studio.synthesis.scaling import make_scaling
 from studio.synthesis.weights import (
     DesignWeights,
@@ -44,21 +45,97 @@ def _hinfsyn_norm(gp):
     return control.norm(CL, p="inf")
 
 
+def _hinfsyn(gp):
+    """``(gamma, attained)`` of control.hinfsyn, or ``None`` where it fails."""
+    P = control.ss(gp.A, np.hstack([gp.B1, gp.B2]), np.vstack([gp.C1, gp.C2]),
+                   np.block([[gp.D11, gp.D12], [gp.D21, gp.D22]]))
+    try:
+        K, CL, gam, _ = control.hinfsyn(P, gp.ny, gp.nu)
+    except (ValueError, ArithmeticError):  # slycot's errors when the Riccati route fails
+        return None
+    if np.any(CL.poles().real >= 0):
+        return None
+    return float(gam), float(control.norm(CL, p="inf"))
+
+
+def _check_against_hinfsyn(gp, d):
+    """Our design is consistent (attains its gamma to 1 %) and, where hinfsyn solves (its
+    controller attains its own gamma to 1 %), matches hinfsyn's gamma to 1 %; where hinfsyn's
+    answer is inconsistent, ours is at most what its controller attains."""
+    assert d.closed_loop_norm() == pytest.approx(d.gamma, rel=1e-2)
+    ref = _hinfsyn(gp)
+    if ref is None:
+        return "hinfsyn failed"
+    gam, attained = ref
+    if abs(attained - gam) <= 1e-2 * gam:
+        assert d.gamma == pytest.approx(gam, rel=1e-2)
+        assert d.gamma >= gam * (1 - 1e-2)
+        return "matched"
+    assert d.gamma <= attained * (1 + LTI_BACKOFF + 1e-3)  # up to the back-off of the conditioning stage
+    return "hinfsyn inconsistent"
+
+
+def _augw(g, w1, w2):
+    """Mixed-sensitivity generalised plant (S weighted by ``w1``, KS by ``w2``) from python-control."""
+    P = control.ss(control.augw(g, w1, w2))
+    nu, ny = g.ninputs, g.noutputs
+    nw, nz = P.ninputs - nu, P.noutputs - ny
+    A, B, C, D = P.A, P.B, P.C, P.D
+    return GeneralizedPlant(A, B[:, :nw], B[:, nw:], C[:nz], D[:nz, :nw], D[:nz, nw:], C[nz:], D[nz:, :nw], D[nz:, nw:])
+
+
+def _textbook(name):
+    s = control.tf("s")
+    if name == "skogestad_2_11":
+        # Skogestad & Postlethwaite Example 2.11, as in python-control's robust_siso example
+        g = 200 / (10 * s + 1) / (0.05 * s + 1) ** 2
+        return _augw(g, (s / 1.5 + 10) / (s + 10 * 1e-4), control.tf(1, 1))
+    if name == "distillation":
+        # a 2 x 2 distillation-type plant (LV configuration), integrator-like performance weight
+        den = [[[75, 1], [75, 1]], [[75, 1], [75, 1]]]
+        g = control.tf([[[87.8], [-86.4]], [[108.2], [-109.6]]], den)
+        wp = (s / 2 + 0.05) / (s + 0.05 * 1e-4)
+        return _augw(g, control.append(wp, wp), control.append(control.tf(1, 1), control.tf(1, 1)))
+    if name == "unstable":
+        return _augw(1 / ((s - 1) * (0.1 * s + 1)), (s / 2 + 1) / (s + 0.01), control.tf(0.1, 1))
+    raise KeyError(name)
+
+
 def _paper_plant_at(rho, noise, penalty):
     q = CoupledPlant.from_problem(default_problem()).quasi_lpv()
     return augment(q.A(rho), q.B1, q.B2(rho), q.C2, q.D21, q.D22, DesignWeights.paper().regularised(noise, penalty))
 
 
-@pytest.mark.parametrize("index", [0, 2, 4, 8])
-def test_gamma_matches_hinfsyn_on_random_regular_plants(index):
+@pytest.mark.parametrize("index", range(10))
+def test_gamma_matches_hinfsyn_on_random_plants_stable_and_unstable(index):
+    """Odd indices are open-loop unstable (they ended in SolverError before the balancing of
+    [A B; C 0] and the conditioning stage)."""
     gp = _random_plant(index)
+    assert (np.linalg.eigvals(gp.A).real.max() > 0) == bool(index % 2)
     d = hinf_lmi(gp)
-    ref = _hinfsyn_norm(gp)
-    assert d.gamma == pytest.approx(ref, rel=1e-2)
-    # the LMI minimum cannot be worse than any stabilising controller (up to the 1e-3 back-off
-    # taken when the solver reports the minimum as inaccurate)
-    assert d.gamma <= ref * (1 + (1e-5 if d.accurate else 2e-3))
-    assert d.closed_loop_norm() <= d.gamma * (1 + 1e-3)
+    _check_against_hinfsyn(gp, d)
+    # the LMI minimum cannot be worse than any stabilising controller, up to the back-off
+    assert d.gamma <= d.solver_stats["gamma_min"] * (1 + LTI_BACKOFF) * (1 + 2 * RECONSTRUCTION_SLACK)
+
+
+@pytest.mark.filterwarnings("ignore::FutureWarning")
+@pytest.mark.parametrize("name,hinfsyn_gamma", [("skogestad_2_11", 1.3659), ("distillation", 1.7553), ("unstable", 0.7521)])
+def test_textbook_mixed_sensitivity_examples_match_hinfsyn(name, hinfsyn_gamma):
+    """Integrator-like weights (poles at 1e-3 and 5e-6 rad/s), a MIMO plant and an unstable one:
+    before, Clarabel ended in infeasible/numerical_error on the first two and the third returned
+    gamma = 324 (its controller attained 1.116)."""
+    gp = _textbook(name)
+    d = hinf_lmi(gp)
+    assert _check_against_hinfsyn(gp, d) == "matched"
+    assert d.gamma == pytest.approx(hinfsyn_gamma, rel=1e-2)
+
+
+def test_a_controller_that_does_not_attain_its_gamma_is_an_error(monkeypatch):
+    """Rebuilding at a bound 5 % above the solved one gives a controller 5 % better than the
+    reported gamma: the mismatch check turns that into an error, never a result."""
+    monkeypatch.setattr(lti, "RECONSTRUCTION_SLACK", 0.05)
+    with pytest.raises(SolverError, match="not the reported gamma"):
+        hinf_lmi(_random_plant(0))
 
 
 @pytest.mark.parametrize("reg", [0.1, 0.01])
@@ -67,9 +144,8 @@ def test_paper_plant_frozen_at_0p1_made_regular_matches_hinfsyn(reg):
     control penalty ``reg`` on u (moves the s = 0 zero of W_u off the axis)."""
     gp = _paper_plant_at(0.1, reg, reg)
     d = hinf_lmi(gp)
-    ref = _hinfsyn_norm(gp)
-    assert d.gamma == pytest.approx(ref, rel=1e-2)
-    assert d.closed_loop_norm() <= d.gamma * (1 + 1e-3)
+    _check_against_hinfsyn(gp, d)
+    assert d.gamma == pytest.approx(_hinfsyn_norm(gp), rel=1e-2)
 
 
 def test_paper_plant_nearly_singular_is_solved():

@@ -41,24 +41,13 @@ from studio.controllers.base import CasadiController
 from studio.controllers.registry import ControllerSetup, register
 from studio.errors import StudioInputError
 from studio.sensors import MEASUREMENT_NAMES, N_MEAS
+from studio.synthesis.sampled import tustin  # noqa: F401  (the runtime's discretisation, re-exported)
 
 ZERO_VELOCITY_THRESHOLD = 2.0e-3  # m/s
 #: Runtime table: 41 points a side, dense near rho = 0 (spacing 0.19 mm/s there, 15 mm/s at the ends)
 RUNTIME_GRID_POINTS = 41
 ACC2 = MEASUREMENT_NAMES.index("floor2_acc_m_s2")
 RHO = MEASUREMENT_NAMES.index("base_vel_m_s")
-
-
-def tustin(A, B, C, D, dt):
-    """Bilinear discretisation of ``(A, B, C, D)`` with period ``dt`` (s)."""
-    n = A.shape[0]
-    I = np.eye(n)
-    Minv = np.linalg.inv(I - dt / 2 * A)
-    Ad = Minv @ (I + dt / 2 * A)
-    Bd = Minv @ B * dt
-    Cd = C @ Minv
-    Dd = D + C @ Minv @ B * dt / 2
-    return Ad, Bd, Cd, Dd
 
 
 def antiwindup_gain(Ad, Cd, weight: float = 1.0) -> np.ndarray:
@@ -167,10 +156,15 @@ def step_function(runtime: LPVRuntime, name: str = "lpv_step") -> ca.Function:
 
 
 class LPVController(CasadiController):
-    """The gain-scheduled LPV controller as a compiled-simulator controller."""
+    """The gain-scheduled LPV controller as a compiled-simulator controller.
 
-    def __init__(self, runtime: LPVRuntime, name: str = "lpv"):
+    ``design_rate_bound`` (m/s^2) is the ``|rho'|`` the design assumed; the case runner reports
+    how far a simulation's real rate goes beyond it (:func:`studio.synthesis.rate.rate_assumption`).
+    """
+
+    def __init__(self, runtime: LPVRuntime, name: str = "lpv", design_rate_bound: float | None = None):
         self.runtime = runtime
+        self.design_rate_bound = design_rate_bound
         super().__init__(name, step_function(runtime, f"{name}_step"), np.zeros(runtime.n_states))
 
     def save(self, path: str | Path) -> None:
@@ -205,24 +199,27 @@ def load_design(path: str | Path):
     return LPVDesign.load(Path(path))  # a missing or malformed file raises StudioInputError
 
 
-def default_design(problem):
-    """The problem's LPV design with the documented default procedure (cached per problem)."""
+def default_design(problem, name: str = "lpv"):
+    """The problem's named LPV design (``lpv``: the studio's, ``lpv_paper``: the paper's
+    literal procedure; :class:`studio.synthesis.settings.LPVSettings`), cached per problem."""
     from studio.synthesis import design_lpv
+    from studio.synthesis.settings import LPVSettings
 
     st = problem.structure
-    key = repr((problem.source, problem.damper, problem.sensors, st.mass.tolist(), st.damping.tolist(),
+    key = repr((name, problem.source, problem.damper, problem.sensors, st.mass.tolist(), st.damping.tolist(),
                 st.stiffness.tolist(), st.damper_location.tolist(), st.ground_influence.tolist()))
     if key not in _DESIGNS:
-        _DESIGNS[key] = design_lpv(problem)
+        _DESIGNS[key] = design_lpv(problem, LPVSettings.named(name))
     return _DESIGNS[key]
 
 
-def controller_for(problem, design=None, antiwindup: bool = True, name: str = "lpv") -> LPVController:
-    design = design if design is not None else default_design(problem)
+def controller_for(problem, design=None, antiwindup: bool = True, name: str = "lpv",
+                   design_name: str = "lpv") -> LPVController:
+    design = design if design is not None else default_design(problem, design_name)
     if not getattr(design.verification, "verified", False):
         raise StudioInputError("the LPV design is not verified: refusing to run it")
     rt = runtime_from_design(design, problem.sensors.dt, problem.damper.v_max, antiwindup=antiwindup)
-    return LPVController(rt, name)
+    return LPVController(rt, name, design_rate_bound=float(design.rate_bound))
 
 
 def _factory(problem, arg):
@@ -235,5 +232,11 @@ def _factory_no_aw(problem, arg):
     return ControllerSetup("lpv_no_aw", controller_for(problem, design, antiwindup=False, name="lpv_no_aw"))
 
 
+def _factory_paper(problem, arg):
+    design = load_design(arg) if arg else None
+    return ControllerSetup("lpv_paper", controller_for(problem, design, name="lpv_paper", design_name="lpv_paper"))
+
+
 register("lpv", _factory)
 register("lpv_no_aw", _factory_no_aw)
+register("lpv_paper", _factory_paper)

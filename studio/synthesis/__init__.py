@@ -2,15 +2,19 @@
 
 Public API::
 
-    design = design_lpv(problem, grid_points=21, rho_max=0.3, rate_bound=5.0)
+    design = design_lpv(problem)                        # the studio's design ("lpv")
+    design = design_lpv(problem, LPVSettings.paper())   # the paper's procedure ("lpv_paper")
+    design = design_lpv(problem, rate_bound=10.0)       # any LPVSettings field overrides
     AK, BK, CK, DK = design.controller_matrices(rho)   # y (m/s^2) -> u (V), continuous time
     design.save("lpv_design.json"); LPVDesign.load("lpv_design.json")
 
     hinf_lmi(generalised_plant) -> LTIDesign           # LTI, cross-checked against control.hinfsyn
 
-Modules: :mod:`.weights` (weights, generalised plant), :mod:`.lmi` (eliminated LMIs),
-:mod:`.sdp` (assembly, Clarabel/SCS), :mod:`.reconstruct` (explicit controller formulas),
-:mod:`.lti`, :mod:`.lpv`, :mod:`.verify`, :mod:`.storage`, :mod:`.report` (frequency responses).
+Modules: :mod:`.settings` (the options, the named designs), :mod:`.weights` (weights, sampled
+loop, generalised plant), :mod:`.lmi` (eliminated LMIs), :mod:`.sdp` (assembly, Clarabel/SCS),
+:mod:`.reconstruct` (explicit controller formulas), :mod:`.lti`, :mod:`.lpv`, :mod:`.verify`,
+:mod:`.sampled` (the frozen sampled loop), :mod:`.rate` (rate assumption in a simulation),
+:mod:`.storage`, :mod:`.report` (frequency responses).
 """
 
 from __future__ import annotations
@@ -21,6 +25,8 @@ from pathlib import Path
 
 from studio.synthesis.lpv import LPVDesign, design_lpv
 from studio.synthesis.lti import LTIDesign, hinf_lmi
+from studio.synthesis.rate import RateCheck, rate_assumption
+from studio.synthesis.settings import LPVSettings
 from studio.synthesis.verify import Verification, verify_design
 from studio.synthesis.weights import (
     DesignWeights,
@@ -34,13 +40,16 @@ __all__ = [
     "DesignWeights",
     "GeneralizedPlant",
     "LPVDesign",
+    "LPVSettings",
     "LTIDesign",
+    "RateCheck",
     "TransferWeight",
     "Verification",
     "augment",
     "design_lpv",
     "hinf_lmi",
     "modal_band_weight",
+    "rate_assumption",
     "reproduce_section",
     "verify_design",
 ]
@@ -63,8 +72,7 @@ def reproduce_section(problem, out_dir, quick: bool = False) -> dict:
     seconds = time.perf_counter() - t0
     v = design.verification
     section = design.summary() | {
-        "grid_points": n, "verified": design.verified, "worst_frozen_norm": v.worst_frozen_norm,
-        "verification_points": v.points, "verification_seconds": v.seconds, "total_seconds": seconds,
+        "grid_points": n, "total_seconds": seconds,
         "solver_status": {k: s["status"] for k, s in design.solver_stats.items()},
         "solver_iterations": {k: s["iterations"] for k, s in design.solver_stats.items()},
     }

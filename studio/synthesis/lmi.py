@@ -24,7 +24,7 @@ are rebuilt explicitly afterwards (:mod:`studio.synthesis.reconstruct`).
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.linalg import null_space
@@ -110,6 +110,8 @@ class Handles:
     basis: Basis
     rhos: np.ndarray
     rate_bound: float
+    level: ScalarVar | None = None
+    lmi_kinds: list = field(default_factory=list)
 
     def Y_at(self, x: np.ndarray, rho: float) -> np.ndarray:
         f = self.basis.f(rho)
@@ -173,7 +175,7 @@ def default_coupling_points(bas: Basis, rhos) -> set:
 
 def build(plants, rhos, bas: Basis, rate_bound: float, mode: str = "gamma", margin: float = 1e-7,
           coupling_margin: float = 1e-7, bound: float = 1e4, normalise: bool = True,
-          masks: dict | None = None, coupling_points=None, pointwise=(),
+          masks: dict | None = None, coupling_points=None, pointwise=(), coupling_alpha: float = 1.0,
           ) -> tuple[LMIProblem, Handles]:
     """Assemble the eliminated LMIs for generalised plants ``plants[i]`` at ``rhos[i]``.
 
@@ -189,8 +191,9 @@ def build(plants, rhos, bas: Basis, rate_bound: float, mode: str = "gamma", marg
         One bound for all outputs, or one bound variable per output group (``Gw = I``).
     margin, coupling_margin : float
         Strictness margins (relative, after normalisation).
-    bound : float or None
-        ``X <= bound I`` and ``Y(rho) <= bound I``.
+    bound : float, "variable" or None
+        ``X <= bound I`` and ``Y(rho) <= bound I``; ``"variable"`` makes the bound a decision
+        variable (``Handles.level``), the objective of the conditioning stage.
     masks : dict, optional
         ``{"X": mask, "Y": [mask_k, ...]}`` structure of the variables (see :mod:`studio.synthesis.lpv`).
     coupling_points : sequence of int, optional
@@ -199,6 +202,10 @@ def build(plants, rhos, bas: Basis, rate_bound: float, mode: str = "gamma", marg
         and hold on the whole interval once they hold at its ends), every point otherwise.
     pointwise : sequence of int
         Output groups (mode ``"groups"``) that get one bound variable per grid point.
+    coupling_alpha : float
+        ``[X, alpha I; alpha I, Y] > 0`` instead of ``[X I; I Y] > 0``: with ``alpha > 1`` the
+        eigenvalues of ``X Y`` stay above ``alpha^2``, so ``I - X Y`` (the reconstruction's
+        ``M^T``) stays away from singular.
     """
     gp0 = plants[0]
     n, nw, nz = gp0.n, gp0.nw, gp0.nz
@@ -208,6 +215,9 @@ def build(plants, rhos, bas: Basis, rate_bound: float, mode: str = "gamma", marg
     ymasks = masks.get("Y") or [None] * bas.size
     Ys = [prob.symmetric(n, f"Y{k}", ymasks[k]) for k in range(bas.size)]
     npts = len(rhos)
+    level = prob.scalar("level") if isinstance(bound, str) else None
+    if isinstance(bound, str) and bound != "variable":
+        raise StudioInputError(f"unknown variable bound {bound!r}")
     if mode == "gamma":
         gains = [[prob.scalar("gamma")]]
     elif mode == "groups":
@@ -229,8 +239,10 @@ def build(plants, rhos, bas: Basis, rate_bound: float, mode: str = "gamma", marg
     if coupling_points is None:
         coupling_points = default_coupling_points(bas, rhos)
     coupling_points = {int(i) for i in coupling_points}
+    kinds: list[tuple[str, int]] = []  # (kind, grid index) of every LMI, in order
 
     def add(F, mg):
+        F.coef = {v: c for v, c in F.coef.items() if c.size}  # variables with no free entries
         if normalise:
             sc = max(np.abs(F.const).max(), max(np.abs(c).max() for c in F.coef.values()))
             F.const = F.const / sc
@@ -251,6 +263,7 @@ def build(plants, rhos, bas: Basis, rate_bound: float, mode: str = "gamma", marg
         const[n + nw:, n:n + nw] = D11; const[n:n + nw, n + nw:] = D11.T
         F = Affine(NX.T @ const @ NX)
         F.add(X, sym_term(X, NX.T @ Ex.T, np.hstack([A, B1, np.zeros((n, nz))]) @ NX))
+        kinds.append(("x", i))
         add(_plus(F, gain_aff.congruence(NX)), margin)
         # Y side, at each rate vertex
         NY = null_space(np.hstack([B2.T, np.zeros((B2.shape[1], nw)), D12.T]))
@@ -268,26 +281,37 @@ def build(plants, rhos, bas: Basis, rate_bound: float, mode: str = "gamma", marg
                 L = f * Lbase - 0.5 * rd * df * Ex.T
                 if np.any(L):
                     F.add(Yk, sym_term(Yk, NY.T @ L, Ex @ NY))
+            kinds.append(("y", i))
             add(_plus(F, Affine(gY.const.copy(), dict(gY.coef))), margin)
         if i not in coupling_points:
             continue
         # coupling [X I; I Y] > coupling_margin I, written as -[X I; I Y] <= -margin I
         E1 = np.vstack([I_n, np.zeros((n, n))])
         E2 = np.vstack([np.zeros((n, n)), I_n])
-        Fc = Affine(-np.block([[np.zeros((n, n)), I_n], [I_n, np.zeros((n, n))]]))
+        Fc = Affine(-coupling_alpha * np.block([[np.zeros((n, n)), I_n], [I_n, np.zeros((n, n))]]))
         Fc.add(X, -sym_plain(X, E1))
         for Yk, f in zip(Ys, fk):
             if f != 0:
                 Fc.add(Yk, -f * sym_plain(Yk, E2))
+        kinds.append(("coupling", i))
         prob.add_lmi(Fc, coupling_margin)
         if bound is not None:
-            Fb = Affine(-bound * I_n)
+            Fb = _upper_bound(bound, level, n)
             for Yk, f in zip(Ys, fk):
                 if f != 0:
                     Fb.add(Yk, f * sym_plain(Yk, I_n))
+            kinds.append(("bound", i))
             prob.add_lmi(Fb, 0.0)
     if bound is not None:
-        Fb = Affine(-bound * I_n)
+        Fb = _upper_bound(bound, level, n)
         Fb.add(X, sym_plain(X, I_n))
+        kinds.append(("bound", -1))
         prob.add_lmi(Fb, 0.0)
-    return prob, Handles(X, Ys, gains, mode, bas, rhos, float(rate_bound))
+    return prob, Handles(X, Ys, gains, mode, bas, rhos, float(rate_bound), level, kinds)
+
+
+def _upper_bound(bound, level, n) -> Affine:
+    """``-bound I`` (constant) or ``-level I`` (variable), to which ``X`` or ``Y`` is added."""
+    if level is None:
+        return Affine(-float(bound) * np.eye(n))
+    return Affine(np.zeros((n, n)), {level: -np.eye(n)[None]})

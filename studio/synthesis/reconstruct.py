@@ -137,9 +137,17 @@ def _tau_scale(R: np.ndarray, G: np.ndarray, F0: np.ndarray) -> float:
 
 def choose_tau(lam, q: SideQuadratics, which: str, keep: float = 0.5) -> tuple[float, float]:
     """Smallest ``tau`` with ``lam(tau) <= keep * lam(inf)`` (both negative), by bisection on
-    ``log tau``; returns ``(tau, lam(inf))``. Raises :class:`SolverError` if even the limit is
-    not negative (the eliminated LMI does not hold at this point)."""
+    ``log tau``; returns ``(tau, lam(inf))``, ``tau = nan`` when the variable does not enter (any
+    value will do). Raises :class:`SolverError` if even the limit is not negative (the eliminated
+    LMI does not hold at this point)."""
     R, G, F0 = (q.R_y, q.G_y, q.F0_y[0]) if which == "y" else (q.R_x, q.G_x, q.F0_x)
+    if np.abs(G).max() <= 1e-12 * max(np.abs(F0).max(), np.abs(R).max(), 1e-300):
+        # the controller variable does not enter (no authority, e.g. B2 = 0): any tau will do
+        lam0 = lam(q, 1.0)
+        if not lam0 < 0:
+            raise SolverError(f"controller reconstruction ({which}-side): the Schur complement is not negative "
+                              f"(eigenvalue {lam0:.3g}) and no controller variable enters it")
+        return float("nan"), lam0
     s = _tau_scale(R, G, F0)
     # lam(tau) decreases monotonically towards its limit; approach it by decades and stop once it
     # settles (further decades only add rounding error of size tau * |G|^2 * eps)

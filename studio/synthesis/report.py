@@ -53,11 +53,10 @@ def frozen_responses(design, rhos=(0.05, 0.15, 0.3), freq_hz=None, passive_volta
         r = float(r)
         h0 = _tf(q0.A(r), q0.B1, -q0.C2, -q0.D21, s)
         hv = _tf(qv.A(r), qv.B1, -qv.C2, -qv.D21, s)
-        gp = design.plant_at(r)
         AK, BK, CK, DK = design.controller_matrices(r)
-        Acl, Bcl, _, _ = gp.closed_loop(AK, BK, CK, DK)
+        Acl, Bcl, _, _, gp = design.analysis_closed_loop(r)
         nK = AK.shape[0]
-        Cy = np.hstack([gp.C2, np.zeros((1, nK))])
+        Cy = np.hstack([gp.y_true[0], np.zeros((1, nK))])  # the acceleration itself, not the filtered one
         Cu = np.hstack([DK @ gp.C2, CK])
         # y = -(absolute 2nd-floor acceleration): the transmissibility is |y / w|
         hc = _tf(Acl, Bcl[:, [0]], -Cy, np.zeros((1, 1)), s)

@@ -56,9 +56,51 @@ def identity(gp) -> Scaling:
 
 
 def make_scaling(plants, w_unit: float = 1.0, u_unit: float = 1.0, y_unit: float = 1.0,
-                 balance: bool = True) -> Scaling:
-    """Scaling for a list of generalised plants over a grid (same dimensions)."""
+                 balance: bool | str = True) -> Scaling:
+    """Scaling for a list of generalised plants over a grid (same dimensions).
+
+    ``balance``: ``True`` or ``"state"`` balances ``sum |A_i|`` (Osborne), ``"system"`` the
+    state rows and columns of ``[A B; C 0]`` in the scaled input/output units
+    (:func:`system_balancing`), ``False`` none.
+    """
     gp = plants[0]
-    state = osborne_state_scaling([p.A for p in plants]) if balance else np.ones(gp.n)
-    return Scaling(state, np.full(gp.nw, float(w_unit)), np.full(gp.nu, float(u_unit)),
-                   np.full(gp.nz, float(w_unit)), np.full(gp.ny, float(y_unit)))
+    io = Scaling(np.ones(gp.n), np.full(gp.nw, float(w_unit)), np.full(gp.nu, float(u_unit)),
+                 np.full(gp.nz, float(w_unit)), np.full(gp.ny, float(y_unit)))
+    if balance == "system":
+        state = system_balancing([io.apply(p) for p in plants])
+    elif balance:
+        state = osborne_state_scaling([p.A for p in plants])
+    else:
+        state = np.ones(gp.n)
+    return Scaling(state, io.w, io.u, io.z, io.y)
+
+
+def system_balancing(plants, iterations: int = 60) -> np.ndarray:
+    """Diagonal state scaling (powers of two) that balances the state rows and columns of
+    ``[sum |A_i|, sum |B_i|; sum |C_i|, 0]`` (Osborne's iteration on the states only, the
+    inputs and outputs kept in their units, as MATLAB's ``ssbal`` does).
+
+    Balancing ``A`` alone ignores how strongly each state is driven and seen: for plants with
+    slow (integrator-like) weights it leaves a state scaled by 1e5 against the rest, and the
+    LMIs in those coordinates end in solver breakdowns (``tests/test_synthesis_lti.py``).
+    """
+    A = sum(np.abs(np.asarray(p.A, dtype=float)) for p in plants)
+    B = sum(np.abs(np.hstack([p.B1, p.B2])) for p in plants)
+    C = sum(np.abs(np.vstack([p.C1, p.C2])) for p in plants)
+    n = A.shape[0]
+    d = np.ones(n)
+    off = A - np.diag(np.diag(A))
+    for _ in range(iterations):
+        changed = False
+        for i in range(n):
+            r = (off[i] * d / d[i]).sum() + B[i].sum() / d[i]
+            c = (off[:, i] * d[i] / d).sum() + C[:, i].sum() * d[i]
+            if r <= 0 or c <= 0:
+                continue
+            f = 2.0 ** np.round(0.5 * np.log2(r / c))
+            if f != 1.0:
+                d[i] *= f
+                changed = True
+        if not changed:
+            break
+    return d

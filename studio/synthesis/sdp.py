@@ -23,6 +23,14 @@ import scipy.sparse as sp
 from studio.errors import SolverError
 
 SOLVERS = ("CLARABEL", "SCS")
+#: Static regularisation constants Clarabel is tried with, in order (see ``_solve_with``).
+CLARABEL_REGULARISATION = (1e-7, 1e-6)
+_CLARABEL_STATUS = {"Solved": "optimal", "AlmostSolved": "optimal_inaccurate",
+                    "PrimalInfeasible": "infeasible", "DualInfeasible": "dual_infeasible",
+                    "AlmostPrimalInfeasible": "infeasible_inaccurate",
+                    "AlmostDualInfeasible": "dual_infeasible_inaccurate",
+                    "MaxIterations": "max_iterations", "MaxTime": "max_time",
+                    "NumericalError": "numerical_error", "InsufficientProgress": "insufficient_progress"}
 
 
 @dataclass(frozen=True, eq=False)
@@ -177,6 +185,7 @@ class LMIProblem:
 
     def add_lmi(self, F: Affine, margin: float = 0.0) -> None:
         """Require ``F(x) <= -margin * I``."""
+        F.coef = {v: c for v, c in F.coef.items() if c.size}  # variables without free entries
         self.lmis.append((F, float(margin)))
 
     def add_linear_le(self, terms: dict, bound: float) -> None:
@@ -265,26 +274,27 @@ class LMIProblem:
             import clarabel
 
             cones = ([clarabel.NonnegativeConeT(n_lin)] if n_lin else []) + [clarabel.PSDTriangleConeT(m) for m in sizes]
-            settings = clarabel.DefaultSettings()
-            settings.verbose = False
-            settings.max_iter = max_iter
-            settings.tol_gap_abs = tol
-            settings.tol_gap_rel = tol
-            settings.tol_feas = tol
-            try:
-                sol = clarabel.DefaultSolver(P, q, A, b, cones, settings).solve()
-            except BaseException as exc:  # clarabel raises on numerical breakdown (e.g. Panic)
-                raise SolverError(f"Clarabel failed: {exc}") from None
-            status_raw = str(sol.status)
-            mapping = {"Solved": "optimal", "AlmostSolved": "optimal_inaccurate",
-                       "PrimalInfeasible": "infeasible", "DualInfeasible": "dual_infeasible",
-                       "AlmostPrimalInfeasible": "infeasible_inaccurate",
-                       "AlmostDualInfeasible": "dual_infeasible_inaccurate",
-                       "MaxIterations": "max_iterations", "MaxTime": "max_time",
-                       "NumericalError": "numerical_error", "InsufficientProgress": "insufficient_progress"}
-            status = mapping.get(status_raw.split(".")[-1], status_raw)
+            iters = 0
+            # a numerical breakdown is retried with a stronger static regularisation of the KKT
+            # system: the synthesis LMIs are degenerate near their optimum, and 1e-7 (Clarabel's
+            # default is 1e-8) turns most such breakdowns into solved problems
+            for reg in CLARABEL_REGULARISATION:
+                settings = clarabel.DefaultSettings()
+                settings.verbose = False
+                settings.max_iter = max_iter
+                settings.tol_gap_abs = tol
+                settings.tol_gap_rel = tol
+                settings.tol_feas = tol
+                settings.static_regularization_constant = reg
+                try:
+                    sol = clarabel.DefaultSolver(P, q, A, b, cones, settings).solve()
+                except BaseException as exc:  # clarabel raises on numerical breakdown (a Rust panic)
+                    raise SolverError(f"Clarabel failed: {exc}") from None
+                status = _CLARABEL_STATUS.get(str(sol.status).split(".")[-1], str(sol.status))
+                iters += int(sol.iterations)
+                if status not in ("numerical_error", "insufficient_progress"):
+                    break
             x = np.asarray(sol.x, dtype=float)
-            iters = int(sol.iterations)
             obj = float(sol.obj_val)
         else:
             import scs

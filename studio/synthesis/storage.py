@@ -18,7 +18,7 @@ from studio.errors import StudioInputError, VerificationError
 from studio.fileio import json_default, read_json
 
 FORMAT = "studio-lpv-design"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
 
 
 def problem_to_dict(problem) -> dict:
@@ -50,14 +50,18 @@ def design_to_dict(design) -> dict:
     v = design.verification
     return {
         "format": FORMAT, "format_version": FORMAT_VERSION, "metadata": design.metadata,
-        "problem": problem_to_dict(design.problem),
-        "grid": design.grid.tolist(), "rho_max": design.rho_max, "rate_bound": design.rate_bound,
-        "eps": design.eps, "backoff": design.backoff, "objective": design.objective, "basis": design.basis_name,
-        "weights": design.weights.to_dict(), "gamma": design.gamma, "gamma_opt": design.gamma_opt,
+        "problem": problem_to_dict(design.problem), "settings": design.settings.to_dict(),
+        "grid": design.grid.tolist(), "eps": design.eps,
+        "weights": design.weights.to_dict(),
+        "base_weights": design.base_weights.to_dict() if design.base_weights is not None else None,
+        "loop": design.loop.to_dict() if design.loop is not None else None,
+        "gamma": design.gamma, "gamma_opt": design.gamma_opt,
         "X": design.X.tolist(), "Y": [Yk.tolist() for Yk in design.Y], "bound_mode": design.bound_mode,
         "bound_values": design.bound_values.tolist(), "scaling": design.scaling.to_dict(),
-        "tau_y": design.tau_y, "tau_x": design.tau_x, "symmetric": design.symmetric, "relax": design.relax,
+        "tau_y": design.tau_y.tolist(), "tau_x": design.tau_x.tolist(), "symmetric": design.symmetric,
+        "relax": design.relax,
         "modal_bounds": design.modal_bounds.tolist() if design.modal_bounds is not None else None,
+        "conditioning": design.conditioning,
         "verification": v.to_dict() if v is not None else None,
         "solver_stats": design.solver_stats, "solve_seconds": design.solve_seconds,
         "design_seconds": design.design_seconds, "fingerprint": _fingerprint(design),
@@ -73,40 +77,67 @@ def save_design(design, path) -> Path:
     return path
 
 
-def load_design(path):
-    """Read a design written by :func:`save_design`."""
+def _settings_v1(d: dict):
+    """The settings of a version-1 file (written before the settings existed): the procedure
+    of that time, as far as the file records it."""
+    from studio.synthesis.settings import LPVSettings
+
+    grid = np.asarray(d["grid"], dtype=float)
+    return LPVSettings(name="lpv", grid_points=int(grid.size), grid_spacing="uniform",
+                       rho_max=float(d["rho_max"]), rate_bound=float(d["rate_bound"]), eps=float(d["eps"]),
+                       basis=d["basis"], objective=d["objective"], backoff=float(d["backoff"]),
+                       sampled_loop=False, static_control_weight=False, modal_band_hz=(1.5, 10.0),
+                       sensor_noise=float(d["weights"].get("noise", 0.0)), modal_penalty=0.0,
+                       reconstruction_relax=float(d.get("relax", 0.0)) or LPVSettings.reconstruction_relax)
+
+
+def load_design(path, require_verified: bool = True):
+    """Read a design written by :func:`save_design`.
+
+    Version-1 files (before the sampled loop and the strict verification) are read too, for
+    re-verification: their stored verification is dropped, so they load only with
+    ``require_verified=False``.
+    """
     from studio.problem import problem_from_dict
     from studio.synthesis.lpv import LPVDesign
     from studio.synthesis.scaling import Scaling
+    from studio.synthesis.settings import LPVSettings
     from studio.synthesis.verify import Verification
-    from studio.synthesis.weights import DesignWeights
+    from studio.synthesis.weights import DesignWeights, SampledLoop
 
     path = Path(path)
     d = read_json(path, "design file")
     if not isinstance(d, dict) or d.get("format") != FORMAT:
         raise StudioInputError(f"{path}: not a studio LPV design file (field 'format' is {d.get('format') if isinstance(d, dict) else None!r})")
-    if d.get("format_version") != FORMAT_VERSION:
-        raise StudioInputError(f"{path}: design format version {d.get('format_version')!r} is not supported "
-                               f"(this studio reads version {FORMAT_VERSION})")
+    version = d.get("format_version")
+    if version not in (1, FORMAT_VERSION):
+        raise StudioInputError(f"{path}: design format version {version!r} is not supported "
+                               f"(this studio reads versions 1 and {FORMAT_VERSION})")
     try:
         problem = problem_from_dict(d["problem"], source=f"{path} [problem]")
+        settings = LPVSettings.from_dict(d["settings"]) if version >= 2 else _settings_v1(d)
+        verification = Verification.from_dict(d["verification"]) if version >= 2 and d.get("verification") else None
         design = LPVDesign(
-            problem=problem, grid=np.asarray(d["grid"], dtype=float), rho_max=float(d["rho_max"]),
-            rate_bound=float(d["rate_bound"]), eps=float(d["eps"]), backoff=float(d["backoff"]),
-            objective=d["objective"], basis_name=d["basis"], weights=DesignWeights.from_dict(d["weights"]),
+            problem=problem, settings=settings, grid=np.asarray(d["grid"], dtype=float), eps=float(d["eps"]),
+            weights=DesignWeights.from_dict(d["weights"]),
+            loop=SampledLoop.from_dict(d["loop"]) if d.get("loop") else None,
             gamma=float(d["gamma"]), gamma_opt=float(d["gamma_opt"]), X=np.asarray(d["X"], dtype=float),
             Y=[np.asarray(Yk, dtype=float) for Yk in d["Y"]], bound_mode=d["bound_mode"],
             bound_values=np.asarray(d["bound_values"], dtype=float), scaling=Scaling.from_dict(d["scaling"]),
-            tau_y=float(d["tau_y"]), tau_x=float(d["tau_x"]), symmetric=bool(d["symmetric"]),
+            tau_y=np.asarray(d["tau_y"], dtype=float), tau_x=np.asarray(d["tau_x"], dtype=float),
+            symmetric=bool(d["symmetric"]),
             modal_bounds=np.asarray(d["modal_bounds"], dtype=float) if d.get("modal_bounds") is not None else None,
             relax=float(d.get("relax", 0.0)),
-            verification=Verification.from_dict(d["verification"]) if d.get("verification") else None,
+            base_weights=DesignWeights.from_dict(d["base_weights"]) if d.get("base_weights") else None,
+            conditioning=d.get("conditioning", {}), verification=verification,
             solver_stats=d.get("solver_stats", {}), solve_seconds=float(d.get("solve_seconds", 0.0)),
             design_seconds=float(d.get("design_seconds", 0.0)), metadata=d.get("metadata", {}))
     except (KeyError, TypeError, ValueError) as exc:
         raise StudioInputError(f"{path}: malformed design file ({type(exc).__name__}: {exc})") from None
-    if not design.verified:
-        raise VerificationError(f"{path}: the stored design is not verified")
+    if require_verified and not design.verified:
+        why = ("it predates the current verification (format version 1); re-verify it with "
+               "load_design(path, require_verified=False).verify() or redesign it") if version == 1 else "the stored design is not verified"
+        raise VerificationError(f"{path}: {why}")
     stored = [np.asarray(m, dtype=float) for m in d.get("fingerprint", [])]
     now = design.controller_matrices(design.rho_max)
     if len(stored) != 4 or any(a.shape != b.shape or not np.allclose(a, b, rtol=1e-7, atol=1e-9 * max(1.0, np.abs(a).max()))

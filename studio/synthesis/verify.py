@@ -1,23 +1,30 @@
-"""A-posteriori verification of a designed LPV controller.
+"""Verification of a designed LPV controller that its scaling cannot fool.
 
-On a grid at least ten times denser than the design grid (``density * (N - 1) + 1`` points over
-``[-rho_max, rho_max]``, so every design point is on it and nine new points lie between each
-pair):
+On a check grid of ``density`` points per design-grid interval, refined geometrically on both
+sides of the kink at ``rho = 0`` (down to a thousandth of the first interval, and the one-sided
+limits ``+-1e-9``), :func:`verify_design` checks
 
-1. frozen-rho closed-loop stability (eigenvalues of the physical closed loop);
-2. frozen-rho H-infinity norm (python-control, ``control.norm(..., p="inf")``) of the paper's
-   channel ``w -> [W_s y, -W_u u]`` (``w`` in m/s^2), which must not exceed ``gamma``, and of the
-   modal-band channel, which must not exceed its (interpolated) point-wise bound;
-3. the parameter-dependent bounded-real LMI with the synthesised closed-loop Lyapunov matrix
-   ``P(rho) = [[X, I], [I, (X - Y(rho)^-1)^-1]]`` at both rate vertices,
+1. **the closed-loop parameter-dependent bounded-real inequality** with the synthesised Lyapunov
+   matrix ``P(rho) = [[X, I], [I, (X - Y(rho)^-1)^-1]]`` (both rate vertices, both sides of the
+   kink), after the congruence ``diag(P^-1/2, Gw^-1/2, Gz^-1/2)`` that normalises ``P`` and the
+   bounds: the test ``lambda_max(L) <= -lmi_tol ||L||`` is then independent of the state
+   coordinates and of the sizes of ``X`` and ``Y``; ``P`` itself must be positive definite
+   relative to its size;
+2. **the synthesis LMIs in their own variables** (the projected ``X``- and ``Y``-side LMIs at the
+   bounds the controller is rebuilt at, and ``[X I; I Y] > 0``), each as ``lambda_max / ||.||``;
+3. **the certified rate bound**: the largest ``nu`` with 1. holding for ``|rho'| <= nu`` at every
+   check point (bisection; ``L`` is affine in ``rho'``), and the same for the ``Y``-side LMI;
+4. **frozen norms**: closed-loop stability and the H-infinity norm of the paper's channel (its own
+   ``W_u``) with the design's loop model, which must not exceed ``gamma``, and of the modal group,
+   which must not exceed its point-wise bound;
+5. **the sampled loop**: the frozen plant under zero-order hold, the runtime's discrete sensor
+   filter and the Tustin-discretised controller at 1/dt (:mod:`studio.synthesis.sampled`),
+   stability and the norm of the paper's channel, reported beside the continuous one;
+6. **the controller's fastest pole** against the design's limit (a fraction of Nyquist).
 
-    [ P' + Acl^T P + P Acl   P Bcl   Ccl^T ]
-    [ Bcl^T P               -Gw      Dcl^T ]  < 0,   P' = (dP/drho) rho',   P > 0,
-    [ Ccl                    Dcl    -Gz    ]
-
-evaluated (not solved) in the solver's scaled coordinates, normalised by the norm of its data.
-The design is *verified* when all three hold at every point of the dense grid (norms within
-``norm_tol`` relative, the LMI's largest normalised eigenvalue below ``lmi_tol``).
+The design is *verified* when the certified rate bound reaches the requested one, every frozen
+norm is at most its bound, ``P > 0``, and both the continuous and the sampled frozen loops are
+stable. Otherwise the messages say what failed and the figures what is certified.
 """
 
 from __future__ import annotations
@@ -25,15 +32,26 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 
-import control  # imported here, not per call: its import (matplotlib) takes most of a second
 import numpy as np
+from scipy.linalg import null_space
 
 from studio.synthesis import reconstruct as rc
+from studio.synthesis.sampled import hinf_norm, sampled_closed_loop
+
+#: Relative margin every LMI must show: ``lambda_max(L) <= -LMI_TOL ||L||``.
+LMI_TOL = 1e-9
+#: Relative tolerance of the frozen-norm comparisons (the norm computation is accurate to 1e-10).
+NORM_TOL = 1e-6
+#: Smallest ``lambda_min(P) / lambda_max(P)`` accepted as positive definite.
+P_TOL = 1e-13
+#: Kink refinement: points ``h 2^-k`` (k = 1..KINK_LEVELS) next to rho = 0, ``h`` the first interval.
+KINK_LEVELS = 10
+ONE_SIDED = 1e-9
 
 
 @dataclass
 class Verification:
-    """Outcome of :func:`verify_design`; arrays are per point of the dense grid ``rho``."""
+    """Outcome of :func:`verify_design`; arrays are per check point ``rho``."""
 
     verified: bool
     rho: np.ndarray
@@ -54,126 +72,317 @@ class Verification:
     messages: list[str] = field(default_factory=list)
     seconds: float = 0.0
     mirrored: bool = False
+    sampled_stable: np.ndarray | None = None
+    sampled_norms: np.ndarray | None = None
+    sampled_worst_norm: float = float("nan")
+    synthesis_max_eig: np.ndarray | None = None
+    lyapunov_min_ratio: np.ndarray | None = None
+    controller_max_pole: np.ndarray | None = None
+    controller_max_pole_rad_s: float = float("nan")
+    pole_limit_rad_s: float = float("nan")
+    requested_rate_bound: float = 0.0
+    certified_rate_bound: float = 0.0
+    synthesis_rate_bound: float = 0.0
+    rate_bound_cap: float = 0.0
+    notes: list[str] = field(default_factory=list)
 
     @property
     def points(self) -> int:
         return int(self.rho.size)
 
+    @property
+    def meets_pole_limit(self) -> bool:
+        return bool(self.controller_max_pole_rad_s <= self.pole_limit_rad_s)
+
+    def summary(self) -> dict:
+        """The scalar figures (the ``studio design lpv --json`` keys)."""
+        return {"verified": self.verified, "worst_frozen_norm": self.worst_frozen_norm,
+                "worst_rho": self.worst_rho, "sampled_worst_norm": self.sampled_worst_norm,
+                "requested_rate_bound": self.requested_rate_bound,
+                "certified_rate_bound": self.certified_rate_bound,
+                "synthesis_rate_bound": self.synthesis_rate_bound,
+                "controller_max_pole_rad_s": self.controller_max_pole_rad_s,
+                "pole_limit_rad_s": self.pole_limit_rad_s, "meets_pole_limit": self.meets_pole_limit,
+                "worst_brl_eig": self.worst_brl_eig, "verification_points": self.points,
+                "verification_seconds": self.seconds, "verification_messages": list(self.messages),
+                "verification_notes": list(self.notes)}
+
     def to_dict(self) -> dict:
-        out = {}
-        for k, v in self.__dict__.items():
-            out[k] = v.tolist() if isinstance(v, np.ndarray) else v
-        return out
+        return {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in self.__dict__.items()}
 
     @classmethod
     def from_dict(cls, d: dict) -> Verification:
-        arrays = ("rho", "stable", "max_real_pole", "frozen_norms", "modal_norms", "modal_bounds", "brl_max_eig")
-        kw = dict(d)
+        arrays = ("rho", "stable", "max_real_pole", "frozen_norms", "modal_norms", "modal_bounds", "brl_max_eig",
+                  "sampled_stable", "sampled_norms", "synthesis_max_eig", "lyapunov_min_ratio", "controller_max_pole")
+        known = set(cls.__dataclass_fields__)
+        kw = {k: v for k, v in d.items() if k in known}
         for k in arrays:
             if kw.get(k) is not None:
-                kw[k] = np.asarray(kw[k], dtype=bool if k == "stable" else float)
+                kw[k] = np.asarray(kw[k], dtype=bool if k in ("stable", "sampled_stable") else float)
         return cls(**kw)
 
 
-def _hinf(A, B, C, D) -> float:
-    return float(control.norm(control.ss(A, B, C, D), p="inf", tol=1e-6))
+def check_grid(grid: np.ndarray, density: int) -> np.ndarray:
+    """``density`` points per interval of ``grid`` plus the kink refinement at 0 (sorted, unique)."""
+    grid = np.sort(np.asarray(grid, dtype=float))
+    pts = [np.linspace(a, b, density, endpoint=False) for a, b in zip(grid[:-1], grid[1:])] + [grid[-1:]]
+    rho = np.concatenate(pts)
+    if grid.min() < 0 < grid.max() or np.any(grid == 0):
+        h = np.abs(grid[grid != 0]).min()
+        k = h * 2.0 ** -np.arange(1, KINK_LEVELS + 1)
+        extra = np.concatenate([k, -k, [ONE_SIDED, -ONE_SIDED]])
+        rho = np.concatenate([rho, extra[(extra >= grid.min()) & (extra <= grid.max())]])
+    return np.unique(np.round(rho, 15))
 
 
-def brl_eig(design, rho: float) -> float:
-    """Largest normalised eigenvalue of the bounded-real LMI at ``rho`` over both rate vertices
-    (and of ``-P``); negative means the synthesised Lyapunov matrix certifies the bound there."""
+def _normalised_brl(design, rho: float, K_scaled=None):
+    """``(L0, L1)`` with the normalised bounded-real matrix ``L0 + rho' L1`` per side of a kink,
+    and ``lambda_min(P) / lambda_max(P)``."""
     gps = design.scaled_at(rho)
     X, Y = design.X, design.Y_at(rho)
-    AK, BK, CK, DK = design.controller_matrices_scaled(rho)
+    AK, BK, CK, DK = K_scaled if K_scaled is not None else design.controller_matrices_scaled(rho)
     Acl, Bcl, Ccl, Dcl = gps.closed_loop(AK, BK, CK, DK)
     Gw, Gz = design.bounds_at(rho)
-    nu = design.rate_bound if len(design.Y) > 1 else 0.0
-    worst = -np.inf
-    cases = []
-    for dfk in design._basis.derivatives(rho):
-        dY = sum(d * Yk for d, Yk in zip(dfk, design.Y))
+    out = []
+    ratio = np.inf
+    for dY in design.dY_sides(rho):
         P, dP = rc.closed_loop_lyapunov(X, Y, dY)
-        cases += [(P, rd * dP) for rd in ((-nu, nu) if nu > 0 else (0.0,))]
-    scale = max(np.abs(P).max(), 1.0)
-    lam_P = np.linalg.eigvalsh(P).min() / scale
-    for P, Pdot in cases:
-        H = Acl.T @ P + P @ Acl + Pdot
-        M = np.block([[H, P @ Bcl, Ccl.T], [Bcl.T @ P, -Gw, Dcl.T], [Ccl, Dcl, -Gz]])
-        M = 0.5 * (M + M.T)
-        s = max(np.abs(np.block([[Acl.T @ P, P @ Bcl], [Ccl, Dcl]])).max(), np.abs(Gz).max(), 1e-300)
-        worst = max(worst, np.linalg.eigvalsh(M).max() / s)
-    return float(max(worst, -lam_P))
+        lam, V = np.linalg.eigh(P)
+        ratio = min(ratio, lam.min() / lam.max())
+        if lam.min() <= 0:
+            return None, ratio
+        Pi = (V / np.sqrt(lam)) @ V.T  # P^-1/2
+        gi = 1.0 / np.sqrt(np.concatenate([np.diag(Gw), np.diag(Gz)]))
+        m, k = P.shape[0], gi.size
+        T = np.zeros((m + k, m + k))
+        T[:m, :m], T[m:, m:] = Pi, np.diag(gi)
+        M0 = np.block([[Acl.T @ P + P @ Acl, P @ Bcl, Ccl.T], [Bcl.T @ P, -Gw, Dcl.T], [Ccl, Dcl, -Gz]])
+        M1 = np.zeros_like(M0)
+        M1[:m, :m] = dP
+        L0, L1 = T @ M0 @ T, T @ M1 @ T
+        out.append((0.5 * (L0 + L0.T), 0.5 * (L1 + L1.T)))
+    return out, ratio
 
 
-def verify_design(design, density: int = 10, norm_tol: float = 1e-3, lmi_tol: float = 1e-9,
-                  use_symmetry: bool | None = None) -> Verification:
-    """Verify ``design`` (an :class:`studio.synthesis.lpv.LPVDesign`) on a ``density``-times denser grid.
+def _synthesis_lmis(design, rho: float):
+    """The projected synthesis LMIs at ``rho`` in the solver's variables: the X-side matrix, the
+    Y-side ``(L0, L1)`` per kink side (``L0 + rho' L1``) and ``[X I; I Y]``."""
+    gp = design.scaled_at(rho)
+    A, B1, B2, C1, D11, D12, C2, D21, _ = gp.matrices()
+    n, nw, nz = gp.n, gp.nw, gp.nz
+    X, Y = design.X, design.Y_at(rho)
+    Gw, Gz = design.bounds_at(rho)
+    Nc = null_space(np.hstack([C2, D21]))
+    NX = np.zeros((n + nw + nz, Nc.shape[1] + nz))
+    NX[:n + nw, :Nc.shape[1]] = Nc
+    NX[n + nw:, Nc.shape[1]:] = np.eye(nz)
+    Mx = np.block([[X @ A + A.T @ X, X @ B1, C1.T], [B1.T @ X, -Gw, D11.T], [C1, D11, -Gz]])
+    LX = NX.T @ Mx @ NX
+    NY = null_space(np.hstack([B2.T, np.zeros((B2.shape[1], nw)), D12.T]))
+    My = np.block([[A @ Y + Y @ A.T, B1, Y @ C1.T], [B1.T, -Gw, D11.T], [C1 @ Y, D11, -Gz]])
+    sides = []
+    for dY in design.dY_sides(rho):
+        M1 = np.zeros_like(My)
+        M1[:n, :n] = -dY
+        sides.append((NY.T @ My @ NY, NY.T @ M1 @ NY))
+    coupling = np.block([[X, np.eye(n)], [np.eye(n), Y]])
+    return 0.5 * (LX + LX.T), [(0.5 * (a + a.T), 0.5 * (b + b.T)) for a, b in sides], coupling
+
+
+def _worst_relative(stack: np.ndarray) -> float:
+    """``max lambda_max(L) / ||L||`` over a stack of symmetric matrices."""
+    lam = np.linalg.eigvalsh(stack)
+    return float(np.max(lam[:, -1] / np.max(np.abs(lam), axis=1)))
+
+
+def _certified_rate(L0: np.ndarray, L1: np.ndarray, requested: float, cap: float, tol: float) -> float:
+    """Largest ``nu`` in ``[0, cap]`` with ``L0 +- nu L1`` negative (relative ``tol``) for every
+    matrix of the stacks, by bisection (the set of such ``nu`` is an interval containing 0 when
+    it is not empty: ``L`` is affine in ``nu``)."""
+    def ok(nu):
+        return _worst_relative(np.concatenate([L0 + nu * L1, L0 - nu * L1])) <= -tol
+
+    if L0.shape[0] == 0 or not ok(0.0):
+        return 0.0
+    if ok(cap):
+        return float(cap)
+    lo, hi = 0.0, cap
+    if ok(requested):
+        lo = requested
+    else:
+        hi = requested
+    while hi - lo > 1e-4 * max(hi, 1e-3):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if ok(mid) else (lo, mid)
+    return float(lo)
+
+
+def verify_design(design, density: int = 10, norm_tol: float = NORM_TOL, lmi_tol: float = LMI_TOL,
+                  use_symmetry: bool | None = None, sampled: bool = True) -> Verification:
+    """Verify ``design`` (an :class:`studio.synthesis.lpv.LPVDesign`) as the module docstring says.
 
     ``use_symmetry`` (default: ``design.symmetric``) evaluates only ``rho >= 0`` and mirrors:
     for a mirror-symmetric design the frozen closed loop at ``-rho`` is a state-space
-    transformation of the one at ``rho`` (same poles, norms and LMI eigenvalues; checked by
-    ``tests/test_synthesis_lpv.py``).
+    transformation of the one at ``rho``, and the LMI at ``(-rho, rho')`` that at ``(rho, -rho')``
+    (``tests/test_synthesis_lpv.py`` checks the equality).
     """
+    with single_threaded_blas():
+        return _verify(design, density, norm_tol, lmi_tol, use_symmetry, sampled)
+
+
+def single_threaded_blas():
+    """BLAS limited to one thread: these are thousands of small matrices, and on a shared machine
+    OpenBLAS's threads cost up to 20x on them (``expm`` of a 12 x 12 matrix: 0.09 ms against 1.9 ms)."""
+    from threadpoolctl import threadpool_limits
+
+    return threadpool_limits(1, user_api="blas")
+
+
+def _verify(design, density, norm_tol, lmi_tol, use_symmetry, sampled) -> Verification:
+    from studio.sensors import lowpass_ss
+    from studio.synthesis.lpv import PlantFamily, analysis_weights
+
     t0 = time.perf_counter()
-    density = max(int(density), 10)
+    density = max(int(density), 2)
     grid = np.asarray(design.grid, dtype=float)
-    rho = np.linspace(grid.min(), grid.max(), density * (grid.size - 1) + 1)
+    rho = check_grid(grid, density)
     n = rho.size
-    stable = np.zeros(n, dtype=bool)
-    max_re = np.zeros(n)
-    norms = np.full(n, np.inf)
-    modal = np.full(n, np.inf) if design.modal_bounds is not None else None
-    mbounds = np.interp(rho, grid, design.modal_bounds) if design.modal_bounds is not None else None
-    brl = np.zeros(n)
-    gp0 = design.plant_at(float(rho[0]))
-    paper_rows = list(gp0.z_groups[0])
-    modal_rows = list(gp0.z_groups[1]) if modal is not None else []
     if use_symmetry is None:
         use_symmetry = bool(getattr(design, "symmetric", False))
-    mirror = {}
-    if use_symmetry:
-        for i, r in enumerate(rho):
-            if r < 0:
-                mirror[i] = int(np.argmin(np.abs(rho + r)))
+    mirror = {i: int(np.argmin(np.abs(rho + r))) for i, r in enumerate(rho) if r < 0} if use_symmetry else {}
+    requested = float(design.rate_bound) if len(design.Y) > 1 else 0.0
+    cap = max(4.0 * float(design.rate_bound), 20.0)
+    dt = float(design.problem.sensors.dt)
+    filt = lowpass_ss(design.problem.sensors.lowpass_hz, design.problem.sensors.sample_rate_hz)
+    raw = PlantFamily(design.problem, analysis_weights(design.weights, design.base_weights), design.eps, None)
+    gp_a = design.analysis_family.at(float(rho[0]))
+    paper_rows = list(gp_a.z_groups[0])
+    has_modal = design.modal_bounds is not None
+    gp_d = design.plant_at(float(rho[0]))
+    modal_rows = list(gp_d.z_groups[1]) if has_modal else []
+
+    stable, max_re = np.zeros(n, dtype=bool), np.zeros(n)
+    norms = np.full(n, np.inf)
+    modal = np.full(n, np.inf) if has_modal else None
+    mbounds = np.full(n, np.nan) if has_modal else None
+    s_stable, s_norms = np.zeros(n, dtype=bool), np.full(n, np.inf)
+    brl, synth, pratio, kpole = np.full(n, np.inf), np.full(n, np.inf), np.zeros(n), np.zeros(n)
+    L0s, L1s, Y0s, Y1s, fixed = [], [], [], [], []
     for i, r in enumerate(rho):
         if i in mirror:
             continue
         r = float(r)
-        Acl, Bcl, Ccl, Dcl = design.closed_loop(r)
+        Ks = design.controller_matrices_scaled(r)
+        K = design.scaling.controller_to_physical(*Ks)
+        kpole[i] = np.abs(np.linalg.eigvals(K[0])).max() if K[0].size else 0.0
+        Acl, Bcl, Ccl, Dcl = design.analysis_family.at(r).closed_loop(*K)
         max_re[i] = np.linalg.eigvals(Acl).real.max()
         stable[i] = max_re[i] < 0
         if stable[i]:
-            w_rows = [0]  # the ground acceleration input
-            norms[i] = _hinf(Acl, Bcl[:, w_rows], Ccl[paper_rows], Dcl[np.ix_(paper_rows, w_rows)])
-            if modal is not None:
-                modal[i] = _hinf(Acl, Bcl[:, w_rows], Ccl[modal_rows], Dcl[np.ix_(modal_rows, w_rows)])
-        brl[i] = brl_eig(design, r)
+            norms[i] = hinf_norm(Acl, Bcl[:, [0]], Ccl[paper_rows], Dcl[np.ix_(paper_rows, [0])])
+        if has_modal:
+            A2, B2_, C2_, D2_ = design.plant_at(r).closed_loop(*K)
+            modal[i] = hinf_norm(A2, B2_, C2_[modal_rows], D2_[modal_rows])
+            Gw, Gz = design.bounds_at(r)
+            mbounds[i] = float(np.sqrt(Gz[modal_rows[0], modal_rows[0]] * Gw[0, 0]))
+        if sampled:
+            Ad, Bd, Cd, Dd = sampled_closed_loop(raw.at(r), K, dt, filt)
+            s_stable[i] = np.abs(np.linalg.eigvals(Ad)).max() < 1.0
+            if s_stable[i]:
+                s_norms[i] = hinf_norm(Ad, Bd, Cd[paper_rows], Dd[paper_rows], discrete=True)
+        cases, pratio[i] = _normalised_brl(design, r, Ks)
+        LX, ysides, coupling = _synthesis_lmis(design, r)
+        lc = np.linalg.eigvalsh(coupling)
+        fixed.append(LX)
+        worst_s = max(_worst_relative(LX[None]), -lc.min() / np.abs(lc).max())
+        for a, b in ysides:
+            Y0s.append(a)
+            Y1s.append(b)
+            worst_s = max(worst_s, _worst_relative(np.stack([a + requested * b, a - requested * b])))
+        synth[i] = worst_s
+        if cases is None:
+            brl[i] = np.inf
+            continue
+        worst = -np.inf
+        for a, b in cases:
+            L0s.append(a)
+            L1s.append(b)
+            worst = max(worst, _worst_relative(np.stack([a + requested * b, a - requested * b])))
+        brl[i] = worst
     for i, j in mirror.items():
-        stable[i], max_re[i], norms[i], brl[i] = stable[j], max_re[j], norms[j], brl[j]
-        if modal is not None:
-            modal[i] = modal[j]
-    messages = []
+        stable[i], max_re[i], norms[i], brl[i], synth[i], pratio[i], kpole[i] = \
+            stable[j], max_re[j], norms[j], brl[j], synth[j], pratio[j], kpole[j]
+        s_stable[i], s_norms[i] = s_stable[j], s_norms[j]
+        if has_modal:
+            modal[i], mbounds[i] = modal[j], mbounds[j]
+
+    positive = bool(np.all(pratio > P_TOL))
+    if positive and L0s:
+        certified = _certified_rate(np.stack(L0s), np.stack(L1s), requested, cap, lmi_tol)
+    else:
+        certified = 0.0
+    synthesis_rate = _certified_rate(np.stack(Y0s), np.stack(Y1s), requested, cap, lmi_tol) if Y0s else 0.0
+    if len(design.Y) <= 1 and certified > 0:
+        certified = synthesis_rate = cap  # Y constant: no rate enters, any rate is certified
+
+    gamma = float(design.gamma)
+    messages, notes = [], []
     if not stable.all():
         bad = rho[~stable]
         messages.append(f"closed loop unstable at {bad.size} frozen points (e.g. rho = {bad[0]:+.4f} m/s)")
-    over = norms > design.gamma * (1 + norm_tol)
+    if sampled and not s_stable.all():
+        bad = rho[~s_stable]
+        messages.append(f"sampled closed loop unstable at {bad.size} frozen points (e.g. rho = {bad[0]:+.4f} m/s)")
+    over = norms > gamma * (1 + norm_tol)
     if over.any():
-        messages.append(f"frozen H-inf norm above gamma = {design.gamma:.6g} at {over.sum()} points "
+        messages.append(f"frozen H-inf norm above gamma = {gamma:.6g} at {over.sum()} points "
                         f"(max {norms.max():.6g} at rho = {rho[np.argmax(norms)]:+.4f} m/s)")
-    if modal is not None:
+    if has_modal:
         mover = modal > mbounds * (1 + norm_tol)
         if mover.any():
             k = int(np.argmax(modal / mbounds))
-            messages.append(f"modal-band norm above its bound at {mover.sum()} points "
+            messages.append(f"modal-group norm above its bound at {mover.sum()} points "
                             f"(worst {modal[k]:.6g} > {mbounds[k]:.6g} at rho = {rho[k]:+.4f} m/s)")
-    if brl.max() > lmi_tol:
+    if not positive:
+        k = int(np.argmin(pratio))
+        messages.append(f"the Lyapunov matrix P is not positive definite relative to its size at rho = {rho[k]:+.4f} m/s "
+                        f"(lambda_min/lambda_max = {pratio[k]:.3g})")
+    if certified < requested:
         k = int(np.argmax(brl))
-        messages.append(f"bounded-real LMI with the synthesised Lyapunov matrix not negative at "
-                        f"{int((brl > lmi_tol).sum())} points (max normalised eigenvalue {brl[k]:.3g} at rho = {rho[k]:+.4f} m/s)")
+        messages.append(f"the bounded-real inequality certifies |rho'| <= {certified:.4g} m/s^2 only, not the requested "
+                        f"{requested:g} (largest normalised eigenvalue {brl[k]:.3g} at rho = {rho[k]:+.4f} m/s)")
+    if synth.max() > -lmi_tol:
+        k = int(np.argmax(synth))
+        notes.append(f"synthesis LMIs not strictly negative at {int((synth > -lmi_tol).sum())} points "
+                     f"(worst normalised eigenvalue {synth[k]:.3g} at rho = {rho[k]:+.4f} m/s; "
+                     f"they hold up to |rho'| <= {synthesis_rate:.4g} m/s^2)")
+    s_worst = float(np.max(s_norms)) if sampled else float("nan")
+    if sampled and s_worst > gamma * (1 + norm_tol):
+        notes.append(f"the sampled loop's worst norm {s_worst:.6g} exceeds gamma = {gamma:.6g} "
+                     f"(at rho = {rho[int(np.argmax(s_norms))]:+.4f} m/s)")
+    max_pole = float(kpole.max())
+    limit = float(getattr(design, "pole_limit_rad_s", np.inf))
+    if max_pole > limit:
+        notes.append(f"the controller's fastest pole, {max_pole:.4g} rad/s at rho = {rho[int(np.argmax(kpole))]:+.4f} "
+                     f"m/s, exceeds the limit {limit:.4g} rad/s")
     k = int(np.argmax(norms))
-    return Verification(verified=not messages, rho=rho, stable=stable, max_real_pole=max_re,
-                        frozen_norms=norms, modal_norms=modal, modal_bounds=mbounds, brl_max_eig=brl,
-                        gamma=float(design.gamma), worst_rho=float(rho[k]), worst_frozen_norm=float(norms[k]),
-                        worst_brl_eig=float(brl.max()), design_grid_points=int(grid.size), density=density,
-                        norm_tol=norm_tol, lmi_tol=lmi_tol, messages=messages,
-                        seconds=time.perf_counter() - t0, mirrored=bool(mirror))
+    return Verification(verified=not messages, rho=rho, stable=stable, max_real_pole=max_re, frozen_norms=norms,
+                        modal_norms=modal, modal_bounds=mbounds, brl_max_eig=brl, gamma=gamma,
+                        worst_rho=float(rho[k]), worst_frozen_norm=float(norms[k]), worst_brl_eig=float(brl.max()),
+                        design_grid_points=int(grid.size), density=density, norm_tol=norm_tol, lmi_tol=lmi_tol,
+                        messages=messages, seconds=time.perf_counter() - t0, mirrored=bool(mirror),
+                        sampled_stable=s_stable if sampled else None, sampled_norms=s_norms if sampled else None,
+                        sampled_worst_norm=s_worst, synthesis_max_eig=synth, lyapunov_min_ratio=pratio,
+                        controller_max_pole=kpole, controller_max_pole_rad_s=max_pole, pole_limit_rad_s=limit,
+                        requested_rate_bound=float(design.rate_bound), certified_rate_bound=float(certified),
+                        synthesis_rate_bound=float(synthesis_rate), rate_bound_cap=cap, notes=notes)
+
+
+def brl_eig(design, rho: float) -> float:
+    """Largest normalised eigenvalue of the bounded-real inequality at ``rho`` (both rate
+    vertices and kink sides); negative means the synthesised Lyapunov matrix certifies the bound."""
+    cases, ratio = _normalised_brl(design, float(rho))
+    if cases is None:
+        return float("inf")
+    nu = float(design.rate_bound)
+    return max(_worst_relative(np.stack([a + nu * b, a - nu * b])) for a, b in cases)

@@ -20,10 +20,10 @@ control channel at ``s = 0``; both are removed by these two terms.
 from __future__ import annotations
 
 import dataclasses
+import functools
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy import signal
 
 from studio.errors import StudioInputError
 
@@ -65,11 +65,8 @@ class TransferWeight:
         return len(self.den) - 1
 
     def state_space(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """``(A, B, C, D)`` of a minimal realisation (controllable canonical form)."""
-        if self.order == 0:
-            return np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), np.array([[self.num[-1] / self.den[0]]])
-        A, B, C, D = signal.tf2ss(self.num, self.den)
-        return A, B, C, D
+        """``(A, B, C, D)`` of a minimal realisation (controllable canonical form; copies)."""
+        return tuple(m.copy() for m in _realisation(self.num, self.den))
 
     def freqresp(self, omega: np.ndarray) -> np.ndarray:
         """Complex response at angular frequencies ``omega`` (rad/s)."""
@@ -82,6 +79,26 @@ class TransferWeight:
     @classmethod
     def from_dict(cls, d: dict) -> TransferWeight:
         return cls(tuple(d["num"]), tuple(d["den"]), d.get("name", "W"))
+
+
+@functools.lru_cache(maxsize=256)
+def _realisation(num: tuple, den: tuple):
+    """Controllable canonical form of ``num/den`` (``den[0] != 0``, ``len(num) <= len(den)``)."""
+    den_a = np.asarray(den, dtype=float)
+    num_a = np.asarray(num, dtype=float)
+    n = den_a.size - 1
+    if n == 0:
+        return np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), np.array([[num_a[-1] / den_a[0]]])
+    a = den_a / den_a[0]
+    b = np.concatenate([np.zeros(n + 1 - num_a.size), num_a]) / den_a[0]
+    A = np.zeros((n, n))
+    A[0, :] = -a[1:]
+    A[1:, :-1] = np.eye(n - 1)
+    B = np.zeros((n, 1))
+    B[0, 0] = 1.0
+    D = np.array([[b[0]]])
+    C = (b[1:] - b[0] * a[1:]).reshape(1, n)
+    return A, B, C, D
 
 
 def modal_band_weight(f_lo_hz: float = MODAL_BAND_HZ[0], f_hi_hz: float = MODAL_BAND_HZ[1],
@@ -122,9 +139,11 @@ class DesignWeights:
     noise: float = 0.0
     control_penalty: float = 0.0
     wr: TransferWeight | None = None
+    modal_penalty: float = 0.0
+    modal_rolloff: TransferWeight | None = None
 
     def __post_init__(self):
-        for name in ("noise", "control_penalty"):
+        for name in ("noise", "control_penalty", "modal_penalty"):
             v = getattr(self, name)
             if not np.isfinite(v) or v < 0:
                 raise StudioInputError(f"weights: {name} must be a finite number >= 0, got {v!r}")
@@ -141,6 +160,9 @@ class DesignWeights:
     def regularised(self, noise: float, control_penalty: float) -> DesignWeights:
         return dataclasses.replace(self, noise=float(noise), control_penalty=float(control_penalty))
 
+    def with_modal_penalty(self, penalty: float) -> DesignWeights:
+        return dataclasses.replace(self, modal_penalty=float(penalty))
+
     def with_rolloff(self, wr: TransferWeight | None) -> DesignWeights:
         return dataclasses.replace(self, wr=wr)
 
@@ -148,14 +170,16 @@ class DesignWeights:
         return {"ws": self.ws.to_dict(), "wu": self.wu.to_dict(),
                 "wm": self.wm.to_dict() if self.wm is not None else None,
                 "noise": self.noise, "control_penalty": self.control_penalty,
-                "wr": self.wr.to_dict() if self.wr is not None else None}
+                "wr": self.wr.to_dict() if self.wr is not None else None, "modal_penalty": self.modal_penalty,
+                "modal_rolloff": self.modal_rolloff.to_dict() if self.modal_rolloff is not None else None}
 
     @classmethod
     def from_dict(cls, d: dict) -> DesignWeights:
         return cls(TransferWeight.from_dict(d["ws"]), TransferWeight.from_dict(d["wu"]),
                    TransferWeight.from_dict(d["wm"]) if d.get("wm") else None,
                    float(d.get("noise", 0.0)), float(d.get("control_penalty", 0.0)),
-                   TransferWeight.from_dict(d["wr"]) if d.get("wr") else None)
+                   TransferWeight.from_dict(d["wr"]) if d.get("wr") else None, float(d.get("modal_penalty", 0.0)),
+                   TransferWeight.from_dict(d["modal_rolloff"]) if d.get("modal_rolloff") else None)
 
 
 @dataclass
@@ -178,6 +202,16 @@ class GeneralizedPlant:
     D22: np.ndarray
     z_groups: list[list[int]] = field(default_factory=list)
     state_names: list[str] = field(default_factory=list)
+    #: the plant's own measured quantity (before any sensor filter and noise): ``C2_true x + D21_true w``
+    C2_true: np.ndarray | None = None
+    D21_true: np.ndarray | None = None
+
+    @property
+    def y_true(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(C, D)`` of the unfiltered, noiseless measured quantity."""
+        if self.C2_true is None:
+            return self.C2, self.D21
+        return self.C2_true, self.D21_true
 
     @property
     def n(self) -> int:
@@ -217,13 +251,98 @@ class GeneralizedPlant:
         ``y = Sy ys`` (diagonal scalings given as vectors)."""
         T, Ti = np.diag(state), np.diag(1.0 / state)
         Sw, Su, Szi, Syi = np.diag(w), np.diag(u), np.diag(1.0 / z), np.diag(1.0 / y)
+        Ct, Dt = self.y_true
         return GeneralizedPlant(Ti @ self.A @ T, Ti @ self.B1 @ Sw, Ti @ self.B2 @ Su,
                                 Szi @ self.C1 @ T, Szi @ self.D11 @ Sw, Szi @ self.D12 @ Su,
                                 Syi @ self.C2 @ T, Syi @ self.D21 @ Sw, Syi @ self.D22 @ Su,
-                                [list(g) for g in self.z_groups], list(self.state_names))
+                                [list(g) for g in self.z_groups], list(self.state_names),
+                                Syi @ Ct @ T, Syi @ Dt @ Sw)
 
 
-def augment(A, B1, B2, C2, D21, D22, weights: DesignWeights) -> GeneralizedPlant:
+@dataclass(frozen=True)
+class SampledLoop:
+    """What the 500 Hz loop adds between the plant and the controller, for the design model.
+
+    Attributes
+    ----------
+    dt : float
+        Sampling period (s).
+    sensor_filter : TransferWeight or None
+        Continuous equivalent of the anti-alias low-pass on the measured channel (the runtime
+        filter is its bilinear transform with pre-warping at the cut-off).
+    hold : {"filter", "pade", "none"}
+        The zero-order hold's average delay of half a sample. ``"filter"`` folds it into the
+        sensor filter by matching the series of ``F(s) exp(-s dt/2)`` to second order
+        (:meth:`effective_filter`; no extra state); ``"pade"`` puts a first-order Pade
+        approximation ``(1 - s dt/4) / (1 + s dt/4)`` on the control input (one state with a
+        pole at ``4/dt``, which the controller copies); ``"none"`` leaves it out.
+    """
+
+    dt: float
+    sensor_filter: TransferWeight | None = None
+    hold: str = "filter"
+    noise_before_filter: float = 0.0
+    noise_shape: TransferWeight | None = None
+
+    def __post_init__(self):
+        if not (np.isfinite(self.dt) and self.dt > 0):
+            raise StudioInputError(f"sampled loop: dt must be a positive number of seconds, got {self.dt!r}")
+        if self.hold not in HOLDS:
+            raise StudioInputError(f"sampled loop: unknown hold model {self.hold!r}; known: {', '.join(HOLDS)}")
+        if self.sensor_filter is not None and len(self.sensor_filter.num) >= len(self.sensor_filter.den):
+            raise StudioInputError("sampled loop: the sensor filter must be strictly proper")
+
+    @classmethod
+    def butterworth(cls, dt: float, cutoff_hz: float, order: int = 2, hold: str = "filter") -> SampledLoop:
+        """The loop of a sampled controller behind a Butterworth low-pass of ``cutoff_hz``."""
+        if not (np.isfinite(cutoff_hz) and 0 < cutoff_hz < 0.5 / dt):
+            raise StudioInputError(f"sampled loop: the filter cut-off {cutoff_hz!r} Hz must lie below the Nyquist "
+                                   f"frequency {0.5 / dt:g} Hz")
+        from scipy import signal
+
+        b, a = signal.butter(order, 2 * np.pi * cutoff_hz, analog=True)
+        return cls(float(dt), TransferWeight(tuple(np.atleast_1d(b)), tuple(a), "F_y"), hold)
+
+    def effective_filter(self) -> TransferWeight:
+        """The sensor filter, times the hold's delay when ``hold == "filter"``.
+
+        ``1/F(s) = 1 + a1 s + a2 s^2 + ...`` and ``exp(s dt/2) = 1 + s dt/2 + s^2 dt^2/8 + ...``:
+        their product's first terms give ``1 + (a1 + dt/2) s + (a2 + a1 dt/2 + dt^2/8) s^2``, the
+        denominator of the second-order model of filter and delay (exact at ``s = 0`` up to the
+        second derivative; 0.1 degree of phase error at 10 Hz for the paper's 18 Hz, 500 Hz loop).
+        """
+        f = self.sensor_filter
+        if f is None or self.hold != "filter":
+            return f
+        den = np.asarray(f.den) / f.num[-1]  # normalised to unit DC gain: 1 + a1 s + a2 s^2 + ...
+        if den[-1] <= 0 or len(den) != 3:
+            raise StudioInputError("sampled loop: folding the hold into the filter needs a second-order low-pass")
+        a2, a1 = den[0] / den[2], den[1] / den[2]
+        h = self.dt / 2
+        return TransferWeight((1.0,), (a2 + a1 * h + h * h / 2, a1 + h, 1.0), f"{f.name}*hold")
+
+    def hold_state_space(self):
+        """``(A, B, C, D)`` of the hold model from the command to the applied input (SISO)."""
+        if self.hold in ("none", "filter"):
+            return np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), np.ones((1, 1))
+        a = 4.0 / self.dt  # (1 - s/a)/(1 + s/a) = -1 + 2 a/(s + a)
+        return np.array([[-a]]), np.array([[a]]), np.array([[2.0]]), np.array([[-1.0]])
+
+    def to_dict(self) -> dict:
+        return {"dt": self.dt, "sensor_filter": self.sensor_filter.to_dict() if self.sensor_filter else None,
+                "hold": self.hold, "noise_before_filter": self.noise_before_filter}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> SampledLoop:
+        f = d.get("sensor_filter")
+        return cls(float(d["dt"]), TransferWeight.from_dict(f) if f else None, d.get("hold", "filter"),
+                   float(d.get("noise_before_filter", 0.0)))
+
+
+HOLDS = ("filter", "pade", "none")
+
+
+def augment(A, B1, B2, C2, D21, D22, weights: DesignWeights, loop: SampledLoop | None = None) -> GeneralizedPlant:
     """Mixed-sensitivity generalised plant of a SISO-measurement plant (see module docstring).
 
     Parameters
@@ -232,11 +351,16 @@ def augment(A, B1, B2, C2, D21, D22, weights: DesignWeights) -> GeneralizedPlant
         Plant with disturbance ``w`` (``B1``, ``D21``), control ``u`` (``B2``, ``D22``) and one
         measured output ``y``. ``D22`` must be zero.
     weights : DesignWeights
+    loop : SampledLoop, optional
+        Sensor filter and hold between plant and controller. With a loop the measurement noise
+        enters after the filter and only the measurement: the weights see the true ``y``.
 
     Returns
     -------
     GeneralizedPlant
-        Inputs ``[w, (w_n)]`` and ``u``; outputs ``z = [W_s y, -W_u u, (penalty u), (W_m y)]``.
+        Inputs ``[w, (w_n)]`` and ``u``; outputs
+        ``z = [W_s y, -W_u u, (penalty u), (roll-off), (W_m y, (modal penalty u))]``; states
+        ``[plant, W_s, W_u, (W_r), (W_m), (filter), (hold)]``.
     """
     A, B1, B2, C2, D21, D22 = (np.atleast_2d(np.asarray(m, dtype=float)) for m in (A, B1, B2, C2, D21, D22))
     n, nu, ny = A.shape[0], B2.shape[1], C2.shape[0]
@@ -250,68 +374,115 @@ def augment(A, B1, B2, C2, D21, D22, weights: DesignWeights) -> GeneralizedPlant
         raise StudioInputError(f"D22 must be zero (measured output without feedthrough from u), got {D22.tolist()}")
     if not (np.all(np.isfinite(A)) and np.all(np.isfinite(B2))):
         raise StudioInputError("plant matrices contain NaN or inf")
-    As, Bs, Cs, Ds = weights.ws.state_space()
-    Au, Bu, Cu, Du = weights.wu.state_space()
-    ns, nuw = As.shape[0], Au.shape[0]
-    # w inputs: ground acceleration (plant) and optional noise on y
     noise = weights.noise
-    B1e = np.hstack([B1, np.zeros((n, 1))]) if noise > 0 else B1
-    D21e = np.hstack([D21, [[noise]]]) if noise > 0 else D21
-    nwe = B1e.shape[1]
-    rows_C1, rows_D11, rows_D12 = [], [], []
-    # W_s driven by y = C2 x + D21e w
-    Ws_row = np.hstack([Bs @ C2, As, np.zeros((ns, nuw))])
-    Wu_row = np.hstack([np.zeros((nuw, n + ns)), Au])
-    Atot = np.vstack([np.hstack([A, np.zeros((n, ns + nuw))]), Ws_row, Wu_row])
-    B1tot = np.vstack([B1e, Bs @ D21e, np.zeros((nuw, nwe))])
-    B2tot = np.vstack([B2, np.zeros((ns, nu)), Bu])
-    ntot = n + ns + nuw
-    # z1 = W_s y = Cs xs + Ds y
-    rows_C1.append(np.hstack([Ds @ C2, Cs, np.zeros((1, nuw))]))
-    rows_D11.append(Ds @ D21e)
-    rows_D12.append(np.zeros((1, nu)))
-    # z2 = -W_u u
-    rows_C1.append(np.hstack([np.zeros((1, n + ns)), -Cu]))
-    rows_D11.append(np.zeros((1, nwe)))
-    rows_D12.append(-Du)
-    group0 = [0, 1]
+    nwe = B1.shape[1] + (1 if noise > 0 else 0)
+    # what the measurement sees (D_meas) and what the weights see (D_true) of y = C2 x + D w
+    D_true = np.hstack([D21, np.zeros((1, nwe - D21.shape[1]))])
+    D_meas = np.hstack([D21, [[noise]]]) if noise > 0 else D21
+    if loop is None:
+        D_true = D_meas  # without a loop model the noise stands for everything on y (regularisation)
+    b = _Builder(A, np.hstack([B1, np.zeros((n, nwe - B1.shape[1]))]), B2)
+    b.names = [f"x{i}" for i in range(n)]
+    y_row = lambda: np.hstack([C2, np.zeros((1, b.n - n))])  # noqa: E731  (y = C2 x, padded)
+    z_ws = b.filtered(weights.ws, y_row(), D_true, "ws")
+    z_wu = b.filtered_input(weights.wu, "wu")
+    group0 = [b.output(*z_ws), b.output(-z_wu[0], np.zeros((1, nwe)), -z_wu[2])]
     if weights.control_penalty > 0:
-        rows_C1.append(np.zeros((1, ntot)))
-        rows_D11.append(np.zeros((1, nwe)))
-        rows_D12.append(np.array([[weights.control_penalty]]))
-        group0.append(2)
-    names = [f"x{i}" for i in range(n)] + [f"ws{i}" for i in range(ns)] + [f"wu{i}" for i in range(nuw)]
+        group0.append(b.output(np.zeros((1, b.n)), np.zeros((1, nwe)), np.array([[weights.control_penalty]])))
     if weights.wr is not None:
-        Ar, Br, Cr, Dr = weights.wr.state_space()
-        nr = Ar.shape[0]
-        Atot = np.vstack([np.hstack([Atot, np.zeros((ntot, nr))]), np.hstack([np.zeros((nr, ntot)), Ar])])
-        B1tot = np.vstack([B1tot, np.zeros((nr, nwe))])
-        B2tot = np.vstack([B2tot, Br])
-        rows_C1 = [np.hstack([r, np.zeros((1, nr))]) for r in rows_C1]
-        rows_C1.append(np.hstack([np.zeros((1, ntot)), Cr]))
-        rows_D11.append(np.zeros((1, nwe)))
-        rows_D12.append(Dr)
-        group0.append(len(rows_C1) - 1)
-        names += [f"wr{i}" for i in range(nr)]
-        ntot += nr
+        C_r, _, D_r = b.filtered_input(weights.wr, "wr")
+        group0.append(b.output(C_r, np.zeros((1, nwe)), D_r))
     groups = [group0]
     if weights.wm is not None:
-        Am, Bm, Cm, Dm = weights.wm.state_space()
-        nm = Am.shape[0]
-        Atot = np.vstack([np.hstack([Atot, np.zeros((ntot, nm))]),
-                          np.hstack([Bm @ C2, np.zeros((nm, ntot - n)), Am])])
-        B1tot = np.vstack([B1tot, Bm @ D21e])
-        B2tot = np.vstack([B2tot, np.zeros((nm, nu))])
-        rows_C1 = [np.hstack([r, np.zeros((1, nm))]) for r in rows_C1]
-        rows_C1.append(np.hstack([Dm @ C2, np.zeros((1, ntot - n)), Cm]))
-        rows_D11.append(Dm @ D21e)
-        rows_D12.append(np.zeros((1, nu)))
-        groups.append([len(rows_C1) - 1])
-        names += [f"wm{i}" for i in range(nm)]
-        ntot += nm
-    C2tot = np.hstack([C2, np.zeros((1, ntot - n))])
-    return GeneralizedPlant(Atot, B1tot, B2tot, np.vstack(rows_C1), np.vstack(rows_D11), np.vstack(rows_D12),
-                            C2tot, D21e, np.zeros((1, nu)), groups, names)
+        group1 = [b.output(*b.filtered(weights.wm, y_row(), D_true, "wm"))]
+        if weights.modal_penalty > 0:
+            # the modal group's own price of the voltage: without it the per-point modal bounds
+            # are approached only with unbounded gains
+            group1.append(b.output(np.zeros((1, b.n)), np.zeros((1, nwe)), np.array([[weights.modal_penalty]])))
+        if weights.modal_rolloff is not None:
+            C_r, _, D_r = b.filtered_input(weights.modal_rolloff, "wr")
+            group1.append(b.output(C_r, np.zeros((1, nwe)), D_r))
+        groups.append(group1)
+    C2m, D21m = y_row(), D_meas
+    if loop is not None and loop.sensor_filter is not None:
+        D_in = D_true.copy()
+        if noise > 0:
+            D_in[0, -1] = loop.noise_before_filter * noise  # the sensor's own noise, filtered
+        Cf, Df, _ = b.filtered(loop.effective_filter(), y_row(), D_in, "filt")
+        C2m, D21m = Cf, Df + (D_meas - D_true)  # and the rest enters after the filter
+        if noise > 0 and loop.noise_shape is not None:
+            e_n = np.zeros((1, nwe))
+            e_n[0, -1] = noise
+            Cn, Dn, _ = b.filtered(loop.noise_shape, np.zeros((1, b.n)), e_n, "nshape")
+            C2m = np.hstack([C2m, np.zeros((1, b.n - C2m.shape[1]))]) + Cn
+            D21m = Df + Dn
+    if loop is not None:
+        b.hold(*loop.hold_state_space(), n)
+    C1, D11, D12 = b.outputs()
+    return GeneralizedPlant(b.A, b.B1, b.B2, C1, D11, D12, np.hstack([C2m, np.zeros((1, b.n - C2m.shape[1]))]),
+                            D21m, np.zeros((1, nu)), groups, b.names, y_row(),
+                            np.hstack([D21, np.zeros((1, nwe - D21.shape[1]))]))
+
+
+class _Builder:
+    """Grows a generalised plant state by state (weights, filter, hold) with padded outputs."""
+
+    def __init__(self, A, B1, B2):
+        self.A, self.B1, self.B2 = A, B1, B2
+        self.names: list[str] = []
+        self._rows: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+
+    @property
+    def n(self) -> int:
+        return self.A.shape[0]
+
+    def _grow(self, A_new_rows: np.ndarray, A_block: np.ndarray, B1_rows: np.ndarray, B2_rows: np.ndarray,
+              prefix: str) -> int:
+        k = A_block.shape[0]
+        start = self.n
+        self.A = np.vstack([np.hstack([self.A, np.zeros((start, k))]), np.hstack([A_new_rows, A_block])])
+        self.B1 = np.vstack([self.B1, B1_rows])
+        self.B2 = np.vstack([self.B2, B2_rows])
+        self.names += [f"{prefix}{i}" for i in range(k)]
+        return start
+
+    def filtered(self, weight: TransferWeight, C_in: np.ndarray, D_in: np.ndarray, prefix: str):
+        """States of ``weight`` driven by the signal ``C_in x + D_in w``; returns its output
+        ``(C, D11, D12)`` (``C`` padded to the grown state)."""
+        Aw, Bw, Cw, Dw = weight.state_space()
+        k = Aw.shape[0]
+        start = self._grow(Bw @ C_in, Aw, Bw @ D_in, np.zeros((k, self.B2.shape[1])), prefix)
+        C = np.hstack([Dw @ C_in, np.zeros((1, start - C_in.shape[1])), Cw])
+        return C, Dw @ D_in, np.zeros((1, self.B2.shape[1]))
+
+    def filtered_input(self, weight: TransferWeight, prefix: str):
+        """States of ``weight`` driven by ``u``; returns its output ``(C, 0, D)``."""
+        Aw, Bw, Cw, Dw = weight.state_space()
+        k = Aw.shape[0]
+        start = self._grow(np.zeros((k, self.n)), Aw, np.zeros((k, self.B1.shape[1])), Bw, prefix)
+        C = np.hstack([np.zeros((1, start)), Cw])
+        return C, None, Dw
+
+    def output(self, C: np.ndarray, D11: np.ndarray, D12: np.ndarray) -> int:
+        self._rows.append((C, D11, D12))
+        return len(self._rows) - 1
+
+    def outputs(self):
+        C = np.vstack([np.hstack([c, np.zeros((1, self.n - c.shape[1]))]) for c, _, _ in self._rows])
+        return C, np.vstack([d for _, d, _ in self._rows]), np.vstack([e for _, _, e in self._rows])
+
+    def hold(self, Ah, Bh, Ch, Dh, n_plant: int) -> None:
+        """The plant (first ``n_plant`` states) sees the held input ``Ch xh + Dh u``; the weights
+        on ``u`` keep seeing the command."""
+        k = Ah.shape[0]
+        Bp = np.vstack([self.B2[:n_plant], np.zeros((self.n - n_plant, self.B2.shape[1]))])
+        self.B2 = self.B2 - Bp + Bp @ Dh
+        if k:
+            col = Bp @ Ch
+            self.A = np.vstack([np.hstack([self.A, col]), np.hstack([np.zeros((k, self.n)), Ah])])
+            self.B1 = np.vstack([self.B1, np.zeros((k, self.B1.shape[1]))])
+            self.B2 = np.vstack([self.B2, Bh])
+            self.names += [f"hold{i}" for i in range(k)]
 
 
 def paper_channel(gp: GeneralizedPlant) -> list[int]:
