@@ -53,6 +53,7 @@ def run_case(problem: Problem, record: str | GroundMotion, pga_g: float, control
         from studio.synthesis.rate import rate_assumption
 
         row.update(rate_assumption(result, bound).row())
+        row["design_verified"] = bool(getattr(setup.controller, "design_verified", True))
     shaker = check_shaker(motion, ShakerLimits(**problem.shaker) if problem.shaker else ShakerLimits())
     row["shaker_exceeded"] = list(shaker.exceeded)
     if not shaker.ok:

@@ -2,6 +2,7 @@
 
 import dataclasses
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -10,12 +11,16 @@ from studio.cli import main
 from studio.errors import StudioInputError, VerificationError
 from studio.problem import default_problem
 from studio.synthesis import LPVDesign, design_lpv
-from studio.synthesis.storage import FORMAT_VERSION
+from studio.synthesis.storage import FORMAT_VERSION, load_design
+
+DATA = Path(__file__).resolve().parent / "data"
 
 
 @pytest.fixture(scope="module")
-def design():
-    return design_lpv(default_problem(), grid_points=7)
+def design(problem):
+    from studio.controllers.lpv import default_design
+
+    return default_design(problem)  # the session's cached default design
 
 
 def test_round_trip_rebuilds_the_same_controller(design, tmp_path):
@@ -65,14 +70,39 @@ def test_tampered_or_foreign_files_are_refused(design, tmp_path):
         LPVDesign.load(tmp_path / "missing.json")
 
 
-def test_cli_design_lpv_writes_a_loadable_design(tmp_path, capsys):
-    out = tmp_path / "cli.json"
-    fig = tmp_path / "cli.png"
-    assert main(["design", "lpv", "--grid", "5", "--out", str(out), "--figure", str(fig)]) == 0
-    summary = json.loads(capsys.readouterr().out)
-    assert summary["verified"] is True and summary["grid_points"] == 5
+def test_version_1_files_load_only_for_re_verification():
+    with pytest.raises(VerificationError, match="predates"):
+        LPVDesign.load(DATA / "lpv_design_v1_default.json")
+    old = load_design(DATA / "lpv_design_v1_default.json", require_verified=False)
+    assert old.settings.grid_spacing == "uniform" and old.loop is None and old.verification is None
+
+
+def test_cli_design_lpv_json_is_one_object_with_the_contract_keys(tmp_path, capsys):
+    out, fig = tmp_path / "d.json", tmp_path / "d.png"
+    assert main(["design", "lpv", "--out", str(out), "--json", "--figure", str(fig)]) == 0
+    lines = capsys.readouterr().out.strip().splitlines()
+    assert len(lines) == 1
+    summary = json.loads(lines[0])
+    keys = ("gamma_opt", "gamma", "verified", "certified_rate_bound", "requested_rate_bound", "worst_frozen_norm",
+            "sampled_worst_norm", "controller_max_pole_rad_s", "seconds")
+    assert all(k in summary for k in keys), [k for k in keys if k not in summary]
+    assert summary["verified"] is True and summary["grid_points"] == 21 and summary["name"] == "lpv"
+    assert summary["certified_rate_bound"] >= summary["requested_rate_bound"] == 5.0
+    assert summary["worst_frozen_norm"] <= summary["gamma"] and summary["seconds"] > 0
+    assert summary["controller_max_pole_rad_s"] <= summary["pole_limit_rad_s"]
     assert fig.stat().st_size > 10_000
     assert LPVDesign.load(out).gamma == pytest.approx(summary["gamma"])
+
+
+def test_cli_refuses_to_save_what_it_cannot_certify(tmp_path, capsys):
+    """Five grid points are too few: the inequality fails between them, the design says what it
+    certifies, and nothing is written."""
+    out = tmp_path / "coarse.json"
+    assert main(["design", "lpv", "--grid", "5", "--out", str(out), "--json"]) == 1
+    captured = capsys.readouterr()
+    summary = json.loads(captured.out)
+    assert summary["verified"] is False and summary["certified_rate_bound"] < 5.0
+    assert "not saved" in captured.err and not out.exists()
 
 
 def test_cli_bad_input_exits_2(tmp_path, capsys):

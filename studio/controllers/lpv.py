@@ -44,8 +44,8 @@ from studio.sensors import MEASUREMENT_NAMES, N_MEAS
 from studio.synthesis.sampled import tustin  # noqa: F401  (the runtime's discretisation, re-exported)
 
 ZERO_VELOCITY_THRESHOLD = 2.0e-3  # m/s
-#: Runtime table: 41 points a side, dense near rho = 0 (spacing 0.19 mm/s there, 15 mm/s at the ends)
-RUNTIME_GRID_POINTS = 41
+#: Runtime table: 51 points a side, dense near rho = 0 (spacing 0.12 mm/s there, 12 mm/s at the ends)
+RUNTIME_GRID_POINTS = 51
 ACC2 = MEASUREMENT_NAMES.index("floor2_acc_m_s2")
 RHO = MEASUREMENT_NAMES.index("base_vel_m_s")
 
@@ -165,6 +165,7 @@ class LPVController(CasadiController):
     def __init__(self, runtime: LPVRuntime, name: str = "lpv", design_rate_bound: float | None = None):
         self.runtime = runtime
         self.design_rate_bound = design_rate_bound
+        self.design_verified = True
         super().__init__(name, step_function(runtime, f"{name}_step"), np.zeros(runtime.n_states))
 
     def save(self, path: str | Path) -> None:
@@ -214,12 +215,26 @@ def default_design(problem, name: str = "lpv"):
 
 
 def controller_for(problem, design=None, antiwindup: bool = True, name: str = "lpv",
-                   design_name: str = "lpv") -> LPVController:
+                   design_name: str = "lpv", allow_uncertified: bool = False) -> LPVController:
+    """The runtime controller of ``design`` (default: the named design of the problem).
+
+    A design must be verified; ``allow_uncertified`` (the paper's literal design, run for
+    comparison) accepts one whose rate-bounded certificate fails as long as every frozen loop is
+    stable within ``gamma``, and says so on stderr.
+    """
+    import sys
+
     design = design if design is not None else default_design(problem, design_name)
-    if not getattr(design.verification, "verified", False):
-        raise StudioInputError("the LPV design is not verified: refusing to run it")
+    v = design.verification
+    verified = bool(getattr(v, "verified", False))
+    if not verified:
+        if not (allow_uncertified and getattr(v, "frozen_ok", False)):
+            raise StudioInputError("the LPV design is not verified: refusing to run it")
+        print(f"{name}: running an uncertified design for comparison ({'; '.join(v.messages)})", file=sys.stderr)
     rt = runtime_from_design(design, problem.sensors.dt, problem.damper.v_max, antiwindup=antiwindup)
-    return LPVController(rt, name, design_rate_bound=float(design.rate_bound))
+    ctrl = LPVController(rt, name, design_rate_bound=float(design.rate_bound))
+    ctrl.design_verified = verified
+    return ctrl
 
 
 def _factory(problem, arg):
@@ -234,7 +249,8 @@ def _factory_no_aw(problem, arg):
 
 def _factory_paper(problem, arg):
     design = load_design(arg) if arg else None
-    return ControllerSetup("lpv_paper", controller_for(problem, design, name="lpv_paper", design_name="lpv_paper"))
+    return ControllerSetup("lpv_paper", controller_for(problem, design, name="lpv_paper", design_name="lpv_paper",
+                                                       allow_uncertified=True))
 
 
 register("lpv", _factory)

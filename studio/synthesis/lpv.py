@@ -63,6 +63,10 @@ G_UNIT = 9.81
 DEFAULT_BACKOFF = LPVSettings.backoff
 #: Default relative relaxation of the bounds at which the controller is rebuilt.
 DEFAULT_RELAX = LPVSettings.reconstruction_relax
+#: Reconstruction gains: each grid point takes the largest of this many neighbours on each side
+#: (the interpolated gain then covers what either end of an interval needs, and it varies slowly
+#: enough for the runtime's table).
+TAU_DILATION = 2
 #: Names of generalised-plant states driven by the control input (they flip with ``u``).
 _U_STATES = ("wu", "wr", "hold")
 
@@ -644,15 +648,17 @@ def choose_taus(design: LPVDesign) -> tuple[np.ndarray, np.ndarray]:
         elif bad.any():
             idx = np.arange(arr.size)
             arr[bad] = np.exp(np.interp(idx[bad], idx[~bad], np.log(arr[~bad])))
-    # each point takes the largest value of itself and its neighbours: the interpolated tau
-    # between two grid points is then at least what either needs (the margin grows with tau)
+    # each point takes the largest value of its neighbourhood: the interpolated tau between two
+    # grid points is then at least what either needs (the margin grows with tau)
     return _dilate(ty), _dilate(tx)
 
 
-def _dilate(a: np.ndarray) -> np.ndarray:
+def _dilate(a: np.ndarray, radius: int = TAU_DILATION) -> np.ndarray:
+    """Running maximum over ``2 radius + 1`` neighbouring grid points."""
     out = a.copy()
-    out[1:] = np.maximum(out[1:], a[:-1])
-    out[:-1] = np.maximum(out[:-1], a[1:])
+    for k in range(1, radius + 1):
+        out[k:] = np.maximum(out[k:], a[:-k])
+        out[:-k] = np.maximum(out[:-k], a[k:])
     return out
 
 

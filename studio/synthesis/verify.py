@@ -91,6 +91,13 @@ class Verification:
         return int(self.rho.size)
 
     @property
+    def frozen_ok(self) -> bool:
+        """Every frozen loop (continuous and sampled) stable with its norm within ``gamma``: what
+        is left of the guarantee when the rate-bounded certificate fails."""
+        sampled = self.sampled_stable is None or bool(np.all(self.sampled_stable))
+        return bool(np.all(self.stable) and sampled and self.worst_frozen_norm <= self.gamma * (1 + self.norm_tol))
+
+    @property
     def meets_pole_limit(self) -> bool:
         return bool(self.controller_max_pole_rad_s <= self.pole_limit_rad_s)
 
