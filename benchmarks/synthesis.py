@@ -1,15 +1,19 @@
-"""Speed of the LPV synthesis: studio's eliminated, structured LMIs vs a direct cvxpy transcription.
+"""Speed of the LPV synthesis with its verification, against a direct cvxpy transcription.
 
 Runs, in one process:
 
-1. ``design_lpv`` on the 21-point grid, verification included (the target: <= 3 s);
-2. the same design on the direct transcription's grid, for a like-for-like comparison;
+1. ``design_lpv`` (the studio's default design ``lpv``: three solves, reconstruction and the full
+   verification) on the 21-point grid, ``--repeat`` times (target: median <= 3 s), and on the
+   41-point grid, ``--repeat-41`` times (target: median <= 6 s);
+2. the same design's stage 1 alone on the direct transcription's grid, for a like-for-like
+   comparison;
 3. the direct transcription of the paper's LMIs in cvxpy + Clarabel: every controller variable
    free (``A^, B^, C^, DK`` constant, ``X``, ``Y0 + rho Y1``), minimise ``gamma``, on the same
    balanced and scaled plant, at fewer grid points (``--direct-points``, default 5) to bound
-   its time.
+   its time: the baseline measured in the same run.
 
-Prints a JSON object of the figures as its last line.
+Timings are medians (the machine is shared); iteration counts, LMI counts and cone rows are the
+deterministic figures beside them. Prints a JSON object of the figures as its last line.
 """
 
 from __future__ import annotations
@@ -17,6 +21,7 @@ from __future__ import annotations
 import argparse
 import json
 import resource
+import statistics
 import sys
 import time
 
@@ -80,55 +85,72 @@ def direct_transcription(problem, grid_points: int, rho_max: float = 0.3, rate_b
         float(stats.solve_time or 0.0)
 
 
+def timed_designs(problem, grid: int, repeat: int):
+    from studio.synthesis import design_lpv
+
+    seconds, design = [], None
+    for _ in range(max(1, repeat)):
+        t0 = time.perf_counter()
+        design = design_lpv(problem, grid_points=grid)
+        seconds.append(time.perf_counter() - t0)
+    return seconds, design
+
+
+def figures(seconds, design) -> dict:
+    v = design.verification
+    stats = design.solver_stats
+    return {
+        "seconds_median": round(statistics.median(seconds), 3), "seconds_min": round(min(seconds), 3),
+        "runs": len(seconds), "verified": design.verified, "gamma": design.gamma, "gamma_opt": design.gamma_opt,
+        "certified_rate_bound": v.certified_rate_bound, "worst_frozen_norm": v.worst_frozen_norm,
+        "sampled_worst_norm": v.sampled_worst_norm, "controller_max_pole_rad_s": v.controller_max_pole_rad_s,
+        "verification_points": v.points, "verification_seconds": round(v.seconds, 3),
+        "stage_solve_seconds": {k: round(s["solve_seconds"], 3) for k, s in stats.items()},
+        "stage_iterations": {k: s["iterations"] for k, s in stats.items()},
+        "stage_lmis": {k: s["n_lmis"] for k, s in stats.items()},
+        "stage_cone_rows": {k: s["cone_rows"] for k, s in stats.items()},
+    }
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--grid", type=int, default=21)
     ap.add_argument("--direct-points", type=int, default=5)
-    ap.add_argument("--repeat", type=int, default=3, help="best of N for studio's design")
+    ap.add_argument("--repeat", type=int, default=5, help="runs of the 21-point design (median)")
+    ap.add_argument("--repeat-41", type=int, default=3, help="runs of the 41-point design (median)")
     args = ap.parse_args(argv)
 
-    import studio.synthesis.verify  # noqa: F401  (imports python-control once, outside the timing)
+    import scipy.signal  # noqa: F401  (import costs, outside the timing)
+
+    import studio.synthesis.verify  # noqa: F401
     from studio.problem import default_problem
     from studio.synthesis import design_lpv
 
     problem = default_problem()
-    best, design = float("inf"), None
-    for _ in range(max(1, args.repeat)):
-        t0 = time.perf_counter()
-        d = design_lpv(problem, grid_points=args.grid)
-        dt = time.perf_counter() - t0
-        if dt < best:
-            best, design = dt, d
+    design_lpv(problem, grid_points=5, verify=False)  # warm-up: imports, caches
+    s21, d21 = timed_designs(problem, 21, args.repeat)
+    s41, d41 = timed_designs(problem, 41, args.repeat_41)
     t0 = time.perf_counter()
-    small = design_lpv(problem, grid_points=args.direct_points, objective="gamma", verify=False)
+    small = design_lpv(problem, grid_points=args.direct_points, verify=False)
     small_seconds = time.perf_counter() - t0
-    print(f"studio: {args.grid} points in {best:.2f} s (verified {design.verified}); "
-          f"{args.direct_points} points phase 1 only in {small_seconds:.2f} s", file=sys.stderr)
+    small_stage1 = small.solver_stats["stage1"]["solve_seconds"] + small.solver_stats["stage1"]["setup_seconds"]
     dg, dstatus, dsec, dsolve = direct_transcription(problem, args.direct_points)
-    print(f"direct cvxpy: {args.direct_points} points in {dsec:.2f} s ({dsolve:.2f} s in Clarabel), "
-          f"status {dstatus}, gamma {dg:.6g}", file=sys.stderr)
+    f21, f41 = figures(s21, d21), figures(s41, d41)
+    print(f"studio lpv, 21 points: median {f21['seconds_median']:.2f} s over {len(s21)} runs (verified {d21.verified}); "
+          f"41 points: median {f41['seconds_median']:.2f} s over {len(s41)} runs (verified {d41.verified})", file=sys.stderr)
+    print(f"direct cvxpy: {args.direct_points} points phase 1 in {dsec:.2f} s ({dsolve:.2f} s in Clarabel), "
+          f"status {dstatus}, gamma {dg:.6g}; studio's stage 1 on the same grid {small_stage1:.2f} s", file=sys.stderr)
     out = {
-        "seconds": round(best, 3),
-        "grid_points": args.grid,
-        "gamma": design.gamma,
-        "gamma_opt": design.gamma_opt,
-        "verified": design.verified,
-        "worst_frozen_norm": design.verification.worst_frozen_norm,
-        "verification_points": design.verification.points,
-        "verification_seconds": round(design.verification.seconds, 3),
-        "solve_seconds": round(design.solve_seconds, 3),
-        "phase_iterations": {k: s["iterations"] for k, s in design.solver_stats.items()},
-        "direct_grid_points": args.direct_points,
-        "direct_seconds": round(dsec, 3),
-        "direct_solver_seconds": round(dsolve, 3),
-        "direct_status": dstatus,
-        "direct_gamma": dg,
-        "studio_phase1_same_grid_seconds": round(small_seconds, 3),
-        "studio_phase1_same_grid_gamma": small.gamma_opt,
-        "speedup_vs_direct": round(dsec / best, 2),
-        "speedup_same_grid_phase1": round(dsec / small_seconds, 2),
-        "note": "speedup_vs_direct compares the direct transcription on direct_grid_points (phase 1 only) "
-                "with studio's full design (both phases plus verification) on grid_points",
+        "seconds": f21["seconds_median"], "grid_points": 21, "target_seconds": 3.0,
+        "seconds_41": f41["seconds_median"], "target_seconds_41": 6.0,
+        "lpv_21": f21, "lpv_41": f41,
+        "direct_grid_points": args.direct_points, "direct_seconds": round(dsec, 3),
+        "direct_solver_seconds": round(dsolve, 3), "direct_status": dstatus, "direct_gamma": dg,
+        "studio_stage1_same_grid_seconds": round(small_stage1, 3), "studio_same_grid_design_seconds": round(small_seconds, 3),
+        "studio_stage1_same_grid_gamma": small.gamma_opt,
+        "speedup_stage1_vs_direct": round(dsec / small_stage1, 2),
+        "ratio_21_to_direct": round(f21["seconds_median"] / dsec, 3),
+        "note": "ratio_21_to_direct compares studio's full design (three solves and the verification) on 21 "
+                "points with the direct transcription's phase 1 alone on direct_grid_points, both in this run",
         "peak_rss_mb": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0, 1),
     }
     print(json.dumps(out))

@@ -59,13 +59,14 @@ def reproduce_section(problem, out_dir, quick: bool = False) -> dict:
     """The ``lpv`` section of ``results.json``: design, verify, save the design and a figure.
 
     Writes ``out_dir/lpv_design.json`` and ``out_dir/lpv_frequency_response.png``. ``quick``
-    uses an 11-point design grid instead of 21 (the verification grid stays 10x denser).
+    changes nothing here: coarser grids do not earn the certificate (the inequality fails between
+    their points near ``rho = 0``), and the 21-point design takes seconds.
     """
     from studio.synthesis.report import peak_table, plot_frozen_responses
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    n = 11 if quick else 21
+    n = 21
     print(f"lpv: designing on a {n}-point grid", file=sys.stderr)
     t0 = time.perf_counter()
     design = design_lpv(problem, grid_points=n)

@@ -236,6 +236,7 @@ class LPVDesign:
     def __post_init__(self):
         self._family = None
         self._analysis = None
+        self._scaled: dict = {}
         self._basis = lmi.basis(self.settings.basis, self.settings.rho_max)
         self.tau_y = np.broadcast_to(np.asarray(self.tau_y, dtype=float), self.grid.shape).copy()
         self.tau_x = np.broadcast_to(np.asarray(self.tau_x, dtype=float), self.grid.shape).copy()
@@ -315,7 +316,13 @@ class LPVDesign:
         return Gw * f, Gz * f
 
     def scaled_at(self, rho: float) -> GeneralizedPlant:
-        return self.scaling.apply(self.plant_at(rho))
+        key = (float(rho), id(self.scaling))
+        gps = self._scaled.get(key)
+        if gps is None:
+            gps = self.scaling.apply(self.plant_at(rho))
+            if len(self._scaled) < 4096:
+                self._scaled[key] = gps
+        return gps
 
     def tau_at(self, rho: float) -> tuple[float, float]:
         """Reconstruction gains at ``rho``: interpolated between grid points in ``log tau``."""
@@ -595,9 +602,14 @@ def _usable(res) -> bool:
     return res.status == "optimal_inaccurate"
 
 
+#: Solver tolerances per stage: the minimum and the second objective are figures of the design;
+#: the centring stage only has to land inside the set (its result is verified anyway).
+STAGE_TOL = {"stage1": 1e-7, "stage2": 1e-7, "stage3": 1e-5}
+
+
 def _solve(prob, objective, solver, label, stats):
     # no SCS fallback: on these problems it takes minutes and ends inaccurate
-    res = prob.solve(objective, solver=solver, check=False, fallback=False)
+    res = prob.solve(objective, solver=solver, check=False, fallback=False, tol=STAGE_TOL.get(label, 1e-8))
     stats[label] = res.stats()
     if res.status in ("infeasible", "infeasible_inaccurate") or res.optimal or _usable(res):
         return res
