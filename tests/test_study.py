@@ -14,9 +14,9 @@ import pytest
 from dask.distributed import Client, LocalCluster
 
 from studio.controllers import registry
-from studio.controllers.registry import ControllerSetup
+from studio.controllers.base import PythonController
 from studio.study import CaseStore, run_batch, run_study, spec_from_dict
-from studio.study.metrics import METRICS
+from studio.metrics import METRICS
 
 METRIC_COLS = list(METRICS)
 
@@ -55,6 +55,27 @@ def client():
 def reference(spec, client, tmp_path_factory):
     """The whole study, run once on the 3-worker cluster."""
     return run_study(spec, tmp_path_factory.mktemp("ref"), client=client, progress=False)
+
+
+def test_study_page_in_a_browser(reference, tmp_path):
+    """The study's index.html: a section per metric with its take-away from the study's numbers,
+    every figure embedded with a caption; in Chromium no console message, every image decoded,
+    every table there, not blank."""
+    from browser import check_page, chromium
+
+    from studio.report.labels import controller_name
+    from studio.study.page import write_page
+
+    page = write_page(reference)
+    html = page.read_text()
+    assert html.count("<img ") == len(list((reference.out_dir / "figures").glob("*.png"))) == 4
+    assert html.count('class="takeaway"') == 3 and "Passive 8 V" in html and "passive:8" not in html
+    s = reference.summary
+    best = s[s["metric"] == "peak_acc2_cm_s2"].sort_values("median").iloc[0]
+    assert f"the lowest median is {controller_name(best['controller'])}'s ({best['median']:.3g})" in html
+    if chromium() is None:
+        pytest.skip("chromium not installed (.ci/setup-system)")
+    check_page(page, tmp_path)
 
 
 def metrics_by_key(rows: pd.DataFrame) -> pd.DataFrame:
@@ -181,13 +202,10 @@ def test_resume_after_an_interruption_computes_only_the_missing_cases(quick_spec
     pd.testing.assert_frame_equal(metrics_by_key(retried.rows), metrics_by_key(reference.rows), check_exact=True)
 
 
-class CrashOnStep:
+class CrashOnStep(PythonController):
     """A Python-loop controller that kills the process running it (a segfaulting C library, say)."""
 
     name = "crash"
-
-    def reset(self):
-        pass
 
     def step(self, measurements):
         os._exit(13)
@@ -196,8 +214,7 @@ class CrashOnStep:
 def test_a_case_that_kills_its_worker_is_stored_as_failed(tmp_path, monkeypatch):
     import dask
 
-    registry.known_kinds()  # load the plugins first, then add "crash" for this test only
-    monkeypatch.setitem(registry._FACTORIES, "crash", lambda problem, arg: ControllerSetup("crash", CrashOnStep()))
+    monkeypatch.setitem(registry._FACTORIES, "crash", lambda problem, arg: CrashOnStep())
     data = spec_data()
     data["study"].update(controllers=["without", "crash", "passive:4"], batch_size=4, figures=False)
     data["records"]["stochastic"]["n"] = 1
@@ -243,6 +260,9 @@ pga_g = [0.3]
     text = capsys.readouterr().out
     assert "4 cases: 4 computed, 0 reused, 0 failed" in text and "on 2 workers" in text
     assert len(pd.read_csv(out / "cases.csv")) == 4 and not (out / "figures").exists()
+    from studio.study.spec import DEFAULT_METRICS
+
+    assert (out / "index.html").read_text().count('class="takeaway"') == 1 + len(DEFAULT_METRICS)
     assert main(["sweep", str(spec), "--out", str(out), "--no-progress"]) == 0
     assert "4 cases: 0 computed, 4 reused" in capsys.readouterr().out
     assert main(["sweep", str(spec), "--out", str(out), "--workers", "0"]) == 2

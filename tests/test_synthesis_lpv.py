@@ -15,7 +15,7 @@ from studio.problem import default_problem
 from studio.synthesis import LPVSettings, design_lpv
 from studio.synthesis import reconstruct as rc
 from studio.synthesis.lpv import PlantFamily, mirror_signs
-from studio.synthesis.report import frozen_responses, peak_table
+from studio.synthesis.figures import frozen_responses, peak_table
 from studio.synthesis.scaling import Scaling
 from studio.synthesis.storage import load_design
 from studio.synthesis.verify import ONE_SIDED, check_grid, verify_design
@@ -197,13 +197,17 @@ def test_paper_problem_is_mirror_symmetric_and_a_skewed_grid_is_not():
 
 
 def test_named_designs():
-    assert LPVSettings.named("lpv") == LPVSettings.default()
-    p = LPVSettings.named("lpv_paper")
-    assert (p.basis, p.objective, p.sampled_loop, p.grid_spacing) == ("affine", "gamma", False, "uniform")
+    own = default_problem().design.lpv
+    assert own.named("lpv") == own == LPVSettings()
+    p = own.named("lpv_paper")
+    assert p == LPVSettings.paper()
+    assert (p.name, p.basis, p.objective, p.sampled_loop, p.grid_spacing) == ("lpv_paper", "affine", "gamma", False,
+                                                                              "uniform")
+    assert (p.grid_points, p.rho_max, p.rate_bound) == (own.grid_points, own.rho_max, own.rate_bound)
     with pytest.raises(StudioInputError, match="unknown LPV design"):
-        LPVSettings.named("lpv_fast")
-    with pytest.raises(StudioInputError, match="unknown LPV design option"):
-        LPVSettings().replace(grid_pionts=5)
+        own.named("lpv_fast")
+    with pytest.raises(StudioInputError, match="unknown option 'grid_pionts'.*did you mean 'grid_points'"):
+        own.replace(grid_pionts=5)
 
 
 def test_backoff_zero_is_infeasible_by_construction_with_a_clear_message():

@@ -3,14 +3,16 @@
 :func:`build` compiles a directory written by :func:`studio.codegen.core.emit_program` into a
 shared library (cached in :func:`studio.jit.cache_dir`, keyed by the sources and flags);
 :func:`measure` compiles the objects alone and reads code size, static data and stack frames;
-:class:`GeneratedController` runs the library as a studio controller (``takes_raw = True``), so
+:class:`GeneratedController` runs the library as a studio controller (it reads the raw channels), so
 ``simulate`` can put the generated C in the loop.
 """
 
 from __future__ import annotations
 
 import ctypes
+import dataclasses
 import hashlib
+import os
 import shutil
 import subprocess
 import tempfile
@@ -20,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from studio import jit
+from studio.controllers.base import RAW
 from studio.codegen.core import REALS, STRICT_CFLAGS, read_manifest
 from studio.errors import StudioError, StudioInputError
 
@@ -54,6 +57,9 @@ def compile_strict(sources, output: Path, extra: list[str] = (), cwd: Path | Non
 def _key(directory: Path, manifest: dict, flags: list[str]) -> str:
     h = hashlib.sha256()
     for f in manifest["files"]["sources"] + manifest["files"]["headers"]:
+        if not (directory / f).is_file():
+            raise StudioInputError(f"{directory}: the generated file {f} listed in codegen.json is missing "
+                                   "(regenerate the folder with studio codegen)")
         h.update((directory / f).read_bytes())
     h.update(" ".join([compiler(), *STRICT_CFLAGS, *flags]).encode())
     return h.hexdigest()[:20]
@@ -84,7 +90,16 @@ def build_program(directory: str | Path, which: str, output: str | Path, real: s
     if which not in ("example", "bench"):
         raise StudioInputError(f"which must be 'example' or 'bench', got {which!r}")
     output = Path(output).resolve()
-    compile_strict([d / m["files"][which], *[d / s for s in m["files"]["sources"]]], output, _real_flag(m, real), cwd=d)
+    flags = _real_flag(m, real)
+    program = hashlib.sha256((d / m["files"][which]).read_bytes()).hexdigest()[:16]
+    cached = jit.cache_dir() / f"codegen_{m['name']}_{which}_{_key(d, m, flags + [program])}"
+    if not cached.exists():  # the same sources and flags compile to the same program: build it once
+        with tempfile.TemporaryDirectory() as tmp:
+            tmp_exe = Path(tmp) / cached.name
+            compile_strict([d / m["files"][which], *[d / s for s in m["files"]["sources"]]], tmp_exe, flags, cwd=d)
+            shutil.move(str(tmp_exe), cached)
+    output.parent.mkdir(parents=True, exist_ok=True)
+    shutil.copy2(cached, output)
     return output
 
 
@@ -96,7 +111,7 @@ class SizeReport:
     ``static_data_bytes``: their .data + .bss (mutable static data; 0 for SX controllers);
     ``state_bytes``: sizeof(``<name>_state``), which the application declares once;
     ``static_ram_bytes``: state plus static data; ``stack_bytes_bound``: the step's frame plus
-    every frame in the CasADi file (an upper bound on the step's stack: no recursion);
+    every frame in the CasADi and kernel files (an upper bound on the step's stack: no recursion);
     ``frames``: the stack frame of each function (gcc ``-fstack-usage``).
     """
 
@@ -116,9 +131,14 @@ class SizeReport:
 def measure(directory: str | Path, real: str | None = None) -> SizeReport:
     """Compile each controller source to an object (strict flags, ``-fstack-usage``) and read
     its sizes with binutils ``size``; sizeof(state) from the built library."""
+    import json
+
     d = Path(directory).resolve()
     m = read_manifest(d)
     name = m["name"]
+    memo = jit.cache_dir() / f"codegen_{name}_sizes_{_key(d, m, _real_flag(m, real) + ['-c', '-fstack-usage'])}.json"
+    if memo.exists():  # sizes are a function of the sources, the flags and the compiler: measured once
+        return SizeReport(**json.loads(memo.read_text()))
     size_tool = shutil.which("size")
     if size_tool is None:
         raise BuildError("binutils 'size' not found: cannot measure code size")
@@ -140,27 +160,32 @@ def measure(directory: str | Path, real: str | None = None) -> SizeReport:
     lib = GeneratedController(d, real=real)
     state = lib.state_bytes
     step = frames.get(f"{name}.c:{name}_step", 0)
-    casadi = sum(v for k, v in frames.items() if k.startswith(f"{name}_casadi.c:"))
-    return SizeReport(text, data, state, state + data, step + casadi, frames)
+    casadi = sum(v for k, v in frames.items() if k.startswith((f"{name}_casadi.c:", f"{name}_kernels.c:")))
+    report = SizeReport(text, data, state, state + data, step + casadi, frames)
+    tmp = memo.with_suffix(f".{os.getpid()}.tmp")
+    tmp.write_text(json.dumps(dataclasses.asdict(report)))
+    os.replace(tmp, memo)
+    return report
 
 
 class GeneratedController:
     """Generated C loaded through ctypes, as a studio controller.
 
-    ``takes_raw = True``: :meth:`step` takes the raw channels in the order of the manifest's
-    inputs (:data:`studio.sensors.RAW_NAMES`), SI units, and returns the voltage (V). After each
+    It ``reads`` :data:`~studio.controllers.base.RAW`: :meth:`step` takes the raw channels in the order of the manifest's
+    inputs (:data:`studio.models.sensors.RAW_NAMES`), SI units, and returns the voltage (V). After each
     step ``fault_code`` holds the sample's fault bits; ``fault`` is True once any sample since
     :meth:`reset` was faulty (``fault_latched`` its bits, ``fault_count`` how many).
     """
 
-    takes_raw = True
+    reads = RAW
+    damper = True
 
     def __init__(self, directory: str | Path, real: str | None = None):
         self.directory = Path(directory)
         self.manifest = read_manifest(self.directory)
         self.real = real or self.manifest["real"]
         self.library = build(self.directory, self.real)
-        self.name = f"c_{self.manifest['name']}"
+        self.name = self.kind = f"c_{self.manifest['name']}"
         cname = self.manifest["name"]
         creal = ctypes.c_float if self.real == "float" else ctypes.c_double
         self._creal = creal
@@ -175,6 +200,10 @@ class GeneratedController:
 
         dll = ctypes.CDLL(str(self.library))
         self._dll = dll
+        built = ctypes.c_uint.in_dll(dll, f"{cname}_real_bytes").value
+        if built != ctypes.sizeof(creal):
+            raise BuildError(f"{self.library}: built with {built}-byte reals, loaded as {self.real} "
+                             f"({ctypes.sizeof(creal)} bytes)")
         self._init = getattr(dll, f"{cname}_init")
         self._step = getattr(dll, f"{cname}_step")
         self._size = getattr(dll, f"{cname}_state_size")
@@ -251,3 +280,34 @@ def time_step(directory: str | Path, raw: np.ndarray, repeats: int = 10, real: s
         if proc.returncode != 0:
             raise BuildError(f"timing harness failed: {proc.stderr[-2000:]}")
     return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def callgrind_instructions(directory: str | Path, raw: np.ndarray, real: str | None = None) -> dict:
+    """Instructions per ``<name>_step`` on this host, counted by ``valgrind --tool=callgrind``
+    (deterministic, unlike the nanoseconds): the timing harness over ``raw`` (n_inputs x N) once,
+    collecting only inside the step; the harness calls it twice per sample (a timed and an
+    untimed pass). Returns ``instructions_per_step`` (mean, inclusive of everything the step
+    calls), ``calls`` and ``valgrind`` (its version); raises :class:`BuildError` without valgrind."""
+    import re as _re
+
+    vg = shutil.which("valgrind")
+    if vg is None:
+        raise BuildError("valgrind not found (Debian: apt-get install valgrind; see .ci/setup-system)")
+    raw = np.asarray(raw, dtype=float)
+    name = read_manifest(directory)["name"]
+    with tempfile.TemporaryDirectory() as tmp:
+        exe = build_program(directory, "bench", Path(tmp) / "bench", real=real)
+        data = Path(tmp) / "raw.bin"
+        np.ascontiguousarray(raw.T, dtype="<f8").tofile(data)
+        out = Path(tmp) / "callgrind.out"
+        proc = subprocess.run([vg, "--tool=callgrind", f"--toggle-collect={name}_step", f"--callgrind-out-file={out}",
+                               str(exe), str(data), "1"], capture_output=True, text=True)
+        if proc.returncode != 0:
+            raise BuildError(f"callgrind run failed: {proc.stderr[-2000:]}")
+        text = out.read_text()
+        version = subprocess.run([vg, "--version"], capture_output=True, text=True).stdout.strip()
+    m = _re.search(r"^(?:summary|totals):\s+(\d+)", text, _re.M)
+    if m is None:
+        raise BuildError("callgrind wrote no instruction total")
+    calls = 2 * raw.shape[1]
+    return {"instructions_per_step": int(m.group(1)) / calls, "calls": calls, "valgrind": version}

@@ -2,7 +2,7 @@
 velocity estimator, the controller step, saturation and the safety logic; its Python twin; and
 controller files (JSON) to hand a controller to ``studio codegen``.
 
-The generated step takes the four raw channels (:data:`studio.sensors.RAW_NAMES`), runs
+The generated step takes the four raw channels (:data:`studio.models.sensors.RAW_NAMES`), runs
 ``SensorModel(problem.sensors).step_function()`` (raw -> the five filtered measurements) and the
 controller's ``step_function`` ``(xc, meas) -> (xc_next, v)``, then saturates ``v`` to
 ``[0, v_max]``. :class:`ReferenceController` is the same step evaluated by CasADi in Python, with
@@ -11,8 +11,11 @@ the same fault logic: the equality tests and ``codegen_report`` compare the two.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
+import subprocess
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -20,12 +23,13 @@ import casadi as ca
 import numpy as np
 
 from studio.codegen.core import Call, Channel, GeneratedCode, Program, StateBlock, c_identifier, emit_program
-from studio.controllers.base import CasadiController
+from studio.controllers.base import RAW, CasadiController
+from studio.controllers.loop import loop_stages, sensed_step, voltage_range
 from studio.fileio import read_json
 from studio.errors import StudioInputError
 from studio.excitation import G_ACC
 from studio.problem import Problem
-from studio.sensors import N_MEAS, N_RAW, RAW_NAMES, SensorModel
+from studio.models.sensors import N_MEAS, N_RAW, RAW_NAMES, SensorModel
 
 #: full scale of the accelerometers (ADXL203: +-1.7 g)
 ACCELEROMETER_RANGE_G = 1.7
@@ -58,7 +62,7 @@ class SafetyLimits:
         return cls(problem.damper.stroke_m * (1.0 + DISPLACEMENT_MARGIN), ACCELEROMETER_RANGE_G * G_ACC)
 
     def channel_limits(self) -> np.ndarray:
-        """Per raw channel, in :data:`studio.sensors.RAW_NAMES` order."""
+        """Per raw channel, in :data:`studio.models.sensors.RAW_NAMES` order."""
         return np.array([self.disp_m, self.disp_m, self.acc_m_s2, self.acc_m_s2])
 
 
@@ -87,8 +91,7 @@ def controller_program(controller: CasadiController, problem: Problem, name: str
                          f"{N_RAW} second-order {problem.sensors.lowpass_hz:g} Hz low-pass filters, "
                          "previous filtered x_b"),
               StateBlock("controller", np.asarray(controller.x0, dtype=float), f"state of {controller.name}"))
-    calls = (Call(sensors.step_function(), ("sensors", "raw"), ("sensors_next", "meas"), "sensors"),
-             Call(controller.step_function, ("controller", "meas"), ("controller_next", "v"), "controller"))
+    calls = tuple(Call(st.function, st.inputs, st.outputs, st.label, st.kernel) for st in loop_stages(controller, sensors))
     s = problem.sensors
     desc = (f"Controller {controller.name!r} ({type(controller).__name__}) for problem {problem.name!r}.",
             f"Inputs: the raw sensor channels {', '.join(RAW_NAMES)}; each passes a",
@@ -97,7 +100,7 @@ def controller_program(controller: CasadiController, problem: Problem, name: str
             f"({controller.step_function.name()}, {controller.x0.size} states) maps the five filtered measurements",
             f"to the damper voltage, saturated to [0, {problem.damper.v_max:g}] V.")
     return Program(name=name, inputs=inputs, states=states, calls=calls, output="v",
-                   output_range=(0.0, float(problem.damper.v_max)),
+                   output_range=voltage_range(problem.damper.v_max),
                    title=f"{controller.name} at {s.sample_rate_hz:g} Hz",
                    description=desc, sample_rate_hz=s.sample_rate_hz,
                    meta={"controller": controller.name, "controller_class": type(controller).__name__,
@@ -115,10 +118,15 @@ def problem_summary(problem: Problem) -> dict:
 def check_problem(summary: dict, problem: Problem, source: str) -> None:
     """Raise :class:`StudioInputError` if ``problem`` samples, filters or saturates differently."""
     here = problem_summary(problem)
+    if not isinstance(summary, dict):
+        raise StudioInputError(f"{source}: field 'problem' must be a table, got {summary!r}")
     for key in ("sample_rate_hz", "lowpass_hz", "v_max"):
         if key not in summary:
             raise StudioInputError(f"{source}: missing field 'problem.{key}'")
-        if abs(float(summary[key]) - float(here[key])) > 1e-12 * max(1.0, abs(here[key])):
+        value = summary[key]
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            raise StudioInputError(f"{source}: field 'problem.{key}' must be a finite number, got {value!r}")
+        if abs(float(value) - float(here[key])) > 1e-12 * max(1.0, abs(here[key])):
             raise StudioInputError(f"{source}: field 'problem.{key}' is {summary[key]}, the problem "
                                    f"{problem.name!r} has {here[key]}")
 
@@ -136,24 +144,25 @@ def generate(controller: CasadiController, problem: Problem, out_dir: str | Path
 # -- the Python twin --------------------------------------------------------------------------
 class ReferenceController:
     """The generated step evaluated in Python by CasADi: same inputs (raw channels), same
-    saturation, same fault logic. ``takes_raw = True``.
+    saturation, same fault logic; it ``reads`` the raw channels.
 
     Attributes after each step: ``fault_code`` (this sample's fault bits), ``fault_latched``,
     ``fault_count``; ``fault`` is True once any sample was faulty since :meth:`reset`.
     """
 
-    takes_raw = True
+    reads = RAW
+    damper = True
 
     def __init__(self, controller: CasadiController, problem: Problem, limits: SafetyLimits | None = None):
         _check_controller(controller)
         self.name = f"reference_{controller.name}"
+        self.kind = controller.kind
         self.sensors = SensorModel(problem.sensors)
-        self._fs = self.sensors.step_function()
-        self._fc = controller.step_function
+        self.v_max = float(problem.damper.v_max)
+        self._loop = sensed_step(controller, self.sensors, self.v_max)
         self._x0s = self.sensors.initial_state()
         self._x0c = np.asarray(controller.x0, dtype=float)
         self.limits = (limits or SafetyLimits.from_problem(problem)).channel_limits()
-        self.v_max = float(problem.damper.v_max)
         self.reset()
 
     def reset(self) -> None:
@@ -176,10 +185,9 @@ class ReferenceController:
         if np.any(np.isfinite(raw) & (np.abs(raw) > self.limits)):
             fault |= FAULT_RANGE
         if not fault:
-            s_next, meas = self._fs(self._s, raw)
-            xc_next, v = self._fc(self._xc, meas)
-            s_next, xc_next, v = np.asarray(s_next).ravel(), np.asarray(xc_next).ravel(), float(v)
-            if not (np.all(np.isfinite(s_next)) and np.all(np.isfinite(xc_next)) and math.isfinite(v)):
+            s_next, xc_next, v_cmd, v, _ = self._loop(self._s, self._xc, raw)
+            s_next, xc_next, v_cmd, v = np.asarray(s_next).ravel(), np.asarray(xc_next).ravel(), float(v_cmd), float(v)
+            if not (np.all(np.isfinite(s_next)) and np.all(np.isfinite(xc_next)) and math.isfinite(v_cmd)):
                 fault |= FAULT_NUMERIC
         self.fault_code = fault
         if fault:
@@ -187,7 +195,7 @@ class ReferenceController:
             self.fault_count += 1
             return 0.0
         self._s, self._xc = s_next, xc_next
-        return min(max(v, 0.0), self.v_max)
+        return v
 
 
 # -- controller files -------------------------------------------------------------------------
@@ -200,7 +208,8 @@ def save_controller(controller: CasadiController, path: str | Path, problem: Pro
     data = {"format": CONTROLLER_FORMAT, "format_version": CONTROLLER_FORMAT_VERSION, "kind": "casadi",
             "name": controller.name, "class": type(controller).__name__, "n_meas": N_MEAS,
             "x0": np.asarray(controller.x0, dtype=float).tolist(),
-            "step_function": controller.step_function.serialize(),
+            "step_function": (serialized := controller.step_function.serialize()),
+            "step_function_sha256": hashlib.sha256(serialized.encode()).hexdigest(),
             "problem": problem_summary(problem) if problem is not None else None, "meta": meta or {}}
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -227,6 +236,7 @@ def read_controller_file(path: str | Path) -> tuple[CasadiController, dict]:
         raise StudioInputError(f"{path}: field 'x0' is not a list of numbers") from None
     if not np.all(np.isfinite(x0)):
         raise StudioInputError(f"{path}: field 'x0' contains NaN or inf")
+    _check_serialized(path, data)
     try:
         f = ca.Function.deserialize(str(data["step_function"]))
     except RuntimeError as exc:
@@ -238,6 +248,26 @@ def read_controller_file(path: str | Path) -> tuple[CasadiController, dict]:
         raise StudioInputError(f"{path}: field 'x0' has {x0.size} entries, the step function's state has "
                                f"{f.size1_in(0)}")
     return CasadiController(str(data["name"]), f, x0), data
+
+
+def _check_serialized(path: Path, data: dict) -> None:
+    """CasADi's deserializer can crash the process on damaged input: the step function is
+    handed to it only if it matches the checksum written with it, or (files without one) if a
+    separate process deserialised it without crashing."""
+    text = data["step_function"]
+    if not isinstance(text, str):
+        raise StudioInputError(f"{path}: field 'step_function' must be a string (a serialised CasADi Function)")
+    digest = data.get("step_function_sha256")
+    if digest is not None:
+        if digest != hashlib.sha256(text.encode()).hexdigest():
+            raise StudioInputError(f"{path}: field 'step_function' does not match its checksum "
+                                   "'step_function_sha256': the file is damaged")
+        return
+    probe = subprocess.run([sys.executable, "-c", "import sys, casadi; casadi.Function.deserialize(sys.stdin.read())"],
+                           input=text, capture_output=True, text=True)
+    if probe.returncode != 0:
+        raise StudioInputError(f"{path}: field 'step_function' is not a serialised CasADi Function (it cannot be "
+                               "read back)")
 
 
 def load_controller(path: str | Path, problem: Problem | None = None) -> CasadiController:

@@ -45,8 +45,8 @@ import numpy as np
 from studio.errors import SolverError, StudioInputError, VerificationError
 from studio.synthesis import lmi
 from studio.synthesis import reconstruct as rc
+from studio.settings import LPV_OBJECTIVES, LPVSettings
 from studio.synthesis.scaling import Scaling, make_scaling
-from studio.synthesis.settings import LPVSettings, design_grid
 from studio.synthesis.weights import (
     DesignWeights,
     GeneralizedPlant,
@@ -56,7 +56,7 @@ from studio.synthesis.weights import (
     modal_band_weight,
 )
 
-OBJECTIVES = ("modal", "gamma")
+OBJECTIVES = LPV_OBJECTIVES
 #: Gravity (m/s^2), the unit of ``w``, ``y`` and ``z`` inside the solver.
 G_UNIT = 9.81
 #: Default relative back-off of the bound for the second objective.
@@ -69,6 +69,23 @@ DEFAULT_RELAX = LPVSettings.reconstruction_relax
 TAU_DILATION = 2
 #: Names of generalised-plant states driven by the control input (they flip with ``u``).
 _U_STATES = ("wu", "wr", "hold")
+
+
+def design_grid(settings: LPVSettings, eps: float) -> np.ndarray:
+    """The design grid of ``settings`` (m/s), symmetric, increasing; contains 0 for odd sizes.
+
+    ``"graded"``: uniform in ``u = log(1 + |rho|/eps)`` on each side (for the paper's 21 points
+    the positive half is 0, 4.1, 9.9, 18, 29.5, 45.7, 68.5, 101, 146, 210, 300 mm/s)."""
+    n, r = int(settings.grid_points), float(settings.rho_max)
+    if settings.grid_spacing == "uniform":
+        return np.linspace(-r, r, n)
+    half = n // 2
+    u = np.linspace(0.0, np.log1p(r / eps), half + 1)
+    pos = eps * np.expm1(u)
+    pos[-1] = r
+    if n % 2:
+        return np.concatenate([-pos[:0:-1], pos])
+    return np.concatenate([-pos[:0:-1], pos[1:]])  # an even count has no point at 0
 
 
 class PlantFamily:
@@ -147,7 +164,7 @@ def design_weights(settings: LPVSettings, base: DesignWeights | None = None) -> 
     if settings.static_control_weight and w.wu.order > 0:
         w = dataclasses.replace(w, wu=TransferWeight((peak_gain(w.wu),), (1.0,), f"|{w.wu.name}|_inf"))
     if settings.objective == "modal":
-        wm = (modal_band_weight(*settings.modal_band_hz) if settings.modal_band_hz is not None
+        wm = (modal_band_weight(*settings.modal_band_hz) if len(settings.modal_band_hz) == 2
               else TransferWeight((1.0,), (1.0,), "W_m"))
         w = w.with_modal_channel(wm).with_modal_penalty(settings.modal_penalty)
     return w.regularised(settings.sensor_noise, w.control_penalty)
@@ -428,8 +445,8 @@ def design_lpv(problem=None, settings: LPVSettings | None = None, *, verify: boo
     problem : Problem, optional
         Default: the paper's testbed.
     settings : LPVSettings, optional
-        Default :meth:`LPVSettings.default` (the studio's ``lpv``); :meth:`LPVSettings.paper`
-        is the paper's procedure (``lpv_paper``).
+        Default: the problem's ``[design.lpv]`` (``problem.design.lpv``; the defaults are the
+        studio's ``lpv``); ``LPVSettings.paper()`` is the paper's procedure (``lpv_paper``).
     verify : bool
         Run the verification (needed before :meth:`LPVDesign.save`).
     weights : DesignWeights, optional
@@ -463,7 +480,7 @@ def _design(problem, settings, verify, weights, options) -> LPVDesign:
 
     t_start = time.perf_counter()
     problem = problem if problem is not None else default_problem()
-    settings = settings if settings is not None else LPVSettings.default()
+    settings = settings if settings is not None else problem.design.lpv
     if options:
         settings = settings.replace(**options)
     eps = float(LPV_EPS if settings.eps is None else settings.eps)

@@ -45,7 +45,7 @@ def rate_assumption(result, design) -> RateCheck:
         differences (one per sample interval) with ``|rho'| > rate_bound``.
     """
     bound = float(getattr(design, "rate_bound", design))
-    if not (np.isfinite(bound) and bound >= 0):
+    if not bound >= 0:  # NaN or negative; an infinite bound is none
         raise StudioInputError(f"rate bound must be a number >= 0 (m/s^2), got {bound!r}")
     try:
         v = np.asarray(result.outputs["damper_velocity"], dtype=float).ravel()

@@ -16,30 +16,10 @@ import numpy as np
 
 from studio.errors import StudioInputError, VerificationError
 from studio.fileio import json_default, read_json
+from studio.problem import problem_to_dict
 
 FORMAT = "studio-lpv-design"
 FORMAT_VERSION = 2
-
-
-def problem_to_dict(problem) -> dict:
-    """A problem as the nested dict :func:`studio.problem.problem_from_dict` reads back."""
-    st, dm, se, si = problem.structure, problem.damper, problem.sensors, problem.simulation
-    ps = problem.passive_sweep
-    return {
-        "problem": {"name": problem.name, "description": problem.description},
-        "structure": {"mass_kg": st.mass.tolist(), "damping_n_s_m": st.damping.tolist(),
-                      "stiffness_n_m": st.stiffness.tolist(), "damper_location": st.damper_location.tolist(),
-                      "ground_influence": st.ground_influence.tolist()},
-        "damper": {"model": dm.model, **{k: float(v) for k, v in dm.params.items()}, "v_max": dm.v_max,
-                   "stroke_m": dm.stroke_m},
-        "sensors": {"sample_rate_hz": se.sample_rate_hz, "lowpass_hz": se.lowpass_hz,
-                    "noise_disp_m": se.noise_disp_m, "noise_acc_m_s2": se.noise_acc_m_s2},
-        "simulation": {"substeps": si.substeps, "time_scale": si.time_scale},
-        "shaker": dict(problem.shaker),
-        "cases": [{"record": c.record, "pga_g": c.pga_g} for c in problem.cases],
-        "passive_sweep": {"record": ps.record, "pga_g": list(ps.pga_g), "voltages_v": list(ps.voltages_v),
-                          "paper_best_v": list(ps.paper_best_v)},
-    }
 
 
 def _fingerprint(design) -> list:
@@ -80,7 +60,7 @@ def save_design(design, path) -> Path:
 def _settings_v1(d: dict):
     """The settings of a version-1 file (written before the settings existed): the procedure
     of that time, as far as the file records it."""
-    from studio.synthesis.settings import LPVSettings
+    from studio.settings import LPVSettings
 
     grid = np.asarray(d["grid"], dtype=float)
     return LPVSettings(name="lpv", grid_points=int(grid.size), grid_spacing="uniform",
@@ -89,6 +69,15 @@ def _settings_v1(d: dict):
                        sampled_loop=False, static_control_weight=False, modal_band_hz=(1.5, 10.0),
                        sensor_noise=float(d["weights"].get("noise", 0.0)), modal_penalty=0.0,
                        reconstruction_relax=float(d.get("relax", 0.0)) or LPVSettings.reconstruction_relax)
+
+
+def _problem_v1(p: dict) -> dict:
+    """A version-1 file's problem in today's layout (the paper's best voltages left the
+    passive-sweep table for ``studio.paper``)."""
+    p = dict(p)
+    if isinstance(p.get("passive_sweep"), dict):
+        p["passive_sweep"] = {k: v for k, v in p["passive_sweep"].items() if k != "paper_best_v"}
+    return p
 
 
 def load_design(path, require_verified: bool = True):
@@ -101,7 +90,7 @@ def load_design(path, require_verified: bool = True):
     from studio.problem import problem_from_dict
     from studio.synthesis.lpv import LPVDesign
     from studio.synthesis.scaling import Scaling
-    from studio.synthesis.settings import LPVSettings
+    from studio.settings import LPVSettings
     from studio.synthesis.verify import Verification
     from studio.synthesis.weights import DesignWeights, SampledLoop
 
@@ -114,7 +103,8 @@ def load_design(path, require_verified: bool = True):
         raise StudioInputError(f"{path}: design format version {version!r} is not supported "
                                f"(this studio reads versions 1 and {FORMAT_VERSION})")
     try:
-        problem = problem_from_dict(d["problem"], source=f"{path} [problem]")
+        problem = problem_from_dict(d["problem"] if version >= 2 else _problem_v1(d["problem"]),
+                                    source=f"{path} [problem]")
         settings = LPVSettings.from_dict(d["settings"]) if version >= 2 else _settings_v1(d)
         verification = Verification.from_dict(d["verification"]) if version >= 2 and d.get("verification") else None
         design = LPVDesign(
@@ -138,8 +128,12 @@ def load_design(path, require_verified: bool = True):
         why = ("it predates the current verification (format version 1); re-verify it with "
                "load_design(path, require_verified=False).verify() or redesign it") if version == 1 else "the stored design is not verified"
         raise VerificationError(f"{path}: {why}")
-    stored = [np.asarray(m, dtype=float) for m in d.get("fingerprint", [])]
-    now = design.controller_matrices(design.rho_max)
+    try:  # rebuilding the controller from inconsistent arrays fails in numpy: a malformed file
+        stored = [np.asarray(m, dtype=float) for m in d.get("fingerprint", [])]
+        now = design.controller_matrices(design.rho_max)
+    except (TypeError, ValueError, IndexError, np.linalg.LinAlgError, StudioInputError) as exc:
+        raise StudioInputError(f"{path}: the controller cannot be rebuilt from this file "
+                               f"({type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''})") from None
     if len(stored) != 4 or any(a.shape != b.shape or not np.allclose(a, b, rtol=1e-7, atol=1e-9 * max(1.0, np.abs(a).max()))
                                for a, b in zip(stored, now)):
         raise StudioInputError(f"{path}: the controller rebuilt from this file differs from the one saved "

@@ -24,7 +24,10 @@ limits ``+-1e-9``), :func:`verify_design` checks
 
 The design is *verified* when the certified rate bound reaches the requested one, every frozen
 norm is at most its bound, ``P > 0``, and both the continuous and the sampled frozen loops are
-stable. Otherwise the messages say what failed and the figures what is certified.
+stable. Otherwise the messages say what failed and the figures what is certified. The status
+also records which SDP solver produced each stage of the design, at what tolerance, and whether
+it was a fallback (SCS at a looser tolerance after a failed Clarabel solve): ``solvers`` and
+``solver_notes``.
 """
 
 from __future__ import annotations
@@ -85,6 +88,9 @@ class Verification:
     synthesis_rate_bound: float = 0.0
     rate_bound_cap: float = 0.0
     notes: list[str] = field(default_factory=list)
+    #: per design stage: ``{"solver", "tol", "status", "fallback_from"}`` (see :func:`solver_provenance`)
+    solvers: dict = field(default_factory=dict)
+    solver_notes: list[str] = field(default_factory=list)
 
     @property
     def points(self) -> int:
@@ -112,7 +118,8 @@ class Verification:
                 "pole_limit_rad_s": self.pole_limit_rad_s, "meets_pole_limit": self.meets_pole_limit,
                 "worst_brl_eig": self.worst_brl_eig, "verification_points": self.points,
                 "verification_seconds": self.seconds, "verification_messages": list(self.messages),
-                "verification_notes": list(self.notes)}
+                "verification_notes": list(self.notes), "solvers": dict(self.solvers),
+                "solver_notes": list(self.solver_notes)}
 
     def to_dict(self) -> dict:
         return {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in self.__dict__.items()}
@@ -127,6 +134,18 @@ class Verification:
             if kw.get(k) is not None:
                 kw[k] = np.asarray(kw[k], dtype=bool if k in ("stable", "sampled_stable") else float)
         return cls(**kw)
+
+
+def solver_provenance(solver_stats: dict) -> tuple[dict, list[str]]:
+    """Which solver answered each stage (``solver_stats`` of a design), at what tolerance, and a
+    note for every stage that SCS answered after Clarabel failed."""
+    solvers, notes = {}, []
+    for phase, st in solver_stats.items():
+        solvers[phase] = {k: st.get(k) for k in ("solver", "tol", "status", "fallback_from")}
+        if st.get("fallback_from"):
+            notes.append(f"{phase}: solved by {st.get('solver')} at tolerance {st.get('tol'):.3g} after "
+                         f"{st['fallback_from']}")
+    return solvers, notes
 
 
 def check_grid(grid: np.ndarray, density: int) -> np.ndarray:
@@ -246,7 +265,7 @@ def single_threaded_blas():
 
 
 def _verify(design, density, norm_tol, lmi_tol, use_symmetry, sampled) -> Verification:
-    from studio.sensors import lowpass_ss
+    from studio.models.sensors import lowpass_ss
     from studio.synthesis.lpv import PlantFamily, analysis_weights
 
     t0 = time.perf_counter()
@@ -373,6 +392,7 @@ def _verify(design, density, norm_tol, lmi_tol, use_symmetry, sampled) -> Verifi
         notes.append(f"the controller's fastest pole, {max_pole:.4g} rad/s at rho = {rho[int(np.argmax(kpole))]:+.4f} "
                      f"m/s, exceeds the limit {limit:.4g} rad/s")
     k = int(np.argmax(norms))
+    solvers, solver_notes = solver_provenance(getattr(design, "solver_stats", {}) or {})
     return Verification(verified=not messages, rho=rho, stable=stable, max_real_pole=max_re, frozen_norms=norms,
                         modal_norms=modal, modal_bounds=mbounds, brl_max_eig=brl, gamma=gamma,
                         worst_rho=float(rho[k]), worst_frozen_norm=float(norms[k]), worst_brl_eig=float(brl.max()),
@@ -382,7 +402,8 @@ def _verify(design, density, norm_tol, lmi_tol, use_symmetry, sampled) -> Verifi
                         sampled_worst_norm=s_worst, synthesis_max_eig=synth, lyapunov_min_ratio=pratio,
                         controller_max_pole=kpole, controller_max_pole_rad_s=max_pole, pole_limit_rad_s=limit,
                         requested_rate_bound=float(design.rate_bound), certified_rate_bound=float(certified),
-                        synthesis_rate_bound=float(synthesis_rate), rate_bound_cap=cap, notes=notes)
+                        synthesis_rate_bound=float(synthesis_rate), rate_bound_cap=cap, notes=notes,
+                        solvers=solvers, solver_notes=solver_notes)
 
 
 def brl_eig(design, rho: float) -> float:

@@ -1,0 +1,288 @@
+"""``studio reproduce``: the paper end to end on a problem (default: the paper's testbed).
+
+Sections run in data-flow order: damper identification (the identified damper flows on into
+every design), the LPV design, the time-scale fit (where the problem has the paper's cases), the
+passive voltage sweeps (Fig. 3 and one per case), the problem's ``[[cases]]`` for every
+controller of the tables (Tables I-II, Figs. 4-5), then sections that build on those
+(robustness, code generation, NMPC). Every closed loop runs once (:class:`~studio.paper.runs.RunCache`);
+designs come from the design cache when a verified one is stored. One progress display on
+stderr shows the section, its bar and ETA (``quiet`` for none).
+
+Writes into the output folder: ``index.html`` (the report: tables, figures with captions, what
+to take from each section), ``results.json``, ``table1.csv``, ``table2.csv`` (and ``.txt``),
+``records.csv``, ``robustness.csv``/``.txt``, the PNG figures, ``lpv_design.json`` and the
+generated C in ``c/``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import resource
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from studio import __version__
+from studio.errors import StudioInputError
+from studio.fileio import check_output_dir, json_default, staged_dir
+from studio.metrics import j_indices
+from studio.paper import baselines, codegen, identification, lpv, nmpc, report, robustness
+from studio.paper import published as paper
+from studio.paper.controllers import SLOW_CONTROLLERS, table_controllers
+from studio.paper.runs import RunCache
+from studio.problem import Problem, load_problem
+from studio.report.labels import case_name, controller_name
+from studio.report.progress import Progress
+from studio.simulation.case import prepare_motion
+
+#: where the controllers' damper comes from (see :func:`reproduce`)
+DESIGN_DAMPERS = ("identified", "nominal")
+
+SECTIONS = ("identification", "LPV design", "time-scale fit", "passive sweeps", "closed loops",
+            "NMPC (IPOPT) closed loops", "robustness", "code generation", "NMPC comparison", "report")
+
+
+#: results.json ``timings_s`` keys (kept from before the progress display) -> its sections
+TIMING_KEYS = {"identification": ("identification",), "lpv": ("LPV design",), "time_scale_fit": ("time-scale fit",),
+               "passive_sweep": ("passive sweeps",), "cases": ("closed loops", "NMPC (IPOPT) closed loops"),
+               "robustness": ("robustness",), "codegen": ("code generation",), "nmpc": ("NMPC comparison",),
+               "report": ("report",)}
+
+
+def timings(times: dict[str, float]) -> dict:
+    """``timings_s``: the seconds of each results.json section (same keys as before) and of each
+    progress section (``sections``)."""
+    out = {key: round(sum(times.get(s, 0.0) for s in names), 3) for key, names in TIMING_KEYS.items()
+           if any(s in times for s in names)}
+    out["sections"] = {k: round(v, 3) for k, v in times.items()}
+    return out
+
+
+def _samples(problem: Problem, record: str, g: float) -> int:
+    m = prepare_motion(problem, record, g)
+    return int(round(m.duration / problem.sensors.dt)) + 1
+
+
+def _python_loop(problem: Problem, design_problem: Problem, spec: str, record: str, g: float):
+    """One closed loop of a Python-loop controller, in a worker process: (row, result, log,
+    wall seconds, CPU seconds)."""
+    from studio.controllers.registry import resolve
+    from studio.simulation.case import run_case
+
+    controller = resolve(spec, design_problem)
+    t0, c0 = time.perf_counter(), time.process_time()
+    run = run_case(problem, record, g, controller)
+    log = {k: list(v) for k, v in getattr(controller, "log", {}).items()}
+    return run, log, time.perf_counter() - t0, time.process_time() - c0
+
+
+def _python_loops(problem: Problem, design_problem: Problem, cache: RunCache, spec: str, pairs, prog) -> dict:
+    """The closed loops of a controller that runs in a Python loop (IPOPT at every sample: a
+    minute per case), on as many processes as this machine gives the run (at most one per
+    case); returns the controller's log per case. With one process they run here, and the
+    progress bar moves every 100 samples; else it moves as each case ends."""
+    workers = min(len(pairs), len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1)
+    logs = {}
+    if workers <= 1:
+        for record, g in pairs:
+            holder = {}
+
+            def wrap(controller):
+                holder["c"] = nmpc.TickingController(controller, prog.advance)
+                return holder["c"]
+
+            cache.case(record, g, spec, wrap=wrap)
+            logs[(record, g)] = {k: list(v) for k, v in holder["c"].log.items()}
+            prog.note(f"  {case_name(record, g)} {controller_name(spec)}: peak top-floor acc. "
+                      f"{cache.case(record, g, spec).row['peak_acc2_cm_s2']:.1f} cm/s², in "
+                      f"{cache.seconds(record, g, spec):.1f} s")
+        return logs
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    prog.note(f"  {len(pairs)} {controller_name(spec)} closed loops on {workers} processes")
+    with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+        futures = {pool.submit(_python_loop, problem, design_problem, spec, record, g): (record, g)
+                   for record, g in pairs}
+        for fut in as_completed(futures):
+            record, g = futures[fut]
+            run, log, seconds, cpu = fut.result()
+            run.row["controller_spec"] = spec
+            cache.put(record, g, spec, run, seconds, cpu)
+            logs[(record, g)] = log
+            prog.advance(_samples(problem, record, g))
+            prog.note(f"  {case_name(record, g)} {controller_name(spec)}: peak top-floor acc. "
+                      f"{run.row['peak_acc2_cm_s2']:.1f} cm/s², in {seconds:.1f} s")
+    return logs
+
+
+def reproduce(problem: Problem | str | Path | None = None, out: str | Path = "results", quick: bool = False,
+              design_damper: str = "identified", quiet: bool = False) -> dict:
+    """Run the paper's pipeline on ``problem`` (default: the paper's testbed) and write the
+    results into ``out``: ``index.html``, ``results.json``, ``table1.csv``/``table2.csv`` (and
+    ``.txt``), figures.
+
+    Parameters
+    ----------
+    problem : a :class:`~studio.problem.Problem`, a problem file, or ``None`` for the paper's testbed
+    out : output folder
+    quick : coarser grids, fewer starts and samples, no IPOPT-in-the-loop NMPC (a fast check)
+    design_damper : ``"identified"`` (default): the controllers are designed on the damper the
+        identification section identifies (the problem with ``fit.into(problem)``), while every
+        closed loop runs on the problem's own damper; ``"nominal"``: designed on the problem's damper
+    quiet : no progress display
+
+    Returns
+    -------
+    dict
+        The contents of ``results.json``.
+
+    The run is written into a staging folder beside ``out`` and moved to ``out`` when it is
+    complete (:func:`studio.fileio.staged_dir`): ``out`` holds one complete run, and an
+    interrupted run leaves ``out`` as it was and a ``<out>.incomplete-*`` folder that says so.
+    """
+    problem = problem if isinstance(problem, Problem) else load_problem(problem)
+    if design_damper not in DESIGN_DAMPERS:
+        raise StudioInputError(f"design_damper must be one of {', '.join(DESIGN_DAMPERS)}, got {design_damper!r}")
+    if not problem.cases:
+        raise StudioInputError(f"{problem.source}: the problem has no [[cases]] to reproduce")
+    target = check_output_dir(out)
+    # written into a staging folder beside the target, moved into place only when complete
+    with staged_dir(target, "reproduce run") as work:
+        results = _reproduce_into(problem, work, quick, design_damper, quiet)
+    if not quiet:
+        print(f"[studio] moved the complete run to {target}", file=sys.stderr, flush=True)
+    return results
+
+
+def _reproduce_into(problem: Problem, out: Path, quick: bool, design_damper: str, quiet: bool) -> dict:
+    t_start = time.perf_counter()
+    cpu_start = time.process_time()
+    r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu_children0 = r0.ru_utime + r0.ru_stime  # compilers, the C timing harness
+    results: dict = {"studio_version": __version__, "problem": problem.name, "problem_source": problem.source,
+                     "quick": quick, "time_scale": problem.simulation.time_scale, "skipped": []}
+    pairs = [(c.record, c.pga_g) for c in problem.cases]
+    fit_time_scale = set(paper.CASES) <= set(pairs)  # the fit is to the paper's without-damper rows
+    specs = table_controllers(out, quick)
+    sections = [s for s in SECTIONS if (fit_time_scale or s != "time-scale fit")
+                and not (quick and s == "NMPC (IPOPT) closed loops")]
+    prog = Progress("reproduce --quick" if quick else "reproduce", sections, quiet=quiet)
+    with prog.captured():
+        prog.start("identification", 2, "experiments")
+        results["identification"], fit = identification.identify_testbed(problem, out, quick, progress=prog)
+        design_problem = fit.into(problem) if design_damper == "identified" else problem
+        results["design_damper"] = {"source": design_damper, "model": design_problem.damper.model,
+                                    "params": dict(design_problem.damper.params)}
+        prog.note(f"controllers are designed on the {design_damper} damper ({design_problem.damper.model}: "
+                  + ", ".join(f"{k} = {v:.4g}" for k, v in design_problem.damper.params.items())
+                  + "); every closed loop runs on the problem's own damper")
+        cache = RunCache(problem, design_problem)
+
+        prog.start("LPV design", 1, "designs")
+        results["lpv"] = lpv.reproduce_section(problem, out, quick, design_problem, progress=prog)
+        specs = table_controllers(out, quick)  # with the LPV design file now written
+
+        if fit_time_scale:
+            candidates = np.arange(3.0, 7.01, 0.5 if quick else 0.25)
+            prog.start("time-scale fit", len(candidates), "time scales")
+            fit_ts = baselines.fit_time_scale(problem, candidates, progress=prog)
+            results["time_scale_fit"] = fit_ts.as_dict() | {"used": problem.simulation.time_scale}
+            report.figure_time_scale_fit(fit_ts, out / "time_scale_fit.png")
+            prog.note(f"best time scale {fit_ts.best:g} (residual {fit_ts.best_residual:.3f}); "
+                      f"the problem uses {problem.simulation.time_scale:g}")
+        else:
+            results["skipped"].append("time_scale_fit")
+
+        plan = problem.sweep_plan()
+        voltages = (0, 2, 4, 6, 8) if quick else None
+        n_sweep = len(plan.pga_g) * len(voltages or plan.voltages_v)
+        whole_volts = int(problem.damper.v_max) + 1
+        prog.start("passive sweeps", n_sweep + len(pairs) * whole_volts, "closed loops")
+        sweep = baselines.passive_sweep(problem, voltages=voltages, progress=prog,
+                                        runner=lambda rec, g, s: cache.case(rec, g, s))
+        results["passive_sweep"] = sweep.as_dict()
+        report.figure_passive_sweep(sweep, out / "fig3_passive_sweep.png")
+        case_sweeps = {}
+        for record, g in pairs:
+            case_sweeps[(record, g)] = nmpc.best_passive(problem, cache, record, g, progress=prog)
+        results["passive_by_case"] = report.passive_by_case(problem, cache, pairs)
+
+        fast = [s for s in specs if s.split(":")[0] not in SLOW_CONTROLLERS]
+        slow = [s for s in specs if s.split(":")[0] in SLOW_CONTROLLERS]
+        prog.start("closed loops", len(pairs) * len(fast), "closed loops")
+        for record, g in pairs:
+            for spec in fast:
+                cache.case(record, g, spec)
+                prog.advance()
+        ipopt_logs: dict = {}
+        if slow:
+            prog.start("NMPC (IPOPT) closed loops", sum(_samples(problem, r, g) for r, g in pairs) * len(slow), "samples")
+            for spec in slow:
+                ipopt_logs.update(_python_loops(problem, design_problem, cache, spec, pairs, prog))
+        cases, runs = [], {}
+        for record, g in pairs:
+            for spec in specs:
+                run = cache.case(record, g, spec)
+                run.require_finite()
+                for w in run.warnings:
+                    prog.note(f"  warning: {case_name(record, g)} {controller_name(spec)}: {w}")
+                cases.append(dict(run.row))
+                runs[(record, g, run.row["controller"])] = run.result
+        mass = problem.structure.mass
+        for row in cases:
+            ref = runs.get((row["record"], row["pga_g"], "without"))
+            if ref is not None and row["controller"] != "without":
+                row["j_indices"] = j_indices(runs[(row["record"], row["pga_g"], row["controller"])], ref, mass)
+        results["cases"] = cases
+        results["paper"] = paper.as_dict()
+
+        prog.start("robustness", robustness.n_loops(problem, out, quick), "closed loops")
+        results["robustness"] = robustness.reproduce_section(problem, out, quick, design_problem, cache=cache,
+                                                             progress=prog)
+
+        prog.start("code generation", len(codegen.section_specs(out)) + 1, "controllers")
+        results["codegen"] = codegen.reproduce_section(problem, out, quick, design_problem, cache=cache, progress=prog)
+        rti = cache.controller("nmpc_rti")
+        rti_codegen = codegen.codegen_report(
+            problem, rti, out / "c" / "nmpc_rti", name="nmpc_rti", quick=quick,
+            log=lambda msg: prog.note(f"codegen: {msg}"),
+            python_run=cache.case("el-centro", 0.6, "nmpc_rti", noise_seed=1).result,
+            python_seconds=cache.seconds("el-centro", 0.6, "nmpc_rti", noise_seed=1))
+        prog.advance()
+
+        prog.start("NMPC comparison", 0, "solves and loops")
+        results["nmpc"] = nmpc.reproduce_section(problem, out, quick, design_problem, cache=cache, progress=prog,
+                                                 codegen=rti_codegen, ipopt_log=ipopt_logs.get(("el-centro", 0.6)))
+
+        prog.start("report", 1, "pages")
+        report.write_tables(cases, out)
+        results["records"] = report.record_table(problem, pairs, out)
+        results["controllers"] = report.design_summaries(specs, cache, results)
+        results["closed_loops"] = cache.stats()
+        results["summary"] = report.summary(results)
+        results["timings_s"] = timings(prog.times)
+        results["timings_s"]["sections_cpu"] = {k: round(v, 3) for k, v in prog.cpu_times.items()}
+        figures = report.figures(problem, cache, cases, results, out)
+        results["figures"] = figures
+        results["timings_s"]["total"] = round(time.perf_counter() - t_start, 3)
+        results["timings_s"]["cpu_total"] = round(time.process_time() - cpu_start, 3)
+        children = resource.getrusage(resource.RUSAGE_CHILDREN)
+        results["timings_s"]["cpu_children"] = round(children.ru_utime + children.ru_stime - cpu_children0, 3)
+        results["report"] = "index.html"
+        head = ("studio_version", "problem", "problem_source", "quick", "time_scale", "summary", "report")
+        results = {**{k: results[k] for k in head}, **{k: v for k, v in results.items() if k not in head}}
+        (out / "results.json").write_text(json.dumps(results, indent=2, default=json_default))
+        from studio.paper.page import write_page
+
+        write_page(results, out)
+        prog.advance()
+    prog.close()
+    s = results["closed_loops"]
+    prog.note(f"wrote {out / 'index.html'}, results.json, tables and {len(figures)} figures in "
+              f"{time.perf_counter() - t_start:.1f} s; {s['closed_loops_run']} closed loops, "
+              f"{s['reused']} requests reused ({s['seconds_saved']:.1f} s wall, {s['cpu_seconds_saved']:.1f} s CPU saved)")
+    return results

@@ -1,0 +1,243 @@
+"""Closed-loop simulation at the sampling rate, compiled.
+
+One sample (2 ms at 500 Hz) is: read the sensors at ``t_k`` (accelerations with the voltage
+held from the previous sample), filter them, run the controller, saturate its command to
+``[0, v_max]``, and integrate the plant over the sample with ``substeps`` RK4 steps (voltage
+held, ground acceleration linear between samples). For controllers with a CasADi
+``step_function`` the whole sample is one CasADi Function, compiled to native code
+(:mod:`studio.jit`) and rolled over the record with ``mapaccum``: no Python per step. Any other
+controller (e.g. one calling IPOPT, or generated C through ctypes) runs in a Python loop around
+the same compiled plant and sensor functions; a controller that ``reads`` :data:`~studio.controllers.base.RAW`
+(generated C that contains the sensor filters itself) receives the four raw, noisy channels
+(:data:`studio.models.sensors.RAW_NAMES`) instead of the five filtered measurements.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
+
+import casadi as ca
+import numpy as np
+
+from studio import jit
+from studio.controllers.base import RAW, CasadiController, Controller
+from studio.controllers.loop import applied_voltage, finite, sensed_step
+from studio.errors import StudioInputError
+from studio.models.dampers import make_damper
+from studio.models.plant import CoupledPlant
+from studio.models.structure import ShearBuilding
+from studio.problem import Problem
+from studio.models.sensors import MEASUREMENT_NAMES, N_RAW, SensorModel
+
+if TYPE_CHECKING:
+    from studio.excitation import GroundMotion
+
+
+@dataclass
+class SimulationResult:
+    """Sampled closed-loop response, SI units. ``outputs`` maps the plant's output names
+    (``acc_floor2`` m/s^2 absolute, ``drift_base`` m, ``damper_force`` N, ...) to arrays."""
+
+    time: np.ndarray
+    ground_acc: np.ndarray
+    outputs: dict[str, np.ndarray]
+    voltage: np.ndarray
+    measurements: np.ndarray
+    states: np.ndarray
+    controller: str
+    record: str = ""
+    pga_g: float = float("nan")
+    dt: float = 0.002
+    info: dict = field(default_factory=dict)
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return self.outputs[name]
+
+
+def build_plant(problem: Problem, damper: bool = True, damper_model: str | None = None,
+                damper_params: dict | None = None, with_energy: bool = False) -> CoupledPlant:
+    """The plant for simulation: the problem's damper (or another "truth" model, with the
+    parameters :meth:`~studio.problem.Problem.damper_params` gives it, then ``damper_params``),
+    or none."""
+    structure = ShearBuilding.from_spec(problem.structure)
+    model = None
+    if damper:
+        name = damper_model or problem.damper.model
+        params = problem.damper_params(name)
+        params.update(damper_params or {})
+        model = make_damper(name, params)
+    return CoupledPlant(structure, model, with_energy=with_energy)
+
+
+def _sample_function(plant: CoupledPlant, sensors: SensorModel, controller, dt: float, substeps: int,
+                     v_max: float):
+    """One sample ``(carry, u_k, theta) -> (carry', out_k)``, ``carry = [x, s, xc, v_prev]``,
+    ``u_k = [ag_k, ag_k+1, noise(4)]``, ``theta`` the plant's parameter vector (so one compiled
+    function serves every parameter sample). Without a controller: the two halves of a sample
+    for Python-loop controllers, ``sense(x, s, v_prev, u, theta) -> (s', meas, raw)`` and
+    ``advance(x, v, u, theta) -> (x', y)``."""
+    x = ca.SX.sym("x", plant.nx)
+    s = ca.SX.sym("s", sensors.n_states)
+    v_prev = ca.SX.sym("v_prev")
+    u = ca.SX.sym("u", 2 + N_RAW)
+    theta = ca.SX.sym("theta", plant.theta.numel())
+    step_p = plant.rk4_step(dt, plant.substeps_for(substeps), parametric=True)
+    step = lambda xx, vv, a0, a1: step_p(xx, vv, a0, a1, theta)  # noqa: E731
+    outputs = lambda xx, vv, a: plant.outputs_p(xx, vv, a, theta)  # noqa: E731
+    names = plant.output_names
+    idx = {n: i for i, n in enumerate(names)}
+    y_meas = outputs(x, v_prev, u[0])
+    # lasers on the base and the first floor (relative to the table), accelerometers on the base
+    # and the top floor (absolute)
+    raw = ca.vertcat(x[0], x[1], y_meas[idx["acc_base"]], y_meas[plant.n_dof - 1]) + u[2:]
+    if controller is None:
+        s_next, meas = sensors.step_function()(s, raw)
+        vin = ca.SX.sym("v")
+        sense = ca.Function("loop_sense", [x, s, v_prev, u, theta], [s_next, meas, raw])
+        advance = ca.Function("loop_advance", [x, vin, u, theta], [step(x, vin, u[0], u[1]), outputs(x, vin, u[0])])
+        return sense, advance
+    loop = sensed_step(controller, sensors, v_max)
+    xc = ca.SX.sym("xc", loop.size1_in(1))
+    s_next, xc_next, v_cmd, v, meas = loop(s, xc, raw)
+    y = outputs(x, v, u[0])
+    out = ca.vertcat(y, v, meas, 1 - finite(v_cmd))  # the last: a non-finite command this sample
+    return ca.Function("closed_loop_sample", [ca.vertcat(x, s, xc, v_prev), u, theta],
+                       [ca.vertcat(step(x, v, u[0], u[1]), s_next, xc_next, v), out], ["carry", "u", "theta"],
+                       ["carry_next", "out"])
+
+
+def simulate(problem: Problem, motion: "GroundMotion", controller: Controller, *, plant: CoupledPlant | None = None,
+             noise_seed: int | None = None, substeps: int | None = None, compiled: bool = True,
+             pga_g: float = float("nan")) -> SimulationResult:
+    """Simulate the closed loop on ``motion`` (already scaled and time-scaled).
+
+    Parameters
+    ----------
+    problem : the design problem (sensors, sampling, voltage limit, default plant)
+    motion : table acceleration; resampled to the controller rate by linear interpolation
+    controller : any :class:`~studio.controllers.base.Controller`
+    plant : the "truth" plant; default the problem's (see :func:`build_plant`)
+    noise_seed : seeded white sensor noise at the problem's levels; ``None`` for none
+    substeps : RK4 substeps per sample (default the problem's; raised to the damper's minimum)
+    compiled : native code (default) or CasADi's virtual machine
+    """
+    plant = plant or build_plant(problem)
+    sensors = SensorModel(problem.sensors)
+    dt = problem.sensors.dt
+    substeps = substeps or problem.simulation.substeps
+    m = motion.resampled(dt) if abs(motion.dt - dt) > 1e-12 else motion
+    ag = np.asarray(m.acc, dtype=float)
+    N = ag.size
+    noise = np.zeros((N_RAW, N))
+    if noise_seed is not None:
+        noise = np.random.default_rng(noise_seed).standard_normal((N_RAW, N)) * sensors.noise_std()[:, None]
+    U = np.vstack([ag, np.append(ag[1:], ag[-1]), noise])
+    v_max = problem.damper.v_max
+    if not isinstance(controller, Controller):
+        raise StudioInputError(f"simulate: {controller!r} is not a controller: it needs name, kind, reads, damper, "
+                               "reset() and step() (see studio.controllers.base; PythonController has the defaults)")
+    check_resolved(plant, problem.sensors.sample_rate_hz, plant.substeps_for(substeps), problem.source)
+    controller.reset()
+    if isinstance(controller, CasadiController):
+        Y, V, MEAS, X, F = _run_compiled(plant, sensors, controller, dt, substeps, v_max, U, compiled)
+    else:
+        Y, V, MEAS, X, F = _run_python_loop(plant, sensors, controller, dt, substeps, v_max, U, compiled)
+    outputs = {n: Y[i] for i, n in enumerate(plant.output_names)}
+    return SimulationResult(np.arange(N) * dt, ag, outputs, V, MEAS, X, controller.name,
+                            record=motion.name, pga_g=pga_g, dt=dt,
+                            info={"substeps": plant.substeps_for(substeps), "noise_seed": noise_seed,
+                                  "controller_faults": int(np.count_nonzero(F)), "fault_samples": F})
+
+
+#: RK4's stability limit on the imaginary axis is 2 sqrt(2); keep a margin below it
+RK4_OMEGA_H = 2.5
+
+
+def check_resolved(plant: CoupledPlant, sample_rate_hz: float, substeps: int, source: str = "") -> None:
+    """Refuse a structure whose modes the sampled loop cannot resolve.
+
+    The highest natural frequency of the structure must lie below the Nyquist frequency of the
+    loop (the sensors and the controller see nothing faster), and the RK4 substep ``h`` must
+    integrate it stably (``omega h <= 2.5``). Raises :class:`StudioInputError` naming the mode
+    and the remedy.
+    """
+    A, _, _ = plant.structure.state_space()
+    omega = float(np.max(np.abs(np.linalg.eigvals(A)))) if A.size else 0.0
+    f_top = omega / (2 * np.pi)
+    where = f"{source} [structure]" if source else "[structure]"
+    if not np.isfinite(f_top):
+        raise StudioInputError(f"{where}: the structure's natural frequencies are not finite")
+    nyquist = sample_rate_hz / 2.0
+    if f_top >= nyquist:
+        raise StudioInputError(
+            f"{where}: the highest natural frequency, {f_top:.4g} Hz, is above the Nyquist frequency "
+            f"{nyquist:g} Hz of the {sample_rate_hz:g} Hz loop: the sampled loop cannot resolve it "
+            "(check the units: mass_kg in kg, stiffness_n_m in N/m)")
+    h = 1.0 / (sample_rate_hz * substeps)
+    if omega * h > RK4_OMEGA_H:
+        need = int(np.ceil(omega / (RK4_OMEGA_H * sample_rate_hz)))
+        raise StudioInputError(
+            f"{where}: RK4 with {substeps} substep(s) per {1e3 / sample_rate_hz:g} ms sample is unstable for its "
+            f"{f_top:.4g} Hz mode (omega h = {omega * h:.2f} > {RK4_OMEGA_H}); set [simulation] substeps >= {need}")
+
+
+_ROLLOUTS: dict[tuple, tuple] = {}
+
+
+def _plant_signature(plant: CoupledPlant) -> tuple:
+    """What the compiled closed loop depends on besides the plant's parameter vector."""
+    d = plant.damper
+    return (plant.nx, plant.n_dof, type(d).__name__ if d is not None else None, plant.smooth, plant.delta,
+            plant.with_energy, plant.stiction_band, plant.stick_tau, tuple(plant.structure.damper_selector.ravel()))
+
+
+def _run_compiled(plant, sensors, controller, dt, substeps, v_max, U, compiled):
+    # the roll-out is memoised per plant structure and controller object, so that studies
+    # running many cases skip rebuilding and hashing the sample function
+    key = (_plant_signature(plant), id(controller.step_function), sensors.spec, dt, substeps, v_max, compiled)
+    if key not in _ROLLOUTS:
+        F = _sample_function(plant, sensors, controller, dt, substeps, v_max)
+        _ROLLOUTS[key] = (controller.step_function, F, jit.rollout(F) if compiled else None)
+    _, F, run = _ROLLOUTS[key]
+    carry0 = np.concatenate([plant.initial_state(), sensors.initial_state(), controller.x0, [0.0]])
+    theta = plant.parameter_vector()
+    if compiled:
+        carry, out = run(carry0, U, theta)
+    else:
+        N = U.shape[1]
+        carry, out = (np.asarray(a) for a in F.mapaccum("closed_loop", N)(carry0, U, np.repeat(theta[:, None], N, axis=1)))
+    ny = len(plant.output_names)
+    X = np.hstack([plant.initial_state()[:, None], carry[:plant.nx, :-1]])
+    return out[:ny], out[ny], out[ny + 1:-1], X, out[-1] > 0.5
+
+
+def _run_python_loop(plant, sensors, controller, dt, substeps, v_max, U, compiled):
+    sense, advance = _sample_function(plant, sensors, None, dt, substeps, v_max)
+    if compiled:
+        sense, advance = jit.compiled(sense), jit.compiled(advance)
+    N = U.shape[1]
+    theta = plant.parameter_vector()
+    x, s, v_prev = plant.initial_state(), sensors.initial_state(), 0.0
+    ny = len(plant.output_names)
+    Y, V = np.empty((ny, N)), np.empty(N)
+    MEAS, X = np.empty((len(MEASUREMENT_NAMES), N)), np.empty((plant.nx, N))
+    F = np.zeros(N, dtype=bool)
+    raw_input = controller.reads == RAW
+    for k in range(N):
+        # sensors first (they do not depend on the new voltage), then the controller, then the plant
+        s_next, meas, raw = sense(x, s, v_prev, U[:, k], theta)
+        meas = np.asarray(meas).ravel()
+        command = controller.step(np.asarray(raw).ravel() if raw_input else meas)
+        try:
+            v, F[k] = applied_voltage(command, v_max)
+        except (TypeError, ValueError):
+            raise StudioInputError(f"controller {controller.name!r}: step() returned {command!r}, "
+                                   "not a voltage (a number)") from None
+        # generated C reports its own faults (it applies 0 V itself)
+        F[k] |= bool(getattr(controller, "fault_code", 0))
+        x_next, y = advance(x, v, U[:, k], theta)
+        X[:, k] = x
+        Y[:, k], V[k], MEAS[:, k] = np.asarray(y).ravel(), v, meas
+        x, s, v_prev = np.asarray(x_next).ravel(), np.asarray(s_next).ravel(), v
+    return Y, V, MEAS, X, F
