@@ -213,12 +213,15 @@ class LPVSettings:
 
     def paper(self=None) -> "LPVSettings":
         """The paper's procedure (``lpv_paper``) on this design's grid size, range and rate bound:
-        its weights on the plant alone, ``Y0 + rho Y1``, ``gamma`` only, a uniform grid.
+        its weights on the plant alone, ``Y0 + rho Y1``, ``gamma`` only, a uniform grid. The one
+        addition is measurement noise at the accelerometer's level (0.01 m/s^2 per m/s^2): with
+        ``D21 = 0`` the filter side of the problem is singular and the rebuilt controller does not
+        even stabilise every frozen loop (measured on the identified damper: 106 of 221 points).
 
         Called on the class (``LPVSettings.paper()``) it starts from the defaults."""
         base = self if isinstance(self, LPVSettings) else LPVSettings()
         return dataclasses.replace(base, name="lpv_paper", grid_spacing="uniform", basis="affine", objective="gamma",
-                                   sampled_loop=False, static_control_weight=False, sensor_noise=0.0,
+                                   sampled_loop=False, static_control_weight=False, sensor_noise=0.01,
                                    modal_penalty=0.0).validate()
 
     def named(self, name: str) -> "LPVSettings":
