@@ -58,15 +58,18 @@ def test_ctrl_c_inside_ipopt_stops_it_at_once():
             solver(x0=np.full(n, -1.2))
         print("finished", solver.stats()["return_status"], flush=True)
     except KeyboardInterrupt:
-        print(f"interrupted {time.perf_counter() - t0:.3f} {interrupts.interrupted()}", flush=True)
+        # perf_counter is the system-wide monotonic clock on Linux: the parent compares it
+        print(f"interrupted {time.perf_counter() - t0:.3f} {interrupts.interrupted()} {time.perf_counter():.6f}",
+              flush=True)
     """)
     wait_line(proc, "solving")
     time.sleep(1.5)  # well inside the solve
     t_sig = time.perf_counter()
     proc.send_signal(signal.SIGINT)
     out, err = proc.communicate(timeout=60)
-    latency = time.perf_counter() - t_sig
     assert out.startswith("interrupted") and out.split()[2] == "True", out + err
+    # from the signal to the KeyboardInterrupt in the solving process (its exit is not counted)
+    latency = float(out.split()[3]) - t_sig
     assert latency < 1.5, f"IPOPT took {latency:.2f} s to stop"
     assert "KeyboardInterruptException" not in err and "WARNING" not in err
 
@@ -186,3 +189,20 @@ def test_no_handler_catches_keyboard_interrupt():
                                                           and rel != "studio/cli/__init__.py"):
                 offenders.append(f"{rel}:{node.lineno}")
     assert offenders == [], offenders
+
+
+def test_ctrl_c_during_the_semi_active_bound_exits_130(tmp_path):
+    """The bound is one long IPOPT solve (with a Python iteration callback): one Ctrl-C stops it."""
+    proc = start(_cli(["bound", "--record", "northridge", "--pga", "0.7", "--drift-of", "passive:4", "--substeps", "4"]))
+    wait_line(proc, "ready")
+    deadline = time.time() + 120
+    line = ""
+    while "IPOPT iteration" not in line and time.time() < deadline:  # inside the solve
+        line = proc.stderr.readline()
+        assert line or proc.poll() is None, "the bound ended before IPOPT started"
+    t_sig = time.perf_counter()
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    latency = time.perf_counter() - t_sig
+    assert proc.returncode == 130 and err.splitlines()[-1] == "studio bound: interrupted", err[-500:]
+    assert "Traceback" not in err and "KeyboardInterruptException" not in err and latency < 2.0
