@@ -7,7 +7,7 @@ from pathlib import Path
 import control
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from studio.errors import SolverError, StudioInputError
@@ -114,6 +114,7 @@ def test_verification_cannot_be_fooled_by_the_state_coordinates(design):
 @given(st.lists(st.floats(0.001, 0.3), min_size=2, max_size=8, unique=True), st.integers(2, 12))
 def test_check_grid_covers_every_interval_and_both_sides_of_zero(pos, density):
     grid = np.unique(np.concatenate([-np.array(pos), [0.0], pos]))
+    assume(np.diff(grid).min() > 1e-6)  # grid points closer than that are one point
     rho = check_grid(grid, density)
     assert np.all(np.diff(rho) > 0)
     assert np.all(np.isin(np.round(grid, 15), rho))

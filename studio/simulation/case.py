@@ -37,11 +37,13 @@ CHECKS: dict[str, str] = {
                      "loop after time scaling",
     "rate_bound_exceeded": "the LPV scheduling parameter moved faster than the design's rate bound (or "
                            "left its range); None for controllers without a rate bound",
-    "max_rho_dot": "LPV controllers only: the largest |d rho/dt| of the damper velocity itself (m/s^2)",
-    "rho_dot_beyond_bound_fraction": "LPV controllers only: the fraction of samples with |d rho/dt| above the "
-                                     "design's rate bound",
-    "design_verified": "LPV controllers only: whether the design earned its rate-bounded certificate",
     "warnings": "one message per flag raised",
+}
+#: keys of the rows of LPV controllers only, with what they mean (:func:`case_checks`)
+LPV_CHECKS: dict[str, str] = {
+    "max_rho_dot": "the largest |d rho/dt| of the damper velocity itself (m/s^2)",
+    "rho_dot_beyond_bound_fraction": "the fraction of samples with |d rho/dt| above the design's rate bound",
+    "design_verified": "whether the design earned its rate-bounded certificate",
 }
 
 
@@ -156,7 +158,8 @@ def run_case(problem: Problem, record: str | GroundMotion, pga_g: float, control
 
 def case_checks(problem: Problem, controller: Controller, motion: GroundMotion, result: SimulationResult,
                 row: dict, shaker) -> dict:
-    """The :data:`CHECKS` flags of a run, and a warning message for each one raised."""
+    """The :data:`CHECKS` flags of a run, and a warning message for each one raised; for LPV
+    controllers also the :data:`LPV_CHECKS`."""
     warnings = []
     faults = int(result.info.get("controller_faults", 0))
     if faults:
