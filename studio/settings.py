@@ -123,59 +123,170 @@ class _Settings:
     """The common method of the settings dataclasses: ``replace`` returns a validated copy."""
 
     def replace(self, **changes):
+        fields = {f.name for f in dataclasses.fields(self)}
+        for key in changes:
+            if key not in fields:
+                raise StudioInputError(unknown_key_message(key, fields, type(self).__name__, "option"))
         return dataclasses.replace(self, **changes).validate()
 
 
 LPV_OBJECTIVES = ("modal", "gamma")
 LPV_BASES = ("abs", "affine", "constant", "quadratic")
 LPV_SOLVERS = ("CLARABEL", "SCS")
+LPV_GRID_SPACINGS = ("graded", "uniform")
+LPV_HOLDS = ("filter", "pade", "none")
+LPV_BALANCINGS = ("system", "state")
+#: the named LPV designs (``studio design lpv --design NAME``, ``--controller NAME``)
+LPV_NAMES = ("lpv", "lpv_paper")
 
 
 @dataclass(frozen=True)
 class LPVSettings(_Settings):
     """The gridded, rate-bounded LPV H-infinity design (:func:`studio.synthesis.design_lpv`).
 
-    grid_points : design grid points, uniform in ``[-rho_max, rho_max]``
+    Two designs have names: ``lpv`` (these defaults, the studio's design) and ``lpv_paper``
+    (:meth:`paper`, the paper's procedure taken literally). ``docs/synthesis.md`` explains every
+    choice with measured figures.
+
+    Design problem
+    --------------
+    name : the design's name in tables and files (``"lpv"`` or ``"lpv_paper"``)
+    grid_points : design grid points over ``[-rho_max, rho_max]`` (odd: a point at 0)
+    grid_spacing : ``"graded"`` (uniform in ``log(1 + |rho|/eps)``: the Coulomb secant
+        ``f_a/(|rho| + eps)`` changes by the same factor over every interval) or ``"uniform"``
     rho_max : range of the scheduling parameter, the base velocity (m/s)
     rate_bound : ``|d rho/dt| <= rate_bound`` (m/s^2)
     eps : quasi-LPV ``sign(rho)/rho -> 1/(|rho| + eps)`` (m/s); ``None``: the plant model's
         :data:`studio.models.plant.LPV_EPS`
-    backoff : relative back-off of ``gamma`` from ``gamma_opt`` for the second objective
-    objective : second objective at the backed-off gamma, ``"modal"`` (per-point bounds of a
-        modal band channel) or ``"gamma"`` (none: the paper's procedure)
     basis : basis of ``Y(rho)``: ``"affine"`` the paper's ``Y0 + rho Y1``, ``"abs"`` adds
         ``|rho| Y2``
-    modal_band_hz : band (Hz) of the modal channel of the ``"modal"`` objective
-    sensor_noise : measurement-noise input of the second objective (m/s^2 on ``y`` per m/s^2
-        of ``w``): without it ``D21 = 0`` and the modal objective drives the observer gain to
-        infinity
+    objective : second objective at the backed-off gamma, ``"modal"`` (per-point bounds of a
+        modal channel) or ``"gamma"`` (none: the paper's procedure)
+    backoff : ``gamma <= (1 + backoff) gamma_opt`` in the later stages
+    modal_band_hz : band-pass corners (Hz) of the modal channel ``W_m``; empty: ``W_m = 1`` (the
+        transmissibility itself)
+    modal_penalty : price of the voltage in the modal group (per V, in the units of ``z``)
+    sensor_noise : measurement noise of the later stages (m/s^2 on the filtered ``y`` per m/s^2
+        of ground acceleration); it sets how fast the controller's estimate of the filtered
+        measurement is, so its fastest pole
+    static_control_weight : replace ``W_u(s)`` by its peak gain in the later stages
+        (``||W_u u|| <= ||W_u||_inf ||u||``: a bound with the constant implies the paper's)
+    sampled_loop : put the sensor filter and the hold of the 500 Hz loop into the design model
+    hold : the zero-order hold's model, ``"filter"`` (its half-sample delay folded into the
+        filter), ``"pade"`` (first order) or ``"none"``
+
+    Back-off and conditioning
+    -------------------------
+    conditioning_backoff : the conditioning stage lets the second objective's bounds rise by
+        this fraction
+    conditioning_level : the conditioning stage keeps ``X, Y <= level I`` with ``level`` this
+        many times the largest eigenvalue of the second stage's ``X`` and ``Y``
+    level_weight : weight of that ``level`` beside the mean modal bound in the second stage
+    variable_bound : safety box ``X, Y <= variable_bound I`` (scaled units); the design reports
+        how far its solution stays from it
+    reconstruction_relax : the controller is rebuilt at bounds ``1 + relax`` times those solved for
+    pole_limit_fraction : limit of the controller's fastest pole, as a fraction of Nyquist
+
+    Numerics
+    --------
     solver : SDP solver, ``"CLARABEL"`` or ``"SCS"``
+    balancing : state scaling, ``"system"`` (the state rows and columns of ``[A B; C 0]``) or
+        ``"state"`` (``A`` alone, Osborne)
+    exploit_symmetry : use the mirror symmetry ``rho -> -rho`` when the problem has it
+    margin : strictness margin of the LMIs (relative)
+    verify_density : frozen-point checks per design-grid interval
     """
 
+    name: str = "lpv"
     grid_points: int = 21
+    grid_spacing: str = "graded"
     rho_max: float = 0.3
     rate_bound: float = 5.0
     eps: float | None = None
-    backoff: float = 0.2
-    objective: str = "modal"
     basis: str = "abs"
-    modal_band_hz: tuple[float, ...] = (1.5, 10.0)
-    sensor_noise: float = 0.1
+    objective: str = "modal"
+    backoff: float = 0.2
+    modal_band_hz: tuple[float, ...] = ()
+    modal_penalty: float = 0.1
+    sensor_noise: float = 0.5
+    static_control_weight: bool = True
+    sampled_loop: bool = True
+    hold: str = "filter"
+    conditioning_backoff: float = 0.1
+    conditioning_level: float = 8.0
+    level_weight: float = 1e-4
+    variable_bound: float = 1e6
+    reconstruction_relax: float = 0.05
+    pole_limit_fraction: float = 0.2
     solver: str = "CLARABEL"
+    balancing: str = "system"
+    exploit_symmetry: bool = True
+    margin: float = 1e-7
+    verify_density: int = 10
+
+    def paper(self=None) -> "LPVSettings":
+        """The paper's procedure (``lpv_paper``) on this design's grid size, range and rate bound:
+        its weights on the plant alone, ``Y0 + rho Y1``, ``gamma`` only, a uniform grid. The one
+        addition is measurement noise at the accelerometer's level (0.01 m/s^2 per m/s^2): with
+        ``D21 = 0`` the filter side of the problem is singular and the rebuilt controller does not
+        even stabilise every frozen loop (measured on the identified damper: 106 of 221 points).
+
+        Called on the class (``LPVSettings.paper()``) it starts from the defaults."""
+        base = self if isinstance(self, LPVSettings) else LPVSettings()
+        return dataclasses.replace(base, name="lpv_paper", grid_spacing="uniform", basis="affine", objective="gamma",
+                                   sampled_loop=False, static_control_weight=False, sensor_noise=0.01,
+                                   modal_penalty=0.0).validate()
+
+    def named(self, name: str) -> "LPVSettings":
+        """``"lpv"``: these settings; ``"lpv_paper"``: :meth:`paper`."""
+        if name == "lpv":
+            return self
+        if name == "lpv_paper":
+            return self.paper()
+        raise StudioInputError(f"unknown LPV design {name!r}; known: {', '.join(LPV_NAMES)}")
+
+    def to_dict(self) -> dict:
+        """Every field (a design file's ``settings``); :meth:`from_dict` reads it back."""
+        d = dataclasses.asdict(self)
+        d["modal_band_hz"] = list(self.modal_band_hz)
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "LPVSettings":
+        known = {f.name for f in dataclasses.fields(cls)}
+        kw = {k: v for k, v in d.items() if k in known}
+        if "modal_band_hz" in kw:
+            kw["modal_band_hz"] = tuple(float(x) for x in (kw["modal_band_hz"] or ()))
+        return cls(**kw).validate(where="design file settings")
 
     def validate(self, where: str = "LPV settings") -> "LPVSettings":
-        _check_numbers(self, where, positive=("rho_max", "rate_bound", "eps"), nonneg=("backoff", "sensor_noise"),
-                       optional=("eps",),
-                       positive_int=("grid_points",))
+        _check_numbers(self, where, positive=("rho_max", "rate_bound", "eps", "conditioning_level", "variable_bound",
+                                               "pole_limit_fraction"),
+                       nonneg=("backoff", "sensor_noise", "modal_penalty", "conditioning_backoff", "level_weight",
+                               "margin"),
+                       optional=("eps",), positive_int=("grid_points", "verify_density"))
         if self.grid_points < 3:
             raise StudioInputError(f"{where}: field 'grid_points' must be at least 3, got {self.grid_points}")
-        _check_choice(self, "objective", LPV_OBJECTIVES, where)
-        _check_choice(self, "basis", LPV_BASES, where)
-        _check_choice(self, "solver", LPV_SOLVERS, where)
+        if self.verify_density < 2:
+            raise StudioInputError(f"{where}: field 'verify_density' must be at least 2, got {self.verify_density}")
+        if not isinstance(self.reconstruction_relax, (int, float)) or not 0 < self.reconstruction_relax < 1:
+            raise StudioInputError(f"{where}: field 'reconstruction_relax' must be in (0, 1), "
+                                   f"got {self.reconstruction_relax!r}")
+        if self.conditioning_level <= 1 or self.pole_limit_fraction > 1 or self.margin >= 1:
+            raise StudioInputError(f"{where}: fields 'conditioning_level' (> 1), 'pole_limit_fraction' (<= 1) and "
+                                   f"'margin' (< 1) out of range: {self.conditioning_level}, "
+                                   f"{self.pole_limit_fraction}, {self.margin}")
+        for name_, choices in (("objective", LPV_OBJECTIVES), ("basis", LPV_BASES), ("solver", LPV_SOLVERS),
+                               ("grid_spacing", LPV_GRID_SPACINGS), ("hold", LPV_HOLDS),
+                               ("balancing", LPV_BALANCINGS), ("name", LPV_NAMES)):
+            _check_choice(self, name_, choices, where)
+        for name_ in ("static_control_weight", "sampled_loop", "exploit_symmetry"):
+            if not isinstance(getattr(self, name_), bool):
+                raise StudioInputError(f"{where}: field '{name_}' must be true or false, got {getattr(self, name_)!r}")
         band = self.modal_band_hz
-        if len(band) != 2 or not 0 < band[0] < band[1]:
-            raise StudioInputError(f"{where}: field 'modal_band_hz' must be [low, high] Hz with 0 < low < high, "
-                                   f"got {list(band)}")
+        if len(band) not in (0, 2) or (len(band) == 2 and not 0 < band[0] < band[1]):
+            raise StudioInputError(f"{where}: field 'modal_band_hz' must be [low, high] Hz with 0 < low < high, or "
+                                   f"[] for the transmissibility itself, got {list(band)}")
         return self
 
 

@@ -15,6 +15,7 @@ CONTROLLER_FORMS = {
     "passive": "passive:V: constant voltage V (0 to the damper's v_max)",
     "lpv": "lpv[:FILE]: the LPV controller (the problem's design, cached on disk, or a design file)",
     "lpv_no_aw": "lpv_no_aw[:FILE]: the same without anti-windup",
+    "lpv_paper": "lpv_paper: the LPV controller of the paper's literal procedure (uncertified, for comparison)",
     "clipped_optimal": "clipped_optimal[:FILE]: clipped-optimal (LQG) control, designed or from a saved design",
     "nmpc_rti": "nmpc_rti[:OPTION=VALUE,...]: NMPC, one real-time iteration per sample ([design.nmpc] options)",
     "nmpc_ipopt": "nmpc_ipopt[:OPTION=VALUE,...]: NMPC solved by IPOPT at every sample (slow, a reference)",

@@ -7,6 +7,7 @@
 ``passive:V``          constant voltage ``V``
 ``lpv[:FILE]``         the LPV controller (default design of the problem, or a design file)
 ``lpv_no_aw[:FILE]``   the same without anti-windup
+``lpv_paper``          the LPV controller of the paper's literal procedure (uncertified, for comparison)
 ``clipped_optimal``    clipped-optimal (LQG) control, ``[:FILE]`` a saved design
 ``nmpc_rti[:opts]``    NMPC, real-time iteration (``option=value,...``)
 ``nmpc_ipopt[:opts]``  NMPC solved to convergence by IPOPT (slow, a reference)
@@ -65,6 +66,7 @@ _FACTORIES: dict[str, Factory] = {
     "passive": _passive,
     "lpv": lpv.from_spec,
     "lpv_no_aw": lpv.from_spec_no_aw,
+    "lpv_paper": lpv.from_spec_paper,
     "clipped_optimal": clipped_optimal.from_spec,
     "nmpc_rti": nmpc.rti_from_spec,
     "nmpc_ipopt": nmpc.ipopt_from_spec,

@@ -17,13 +17,14 @@ def reproduce_section(problem, out_dir, quick: bool = False, design_problem=None
     damper) with its ``[design.lpv]`` settings, through the design cache
     (:mod:`studio.controllers.design_cache`: a stored design is rebuilt and verified again before
     it is used; ``from_cache`` says which). Writes ``out_dir/lpv_design.json`` and
-    ``out_dir/lpv_frequency_response.png``. ``quick`` uses an 11-point design grid (the
-    verification grid stays 10x denser).
+    ``out_dir/lpv_frequency_response.png``. ``quick`` changes nothing here: coarser grids do not
+    earn the certificate (the inequality fails between their points near ``rho = 0``), and the
+    design takes seconds.
     """
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     design_problem = design_problem if design_problem is not None else problem
-    n = 11 if quick else design_problem.design.lpv.grid_points
+    n = design_problem.design.lpv.grid_points
     say = progress.note if progress is not None else (lambda msg: None)
     t0 = time.perf_counter()
     design, cached = lpv_design(design_problem, grid_points=n)
