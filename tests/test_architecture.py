@@ -29,10 +29,7 @@ LAYERS = [
 ]
 RANK = {name: i for i, layer in enumerate(LAYERS) for name in layer}
 #: imports made when a function runs, not at import time, that point up the layers, each with its why
-DEFERRED_UPWARD = {
-    # the spec "c:DIR" builds generated C through the code generator's build step
-    ("studio.controllers.registry", "studio.codegen"),
-}
+DEFERRED_UPWARD: set[tuple[str, str]] = set()  # none today
 
 
 def modules():

@@ -106,7 +106,7 @@ def test_make_keeps_one_folder_per_precision_and_programs_check_it(generated, ra
 def test_the_library_carries_its_precision(generated, monkeypatch):
     import sys
 
-    build_module = sys.modules["studio.codegen.build"]  # (studio.codegen.build is also the function)
+    build_module = sys.modules["studio.controllers.generated"]  # the runtime's build step
     d, name = generated["clipped_optimal"]
     for real, size in (("double", 8), ("float", 4)):
         ctl = GeneratedController(d, real=real)

@@ -17,31 +17,24 @@ its entry points, carries a design hash and regenerates byte for byte. The piece
 * :mod:`studio.codegen.controller`: the controller program, its Python twin
   :class:`ReferenceController`, :class:`SafetyLimits`, controller files
   (:func:`save_controller`, :func:`load_controller`);
-* :mod:`studio.codegen.build`: :func:`build`, :func:`measure`, :class:`GeneratedController`,
-  ``callgrind_instructions`` (x86 instructions per step);
+* :mod:`studio.codegen.build`: :func:`measure`, :func:`time_step`, ``callgrind_instructions``
+  (x86 instructions per step); the shared-library :func:`build` and :class:`GeneratedController`
+  come from :mod:`studio.controllers.generated`, the runtime half;
 * :mod:`studio.codegen.embedded`: cross builds for Cortex-M4F (float) and Cortex-M7 (double)
   and instruction-counted replays on qemu (``docs/embedded.md``);
 
-:func:`load_generated` is the controller kind ``c:DIR`` (a directory written by :func:`generate`).
+:func:`load_generated` (from :mod:`studio.controllers.generated`) is the controller kind
+``c:DIR`` (a directory written by :func:`generate`).
 """
 
-from studio.codegen.build import BuildError, GeneratedController, SizeReport, build, build_program, measure, time_step
+from studio.codegen.build import SizeReport, build_program, measure, time_step
 from studio.codegen.controller import (FAULT_EVAL, FAULT_NONFINITE, FAULT_NUMERIC, FAULT_RANGE, ReferenceController,
                                        SafetyLimits, controller_program, generate, load_controller,
                                        read_controller_file, save_controller)
-from studio.codegen.core import (STRICT_CFLAGS, Call, Channel, GeneratedCode, Program, StateBlock, emit_program,
-                                 read_manifest)
-from studio.codegen.controller import check_problem
+from studio.codegen.core import Call, Channel, GeneratedCode, Program, StateBlock, emit_program
+from studio.controllers.generated import (STRICT_CFLAGS, BuildError, GeneratedController, build, load_generated,
+                                          read_manifest)
 
-
-def load_generated(directory, problem) -> GeneratedController:
-    """The generated C in ``directory`` (written by :func:`generate`), built and loaded, after
-    checking that it samples, filters and saturates like ``problem``."""
-    manifest = read_manifest(directory)
-    summary = manifest.get("meta", {}).get("problem")
-    if summary:
-        check_problem(summary, problem, f"{directory}/codegen.json")
-    return GeneratedController(directory)
 
 __all__ = ["BuildError", "Call", "Channel", "FAULT_EVAL", "FAULT_NONFINITE", "FAULT_NUMERIC",
            "FAULT_RANGE", "GeneratedCode", "GeneratedController", "Program", "ReferenceController", "STRICT_CFLAGS",

@@ -25,6 +25,7 @@ import numpy as np
 
 from studio.codegen.core import Call, Channel, GeneratedCode, Program, StateBlock, c_identifier, emit_program
 from studio.controllers.base import RAW, CasadiController
+from studio.controllers.generated import check_problem, problem_summary
 from studio.controllers.loop import bound_step, loop_stages, sensed_step, voltage_range
 from studio.fileio import read_json
 from studio.errors import StudioInputError
@@ -116,32 +117,6 @@ def controller_program(controller: CasadiController, problem: Problem, name: str
                    meta={"controller": controller.name, "controller_class": type(controller).__name__,
                          "problem": problem_summary(problem), "limits": {"disp_m": limits.disp_m,
                                                                          "acc_m_s2": limits.acc_m_s2}})
-
-
-def problem_summary(problem: Problem) -> dict:
-    """What the generated C depends on in a problem: checked when the C is used on a problem."""
-    s = problem.sensors
-    return {"name": problem.name, "sample_rate_hz": s.sample_rate_hz, "lowpass_hz": s.lowpass_hz,
-            "v_max": problem.damper.v_max, "stroke_m": problem.damper.stroke_m, "raw_channels": list(s.raw_names)}
-
-
-def check_problem(summary: dict, problem: Problem, source: str) -> None:
-    """Raise :class:`StudioInputError` if ``problem`` samples, filters or saturates differently."""
-    here = problem_summary(problem)
-    if not isinstance(summary, dict):
-        raise StudioInputError(f"{source}: field 'problem' must be a table, got {summary!r}")
-    for key in ("sample_rate_hz", "lowpass_hz", "v_max"):
-        if key not in summary:
-            raise StudioInputError(f"{source}: missing field 'problem.{key}'")
-        value = summary[key]
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-            raise StudioInputError(f"{source}: field 'problem.{key}' must be a finite number, got {value!r}")
-        if abs(float(value) - float(here[key])) > 1e-12 * max(1.0, abs(here[key])):
-            raise StudioInputError(f"{source}: field 'problem.{key}' is {summary[key]}, the problem "
-                                   f"{problem.name!r} has {here[key]}")
-    if "raw_channels" in summary and list(summary["raw_channels"]) != here["raw_channels"]:
-        raise StudioInputError(f"{source}: field 'problem.raw_channels' is {summary['raw_channels']}, the problem "
-                               f"{problem.name!r} measures {here['raw_channels']}")
 
 
 def generate(controller: CasadiController, problem: Problem, out_dir: str | Path, name: str | None = None,

@@ -36,16 +36,11 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from studio.fileio import read_json
+from studio.controllers.generated import MANIFEST, MANIFEST_FORMAT, MANIFEST_VERSION, REALS
 from studio.errors import StudioInputError
 
 #: the flags the generated controller sources must compile with, warning-free, with gcc and clang
 #: in both precisions (-Wdouble-promotion: a float build computes in float only)
-STRICT_CFLAGS = ("-std=c99", "-pedantic", "-Wall", "-Wextra", "-Werror", "-Wconversion", "-Wdouble-promotion", "-O2")
-REALS = ("double", "float")
-MANIFEST = "codegen.json"
-MANIFEST_FORMAT = "studio-codegen"
-MANIFEST_VERSION = 1
 #: calls that must not appear in the controller's C (dynamic memory, I/O)
 FORBIDDEN_CALLS = ("malloc", "calloc", "realloc", "free", "printf", "fprintf", "sprintf", "snprintf", "puts",
                    "putchar", "fopen", "exit", "abort")
@@ -668,21 +663,3 @@ def emit_program(program: Program, out_dir: str | Path, real: str = "double", st
     }
     (out / MANIFEST).write_text(json.dumps(manifest, indent=1) + "\n")
     return GeneratedCode(out, name, manifest)
-
-
-def read_manifest(directory: str | Path) -> dict:
-    """The manifest of a directory written by :func:`emit_program`; clear errors otherwise."""
-    d = Path(directory)
-    path = d / MANIFEST
-    if not d.is_dir():
-        raise StudioInputError(f"generated-code directory not found: {d}")
-    if not path.is_file():
-        raise StudioInputError(f"{d}: no {MANIFEST} (not a directory written by `studio codegen`)")
-    m = read_json(path, "manifest")
-    if m.get("format") != MANIFEST_FORMAT or m.get("format_version") != MANIFEST_VERSION:
-        raise StudioInputError(f"{path}: field 'format'/'format_version' is {m.get('format')!r}/"
-                               f"{m.get('format_version')!r}, expected {MANIFEST_FORMAT!r}/{MANIFEST_VERSION}")
-    for key in ("name", "files", "inputs", "n_states", "output_range"):
-        if key not in m:
-            raise StudioInputError(f"{path}: missing field '{key}'")
-    return m

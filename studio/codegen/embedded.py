@@ -29,8 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from studio.codegen.build import BuildError
-from studio.codegen.core import STRICT_CFLAGS, read_manifest
+from studio.controllers.generated import STRICT_CFLAGS, BuildError, read_manifest
 from studio.errors import StudioInputError
 
 CROSS_CC = "arm-none-eabi-gcc"

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 from typing import Callable
 
-from studio.controllers import clipped_optimal, lpv, nmpc
+from studio.controllers import clipped_optimal, generated, lpv, nmpc
 from studio.controllers.base import Controller
 from studio.controllers.passive import Passive, Without
 from studio.errors import StudioInputError
@@ -52,13 +52,9 @@ def _passive(problem, arg) -> Controller:
 
 
 def _generated_c(problem, arg) -> Controller:
-    # generated C is loaded through the code generator's build step; imported here so that the
-    # controllers layer does not import codegen at start-up
-    from studio.codegen import load_generated
-
     if not arg:
         raise StudioInputError("controller 'c' needs a directory written by `studio codegen`: c:DIR")
-    return load_generated(arg, problem)
+    return generated.load_generated(arg, problem)
 
 
 _FACTORIES: dict[str, Factory] = {

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from studio.codegen.build import GeneratedController, measure, time_step
+from studio.codegen import GeneratedController, measure, time_step
 from studio.codegen.controller import ReferenceController, generate
 from studio.controllers.base import RAW, CasadiController
 from studio.errors import StudioError

@@ -20,4 +20,4 @@ from studio.study.summary import format_summary, summarise, with_ratios
 
 __all__ = ["CaseStore", "StudyCase", "StudyPlan", "StudyResult", "auto_batch_size", "case_key", "derive_seed",
            "draw_variant", "format_summary", "load_records", "load_spec", "make_batches", "plan_study", "run_batch",
-           "run_study", "spec_from_dict", "summarise", "with_ratios", "write_outputs"]
+           "run_study", "StudySpec", "spec_from_dict", "summarise", "with_ratios", "write_outputs"]

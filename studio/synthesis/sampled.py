@@ -58,7 +58,7 @@ def sampled_closed_loop(gp, controller, dt: float, sensor_filter, w_cols=(0,)):
     A, B1, B2, C1, D11, D12, C2, D21, _ = gp.matrices()
     w_cols = list(w_cols)
     Bw, D11w, D21w = B1[:, w_cols], D11[:, w_cols], D21[:, w_cols]
-    n, nw = A.shape[0], len(w_cols)
+    nw = len(w_cols)
     Ad, Bd = zoh(A, np.hstack([Bw, B2]), dt)
     Bwd, Bud = Bd[:, :nw], Bd[:, nw:]
     Af, Bf, Cf, Df = (np.atleast_2d(np.asarray(m, dtype=float)) for m in sensor_filter)
