@@ -225,11 +225,22 @@ def artifact_format(data) -> str | None:
     return data.get("format") if isinstance(data, dict) and isinstance(data.get("format"), str) else None
 
 
-def read_artifact(path: str | Path, fmt: str, version: int, what: str = "file") -> dict:
+def read_artifact(path: str | Path, fmt: str, version: int, what: str = "file",
+                  legacy: tuple[str, tuple[int, ...]] | None = None) -> dict:
     """A design or controller file of format ``fmt`` and ``version``, its content hash checked;
-    anything else raises :class:`StudioInputError` naming the file and the field."""
+    anything else raises :class:`StudioInputError` naming the file and the field.
+
+    ``legacy``: ``(format, versions)`` of the files this kind had before the common header (a
+    ``format_version`` and no content hash), still read; their ``version`` is reported as the
+    ``format_version`` they carry, so the caller can tell them apart."""
     data = read_json(path, what)
     found = artifact_format(data)
+    if legacy is not None and found == legacy[0]:
+        old = data.get("format_version")
+        if old not in legacy[1]:
+            raise StudioInputError(f"{path}: field 'format_version' is {old!r}; this studio reads {legacy[0]} "
+                                   f"versions {', '.join(map(str, legacy[1]))} (and {fmt} version {version})")
+        return {**data, "version": old}
     if found != fmt:
         raise StudioInputError(f"{path}: field 'format' is {found!r}, expected {fmt!r} (a {what})")
     if data.get("version") != version:

@@ -19,6 +19,7 @@ from studio.paper.codegen import closed_loop_comparison, double_and_float_runs
 from studio.controllers import Passive
 from studio.controllers.clipped_optimal import ClippedOptimal, design_clipped_optimal
 from studio.errors import StudioInputError
+from studio.fileio import content_hash
 
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc")
 
@@ -163,12 +164,24 @@ def test_controller_file_round_trip_and_errors(problem, co, tmp_path):
         m = rng.normal(size=5) * [1e-3, 2e-3, 0.5, 0.5, 0.02]
         assert loaded.step(m) == co.step(m)
     data = json.loads(path.read_text())
+    assert data["format"] == "studio.controller" and data["version"] == 2 and data["studio_version"]
+    (tmp_path / "edited.json").write_text(json.dumps(dict(data, x0=[1e-3] * len(data["x0"]))))
+    with pytest.raises(StudioInputError, match="'content_sha256'"):
+        load_controller(tmp_path / "edited.json")
+    # a file edited and re-hashed (or written by another tool) still has each field checked
     for field, value, needle in (("format", "other", "'format'"), ("x0", [0.0, 1.0], "'x0'"),
                                  ("step_function", "garbage", "'step_function'"), ("x0", [float("nan")] * 17, "'x0'")):
         bad = dict(data, **{field: value})
+        bad["content_sha256"] = content_hash(bad)
         (tmp_path / "bad.json").write_text(json.dumps(bad))
         with pytest.raises(StudioInputError, match=needle):
             load_controller(tmp_path / "bad.json")
+    # a file from before the common header (format_version 1, no content hash) still loads
+    legacy = {k: v for k, v in data.items() if k not in ("format", "version", "studio_version", "content_sha256")}
+    (tmp_path / "v1.json").write_text(json.dumps({"format": "studio-controller", "format_version": 1, **legacy}))
+    old = load_controller(tmp_path / "v1.json", problem)
+    co.reset()
+    assert old.step(np.full(5, 0.01)) == co.step(np.full(5, 0.01))
     other = replace(problem, sensors=replace(problem.sensors, sample_rate_hz=1000.0))
     with pytest.raises(StudioInputError, match="sample_rate_hz"):
         load_controller(path, other)

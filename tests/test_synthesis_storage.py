@@ -9,6 +9,7 @@ import pytest
 
 from studio.cli import main
 from studio.errors import StudioInputError, VerificationError
+from studio.fileio import content_hash
 from studio.problem import default_problem
 from studio.synthesis import LPVDesign, design_lpv
 from studio.synthesis.storage import FORMAT_VERSION, load_design
@@ -27,7 +28,7 @@ def test_round_trip_rebuilds_the_same_controller(design, tmp_path):
     path = tmp_path / "d.json"
     design.save(path)
     data = json.loads(path.read_text())
-    assert data["format_version"] == FORMAT_VERSION
+    assert data["format"] == "studio.lpv-design" and data["version"] == FORMAT_VERSION and data["studio_version"]
     assert data["metadata"]["studio_version"]
     assert data["grid"] == pytest.approx(list(design.grid))
     assert data["weights"]["ws"]["den"] == [1.0, 1.0, 10.0]
@@ -56,18 +57,36 @@ def test_tampered_or_foreign_files_are_refused(design, tmp_path):
     data = json.loads(path.read_text())
     data["X"][0][0] *= 1.01
     (tmp_path / "tampered.json").write_text(json.dumps(data))
-    with pytest.raises(StudioInputError, match="differs from the one saved"):
+    with pytest.raises(StudioInputError, match="'content_sha256' does not match"):
         LPVDesign.load(tmp_path / "tampered.json")
+    # re-hashed, as after a change of the plant model: the controller no longer comes out the same
+    data["content_sha256"] = content_hash(data)
+    (tmp_path / "rehashed.json").write_text(json.dumps(data))
+    with pytest.raises(StudioInputError, match="differs from the one saved"):
+        LPVDesign.load(tmp_path / "rehashed.json")
     (tmp_path / "other.json").write_text(json.dumps({"format": "something-else"}))
-    with pytest.raises(StudioInputError, match="not a studio LPV design"):
+    with pytest.raises(StudioInputError, match="studio LPV design"):
         LPVDesign.load(tmp_path / "other.json")
     data = json.loads(path.read_text())
-    data["format_version"] = 99
+    data["version"] = 99
     (tmp_path / "future.json").write_text(json.dumps(data))
-    with pytest.raises(StudioInputError, match="version 99"):
+    with pytest.raises(StudioInputError, match="'version' is 99"):
         LPVDesign.load(tmp_path / "future.json")
     with pytest.raises(StudioInputError, match="not found"):
         LPVDesign.load(tmp_path / "missing.json")
+
+
+def test_version_2_files_from_before_the_common_header_load(design, tmp_path):
+    path = tmp_path / "d.json"
+    design.save(path)
+    data = json.loads(path.read_text())
+    payload = {k: v for k, v in data.items() if k not in ("format", "version", "studio_version", "content_sha256")}
+    (tmp_path / "v2.json").write_text(json.dumps({"format": "studio-lpv-design", "format_version": 2, **payload}))
+    back = LPVDesign.load(tmp_path / "v2.json")
+    assert back.verified and back.gamma == design.gamma
+    (tmp_path / "v7.json").write_text(json.dumps({"format": "studio-lpv-design", "format_version": 7, **payload}))
+    with pytest.raises(StudioInputError, match="'format_version' is 7"):
+        LPVDesign.load(tmp_path / "v7.json")
 
 
 def test_version_1_files_load_only_for_re_verification():

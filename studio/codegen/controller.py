@@ -13,7 +13,6 @@ the same fault logic: the equality tests and ``codegen_report`` compare the two.
 from __future__ import annotations
 
 import hashlib
-import json
 import math
 import subprocess
 import sys
@@ -27,7 +26,7 @@ from studio.codegen.core import Call, Channel, GeneratedCode, Program, StateBloc
 from studio.controllers.base import RAW, CasadiController
 from studio.controllers.generated import check_problem, problem_summary
 from studio.controllers.loop import bound_step, loop_stages, sensed_step, voltage_range
-from studio.fileio import read_json
+from studio.fileio import read_artifact, write_artifact
 from studio.errors import StudioInputError
 from studio.excitation import G_ACC
 from studio.problem import Problem
@@ -38,8 +37,10 @@ ACCELEROMETER_RANGE_G = 1.7
 #: valid laser readings: the damper stroke plus this fraction of it (the first floor moves a little
 #: more than the base; beyond this the reading is a sensor fault, not a structural response)
 DISPLACEMENT_MARGIN = 0.5
-CONTROLLER_FORMAT = "studio-controller"
-CONTROLLER_FORMAT_VERSION = 1
+CONTROLLER_FORMAT = "studio.controller"
+CONTROLLER_FORMAT_VERSION = 2
+#: controller files before the common header of the studio's files (same content, no content hash)
+CONTROLLER_LEGACY = ("studio-controller", (1,))
 
 FAULT_NONFINITE, FAULT_RANGE, FAULT_NUMERIC, FAULT_EVAL = 1, 2, 4, 8
 
@@ -196,8 +197,7 @@ def save_controller(controller: CasadiController, path: str | Path, problem: Pro
     when the file is used on a problem)."""
     _check_controller(controller, problem)
     inputs = getattr(controller, "inputs", None)
-    data = {"format": CONTROLLER_FORMAT, "format_version": CONTROLLER_FORMAT_VERSION, "kind": "casadi",
-            "name": controller.name, "class": type(controller).__name__,
+    data = {"kind": "casadi", "name": controller.name, "class": type(controller).__name__,
             "n_meas": controller.step_function.size1_in(1), "inputs": list(inputs) if inputs is not None else None,
             "measurements": list(getattr(controller, "measurements", ()) or ()),
             "x0": np.asarray(controller.x0, dtype=float).tolist(),
@@ -206,20 +206,14 @@ def save_controller(controller: CasadiController, path: str | Path, problem: Pro
             "problem": problem_summary(problem) if problem is not None else None, "meta": meta or {}}
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(data, indent=1))
-    return path
+    return write_artifact(path, CONTROLLER_FORMAT, CONTROLLER_FORMAT_VERSION, data)
 
 
 def read_controller_file(path: str | Path) -> tuple[CasadiController, dict]:
     """``(controller, file contents)`` of a file written by :func:`save_controller`."""
     path = Path(path)
-    data = read_json(path, "controller file")
-    if not isinstance(data, dict) or data.get("format") != CONTROLLER_FORMAT:
-        raise StudioInputError(f"{path}: field 'format' is {data.get('format') if isinstance(data, dict) else None!r}, "
-                               f"expected {CONTROLLER_FORMAT!r} (a file written by studio.codegen.save_controller)")
-    if data.get("format_version") != CONTROLLER_FORMAT_VERSION:
-        raise StudioInputError(f"{path}: field 'format_version' is {data.get('format_version')!r}, expected "
-                               f"{CONTROLLER_FORMAT_VERSION}")
+    data = read_artifact(path, CONTROLLER_FORMAT, CONTROLLER_FORMAT_VERSION,
+                         "controller file, written by studio.codegen.save_controller", legacy=CONTROLLER_LEGACY)
     for key in ("name", "x0", "step_function"):
         if key not in data:
             raise StudioInputError(f"{path}: missing field '{key}'")

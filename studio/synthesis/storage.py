@@ -4,22 +4,26 @@ The file holds everything needed to rebuild the controller at any ``rho`` (the p
 ``X``, ``Y_k``, the bounds, the scaling and the reconstruction gains) plus version metadata. A
 fingerprint (the controller matrices at ``rho_max``) is stored too: loading recomputes it and
 refuses a file whose controller no longer comes out the same (for example after a change of the
-plant model). Only verified designs are exported.
+plant model). Only verified designs are exported. The file has the common header of the
+studio's design files (:func:`studio.fileio.write_artifact`: format, version, studio version,
+content hash); files of the two versions before that header are read too.
 """
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
 
 from studio.errors import StudioInputError, VerificationError
-from studio.fileio import json_default, read_json
+from studio.fileio import read_artifact, write_artifact
 from studio.problem import problem_to_dict
 
-FORMAT = "studio-lpv-design"
-FORMAT_VERSION = 2
+FORMAT = "studio.lpv-design"
+FORMAT_VERSION = 3
+#: the files before the common header: version 1 (before the sampled loop and the strict
+#: verification) and version 2 (today's content)
+LEGACY = ("studio-lpv-design", (1, 2))
 
 
 def _fingerprint(design) -> list:
@@ -29,7 +33,7 @@ def _fingerprint(design) -> list:
 def design_to_dict(design) -> dict:
     v = design.verification
     return {
-        "format": FORMAT, "format_version": FORMAT_VERSION, "metadata": design.metadata,
+        "metadata": design.metadata,
         "problem": problem_to_dict(design.problem), "settings": design.settings.to_dict(),
         "grid": design.grid.tolist(), "eps": design.eps,
         "weights": design.weights.to_dict(),
@@ -53,8 +57,7 @@ def save_design(design, path) -> Path:
     design.require_verified()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(design_to_dict(design), indent=1, default=json_default))
-    return path
+    return write_artifact(path, FORMAT, FORMAT_VERSION, design_to_dict(design))
 
 
 def _settings_v1(d: dict):
@@ -95,13 +98,8 @@ def load_design(path, require_verified: bool = True):
     from studio.synthesis.weights import DesignWeights, SampledLoop
 
     path = Path(path)
-    d = read_json(path, "design file")
-    if not isinstance(d, dict) or d.get("format") != FORMAT:
-        raise StudioInputError(f"{path}: not a studio LPV design file (field 'format' is {d.get('format') if isinstance(d, dict) else None!r})")
-    version = d.get("format_version")
-    if version not in (1, FORMAT_VERSION):
-        raise StudioInputError(f"{path}: design format version {version!r} is not supported "
-                               f"(this studio reads versions 1 and {FORMAT_VERSION})")
+    d = read_artifact(path, FORMAT, FORMAT_VERSION, "studio LPV design file", legacy=LEGACY)
+    version = d["version"]
     try:
         problem = problem_from_dict(d["problem"] if version >= 2 else _problem_v1(d["problem"]),
                                     source=f"{path} [problem]")
