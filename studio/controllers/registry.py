@@ -90,7 +90,8 @@ def _nmpc_check(problem) -> None:
 
 
 #: what each kind needs of a problem, checked without designing anything
-_CHECKS = {"lpv": _lpv_check, "lpv_no_aw": _lpv_check, "clipped_optimal": lambda p: clipped_optimal.required_inputs(p),
+_CHECKS = {"lpv": _lpv_check, "lpv_no_aw": _lpv_check, "lpv_paper": _lpv_check,
+           "clipped_optimal": lambda p: clipped_optimal.required_inputs(p),
            "nmpc_rti": _nmpc_check, "nmpc_ipopt": _nmpc_check}
 
 
