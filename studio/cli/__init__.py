@@ -3,6 +3,8 @@
 Commands live in the modules of this package, each with ``register(subparsers)`` adding its
 subcommands; a subcommand's handler takes the parsed arguments and returns an exit code.
 Every command takes ``--problem FILE``; bad input exits with status 2 and a one-line message.
+The command modules are imported inside :func:`main`, so a Ctrl-C while they load is answered
+like any other (one line, status 130).
 """
 
 from __future__ import annotations
@@ -10,11 +12,8 @@ from __future__ import annotations
 import argparse
 import sys
 
-from studio import __version__
-from studio.cli import bound, check, codegen, core, design, identify, sweep
+from studio import __version__, interrupts
 from studio.errors import StudioError
-
-COMMAND_MODULES = (core, check, identify, design, codegen, sweep, bound)
 
 
 class OneLineErrors(argparse.ArgumentParser):
@@ -34,26 +33,62 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"studio {__version__}",
                         help="print the studio version and exit")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND", title="commands")
-    for module in COMMAND_MODULES:
+    from studio.cli import bound, check, codegen, core, design, identify, sweep
+
+    for module in (core, check, identify, design, codegen, sweep, bound):
         module.register(sub)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
+    """Run one command; its exit status (0, 1 for a failed check, 2 for bad input, 130 for Ctrl-C)."""
+    with interrupts.command():
+        code = _run(argv)
+        if interrupts.requested() and code != 130:  # a library swallowed the KeyboardInterrupt
+            interrupts.say_interrupted()
+            code = 130
+        return code
+
+
+def entry() -> None:
+    """The ``studio`` executable: :func:`main`, then the exit. After a Ctrl-C the process ends at
+    once (:func:`studio.interrupts.exit_now`): a KeyboardInterrupt that a library swallowed would
+    otherwise make the interpreter kill itself with SIGINT at exit instead of status 130."""
+    code = main()
+    if code == 130:
+        interrupts.exit_now(130)
+    sys.exit(code)
+
+
+def _run(argv: list[str] | None) -> int:
     try:
+        parser = build_parser()
         args = parser.parse_args(argv)
     except SystemExit as exc:  # argparse: --help (0) or a bad argument (2, one line printed)
         return int(exc.code or 0)
+    except KeyboardInterrupt:  # while the commands load
+        interrupts.say_interrupted()
+        return 130
+    except Exception:
+        if interrupts.requested():  # the KeyboardInterrupt became another error in an extension's import
+            interrupts.say_interrupted()
+            return 130
+        raise
+    interrupts.name_command(f"studio {args.command}")
     try:
         return int(args.handler(args) or 0)
     except StudioError as exc:
         print(f"studio {args.command}: error: {exc}".splitlines()[0], file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print(f"studio {args.command}: interrupted", file=sys.stderr)
+        interrupts.say_interrupted()
         return 130
+    except Exception:
+        if interrupts.requested():  # as above: an ImportError "initialization failed", a solver's error
+            interrupts.say_interrupted()
+            return 130
+        raise
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    entry()

@@ -1,7 +1,5 @@
 """``python -m studio.cli``: the same as the ``studio`` command."""
 
-import sys
+from studio.cli import entry
 
-from studio.cli import main
-
-sys.exit(main())
+entry()
