@@ -37,9 +37,10 @@ def _controller_from_file(path: Path, problem):
     from studio.controllers.registry import resolve
     from studio.controllers.clipped_optimal import FORMAT as CLIPPED_FORMAT
     from studio.fileio import artifact_format, read_json
+    from studio.synthesis.storage import FORMAT as LPV_FORMAT, LEGACY as LPV_LEGACY
 
     fmt = artifact_format(read_json(path, "controller file"))
-    if fmt == "studio-lpv-design":
+    if fmt in (LPV_FORMAT, LPV_LEGACY[0]):
         return resolve(f"lpv:{path}", problem)
     if fmt == CLIPPED_FORMAT:
         return resolve(f"clipped_optimal:{path}", problem)
