@@ -28,15 +28,26 @@ def start_up_s():
     return time.perf_counter() - t0
 
 
+def before_the_command_line(err: str) -> bool:
+    """The signal landed in the interpreter's own start-up (site, runpy importing the package),
+    before the command line's code: Python's traceback, as for any program."""
+    return ("<frozen site>" in err or "<frozen runpy>" in err) and "studio/cli/__init__.py" not in err
+
+
 @pytest.mark.parametrize("command", sorted(COMMANDS))
 @pytest.mark.parametrize("after_s", [0.02, 0.15, 0.35, 0.7, 1.2])
 def test_ctrl_c_while_starting_is_one_line_and_130(command, after_s, start_up_s, tmp_path):
-    proc = subprocess.Popen([sys.executable, "-m", "studio.cli", *COMMANDS[command]], env=ENV, cwd=tmp_path,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    time.sleep(start_up_s + after_s)
-    proc.send_signal(signal.SIGINT)
-    out, err = proc.communicate(timeout=120)
+    delay = start_up_s + after_s
+    for _ in range(10):  # on a loaded machine the start-up can take longer than measured: later
+        proc = subprocess.Popen([sys.executable, "-m", "studio.cli", *COMMANDS[command]], env=ENV, cwd=tmp_path,
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        time.sleep(delay)
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=120)
+        if not before_the_command_line(err):
+            break
+        delay += 0.1
     if proc.returncode == 0:  # it finished before the signal (a fast, warm machine): nothing to check
-        pytest.skip(f"the command finished within {start_up_s + after_s:.2f} s")
+        pytest.skip(f"the command finished within {delay:.2f} s")
     assert proc.returncode == 130, err
     assert err in ("studio: interrupted\n", f"studio {command}: interrupted\n"), err
