@@ -150,7 +150,9 @@ def _close_quietly(client, cluster, interrupted: bool = False) -> None:
     """Close the client and the local cluster without the tracebacks and warnings Dask logs when
     it is shut down in the middle of work. After an interrupt the local workers are killed first
     (their cases are lost work, not lost results: the store is the resume state), which makes
-    the shutdown take a fraction of a second instead of a graceful drain."""
+    the shutdown take a fraction of a second instead of a graceful drain. Each nanny is told
+    first that its worker is meant to go: one that sees its worker die otherwise starts a new one,
+    and the close then waits for that start (10 s and more on a loaded machine, then a timeout)."""
     loggers = [logging.getLogger(n) for n in ("distributed", "tornado", "asyncio")]
     levels = [lg.level for lg in loggers]
     for lg in loggers:
@@ -158,6 +160,8 @@ def _close_quietly(client, cluster, interrupted: bool = False) -> None:
     try:
         if interrupted and cluster is not None:
             for nanny in list(getattr(cluster, "workers", {}).values()):
+                if hasattr(nanny, "close_gracefully"):
+                    nanny.close_gracefully()
                 pid = getattr(nanny, "pid", None)
                 if pid:
                     with contextlib.suppress(OSError):
