@@ -6,11 +6,15 @@ wraps such a call: during it, SIGINT goes to a handler that records the request 
 KeyboardInterrupt, which makes IPOPT stop at its next iteration (CasADi calls back into Python
 there); when the call returns, :class:`KeyboardInterrupt` is raised. CasADi's warning about the
 exception it caught is dropped, so the command prints only its own one line.
+:func:`exit_without_collecting` makes the interrupted process end without the interpreter's
+final garbage collections, most of the time a stop took.
 """
 
 from __future__ import annotations
 
+import atexit
 import contextlib
+import gc
 import io
 import signal
 import sys
@@ -69,3 +73,18 @@ def interruptible():
 def interrupted() -> bool:
     """True if SIGINT arrived during the current (or last) :func:`interruptible` call."""
     return _Request.seen
+
+
+def exit_without_collecting() -> None:
+    """Have this process skip the interpreter's final garbage collections when it exits.
+
+    At exit CPython looks for reference cycles among every object still alive: with NumPy,
+    pandas, CasADi, matplotlib and Dask loaded (some 200,000 objects) that takes 0.5 s on an idle
+    machine and seconds on a loaded one, most of the time an interrupted command took to stop.
+    The memory goes back to the operating system anyway, so the objects are frozen
+    (:func:`gc.freeze`) by an :mod:`atexit` handler; the other atexit handlers, the flush of the
+    standard streams and the module teardown still run. A caller that goes on (a test calling the
+    CLI's ``main``) is unaffected until its own exit.
+    """
+    atexit.unregister(gc.freeze)  # registered once however often it is asked for
+    atexit.register(gc.freeze)

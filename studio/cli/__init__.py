@@ -10,7 +10,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from studio import __version__
+from studio import __version__, interrupts
 from studio.cli import bound, check, codegen, core, design, identify, sweep
 from studio.errors import StudioError
 
@@ -52,6 +52,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     except KeyboardInterrupt:
         print(f"studio {args.command}: interrupted", file=sys.stderr)
+        interrupts.exit_without_collecting()
         return 130
 
 
