@@ -111,13 +111,15 @@ def start(code: str, *, session: bool = False) -> subprocess.Popen:
 
 
 def cli_code(argv: list[str]) -> str:
-    """A child running ``studio ARGV`` that prints "ready" once studio is imported (so that the
-    Ctrl-C lands in the command, not in the imports)."""
+    """A child running ``studio ARGV`` as the ``studio`` executable does (its entry point) that
+    prints "ready" once the command line is imported (the Ctrl-C lands in the command, not in
+    the imports: ``tests/test_interrupts_startup.py`` covers those)."""
     return f"""
     import sys
-    from studio.cli import main
+    from studio.cli import entry
     print("ready", flush=True)
-    sys.exit(main({argv!r}))
+    sys.argv = ["studio", *{argv!r}]
+    entry()
     """
 
 

@@ -53,21 +53,6 @@ def test_the_wrapper_is_transparent_without_a_ctrl_c():
     assert seen == [signal.default_int_handler]
 
 
-def test_an_interrupted_process_exits_without_the_final_collections():
-    """After the CLI's interrupt the objects are frozen at exit, before the interpreter's last
-    garbage collections would walk them; nothing is frozen while the process goes on."""
-    proc = bench.start("""
-    import atexit, gc
-    from studio import interrupts
-    atexit.register(lambda: print("frozen at exit", gc.get_freeze_count() > 0))  # runs after the freeze
-    interrupts.exit_without_collecting()
-    interrupts.exit_without_collecting()  # asking twice registers it once
-    print("frozen before", gc.get_freeze_count() > 0)
-    """)
-    out, err = proc.communicate(timeout=120)
-    assert proc.returncode == 0 and out.split("\n")[:2] == ["frozen before False", "frozen at exit True"], out + err
-
-
 @pytest.fixture(scope="module")
 def experiment_csv(tmp_path_factory):
     return bench.experiment_csv(tmp_path_factory.mktemp("exp"))

@@ -30,6 +30,9 @@ def register(subparsers) -> None:
                                    "with --out. Every setting not given here comes from the problem's [design.lpv] "
                                    "table.")
     add_problem_option(p)
+    p.add_argument("--design", choices=("lpv", "lpv_paper"), default="lpv",
+                   help="named procedure: the problem's [design.lpv] (lpv, the studio's) or the paper's literal "
+                        "one (lpv_paper)")
     p.add_argument("--out", metavar="FILE", default=None,
                    help="write the verified design to FILE (JSON), for 'lpv:FILE' and 'studio codegen'; default: "
                         "write no file (the design cache in $STUDIO_CACHE keeps it for 'lpv')")
@@ -37,6 +40,7 @@ def register(subparsers) -> None:
         p.add_argument(option, dest=field, type=kind, default=None, help=f"{text} (default: the problem's)")
     p.add_argument("--figure", metavar="FILE", default=None,
                    help="also write the frozen-rho frequency responses to FILE (PNG)")
+    p.add_argument("--json", action="store_true", help="print the summary as one JSON object on one line")
     p.set_defaults(handler=run_lpv)
 
 
@@ -51,12 +55,16 @@ def run_lpv(args) -> int:
         check_output_file(args.figure, "--figure")
     problem = load_problem(args.problem)
     given = {field: getattr(args, field) for field, _, _ in LPV_OPTIONS.values() if getattr(args, field) is not None}
+    own = problem.design.lpv
+    named = own.named(args.design)
+    given = {f: getattr(named, f) for f in own.__dataclass_fields__ if getattr(named, f) != getattr(own, f)} | given
     design, cached = lpv_design(problem, **given)
+    indent = None if args.json else 1
     summary = design.summary() | {"from_cache": cached}
     for note in summary.get("solver_notes", []):
         print(f"studio design lpv: warning: {note}", file=sys.stderr)
     if not design.verified:
-        print(json.dumps(summary, indent=1), file=sys.stdout)
+        print(json.dumps(summary, indent=indent), file=sys.stdout)
         print("studio design lpv: error: the design failed verification and is not saved: "
               + "; ".join(design.verification.messages), file=sys.stderr)
         return 1
@@ -68,5 +76,5 @@ def run_lpv(args) -> int:
 
         plot_frozen_responses(design, args.figure)
         summary["figure"] = str(args.figure)
-    print(json.dumps(summary, indent=1))
+    print(json.dumps(summary, indent=indent))
     return 0

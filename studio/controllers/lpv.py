@@ -42,6 +42,7 @@ import scipy.linalg
 from studio.controllers.base import CasadiController
 from studio.errors import StudioInputError
 from studio.models.sensors import MEASUREMENT_NAMES
+from studio.synthesis.sampled import tustin  # the runtime's discretisation, as the verification's sampled loop
 
 ZERO_VELOCITY_THRESHOLD = 2.0e-3  # m/s
 #: Points a side of the former fixed table grid (:func:`scheduling_grid`), for ``grid_points``
@@ -52,18 +53,6 @@ ACC2, RHO = 0, 1
 N_INPUTS = 2
 #: the paper's names of those two measurements
 PAPER_INPUTS = ("floor2_acc_m_s2", "base_vel_m_s")
-
-
-def tustin(A, B, C, D, dt):
-    """Bilinear discretisation of ``(A, B, C, D)`` with period ``dt`` (s)."""
-    n = A.shape[0]
-    I = np.eye(n)
-    Minv = np.linalg.inv(I - dt / 2 * A)
-    Ad = Minv @ (I + dt / 2 * A)
-    Bd = Minv @ B * dt
-    Cd = C @ Minv
-    Dd = D + C @ Minv @ B * dt / 2
-    return Ad, Bd, Cd, Dd
 
 
 def antiwindup_gain(Ad, Cd, weight: float = 1.0) -> np.ndarray:
@@ -482,10 +471,14 @@ class LPVController(CasadiController):
     """The gain-scheduled LPV controller as a compiled-simulator controller.
 
     ``inputs``: the names of its two measurements, the absolute top-floor acceleration and the
-    damper velocity (default: the paper's); ``measurements``: the problem's measurement names."""
+    damper velocity (default: the paper's); ``measurements``: the problem's measurement names;
+    ``design_verified``: whether its design earned the rate-bounded certificate (``lpv_paper``
+    runs without it, for comparison; the case rows say so)."""
 
-    def __init__(self, runtime: LPVRuntime, name: str = "lpv", inputs=PAPER_INPUTS, measurements=None):
+    def __init__(self, runtime: LPVRuntime, name: str = "lpv", inputs=PAPER_INPUTS, measurements=None,
+                 design_verified: bool = True):
         self.runtime = runtime
+        self.design_verified = bool(design_verified)
         super().__init__(name, step_function(runtime, f"{name}_step"), np.zeros(runtime.n_states), inputs=inputs,
                          measurements=measurements if measurements is not None else MEASUREMENT_NAMES)
         values = _packed(runtime)
@@ -539,14 +532,19 @@ def load_design(path: str | Path):
     return LPVDesign.load(Path(path))  # a missing or malformed file raises StudioInputError
 
 
-def default_design(problem):
-    """The problem's LPV design with the documented default procedure (cached per problem in
-    memory and on disk, :mod:`studio.controllers.design_cache`)."""
+def default_design(problem, name: str = "lpv"):
+    """The problem's named LPV design (``lpv``: its ``[design.lpv]``, the studio's procedure;
+    ``lpv_paper``: the paper's literal procedure, :meth:`studio.settings.LPVSettings.paper`),
+    cached per problem in memory and on disk (:mod:`studio.controllers.design_cache`; only
+    verified designs are stored on disk)."""
     from studio.controllers.design_cache import lpv_design
 
-    key = problem.fingerprint()
+    key = (name, problem.fingerprint())
     if key not in _DESIGNS:
-        _DESIGNS[key] = lpv_design(problem)[0]
+        own = problem.design.lpv
+        named = own.named(name)
+        changed = {f: getattr(named, f) for f in own.__dataclass_fields__ if getattr(named, f) != getattr(own, f)}
+        _DESIGNS[key] = lpv_design(problem, **changed)[0]
     return _DESIGNS[key]
 
 
@@ -574,16 +572,30 @@ def required_inputs(problem, who: str = "lpv") -> tuple[str, str]:
 _RUNTIMES: dict[tuple, tuple] = {}
 
 
-def controller_for(problem, design=None, antiwindup: bool = True, name: str = "lpv") -> LPVController:
+def controller_for(problem, design=None, antiwindup: bool = True, name: str = "lpv", design_name: str = "lpv",
+                   allow_uncertified: bool = False) -> LPVController:
+    """The runtime controller of ``design`` (default: the problem's named design ``design_name``).
+
+    A design must be verified; ``allow_uncertified`` (the paper's literal design, run for
+    comparison) accepts one whose rate-bounded certificate fails as long as every frozen loop
+    (continuous and sampled) is stable within ``gamma``, and says so on stderr.
+    """
+    import sys
+
     inputs = required_inputs(problem, name)
-    design = design if design is not None else default_design(problem)
-    if not getattr(design.verification, "verified", False):
-        raise StudioInputError("the LPV design is not verified: refusing to run it")
+    design = design if design is not None else default_design(problem, design_name)
+    v = design.verification
+    verified = bool(getattr(v, "verified", False))
+    if not verified:
+        if not (allow_uncertified and getattr(v, "frozen_ok", False)):
+            raise StudioInputError("the LPV design is not verified: refusing to run it")
+        print(f"{name}: running an uncertified design for comparison ({'; '.join(v.messages)})", file=sys.stderr)
     key = (id(design), problem.sensors.dt, problem.damper.v_max, antiwindup)
     if key not in _RUNTIMES or _RUNTIMES[key][0] is not design:  # building the error-bounded grid takes seconds
         _RUNTIMES[key] = (design, runtime_from_design(design, problem.sensors.dt, problem.damper.v_max,
                                                       antiwindup=antiwindup))
-    return LPVController(_RUNTIMES[key][1], name, inputs=inputs, measurements=problem.sensors.measurement_names)
+    return LPVController(_RUNTIMES[key][1], name, inputs=inputs, measurements=problem.sensors.measurement_names,
+                         design_verified=verified)
 
 
 def from_spec(problem, arg: str | None) -> LPVController:
@@ -594,3 +606,11 @@ def from_spec(problem, arg: str | None) -> LPVController:
 def from_spec_no_aw(problem, arg: str | None) -> LPVController:
     """``lpv_no_aw[:FILE]``: the same without anti-windup."""
     return controller_for(problem, load_design(arg) if arg else None, antiwindup=False, name="lpv_no_aw")
+
+
+def from_spec_paper(problem, arg: str | None) -> LPVController:
+    """``lpv_paper``: the paper's literal procedure (uncertified: run for comparison only)."""
+    if arg:
+        raise StudioInputError(f"controller 'lpv_paper' takes no argument, got {arg!r} (its designs cannot be saved: "
+                               "they do not earn the certificate)")
+    return controller_for(problem, name="lpv_paper", design_name="lpv_paper", allow_uncertified=True)

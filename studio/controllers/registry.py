@@ -7,6 +7,7 @@
 ``passive:V``          constant voltage ``V``
 ``lpv[:FILE]``         the LPV controller (default design of the problem, or a design file)
 ``lpv_no_aw[:FILE]``   the same without anti-windup
+``lpv_paper``          the LPV controller of the paper's literal procedure (uncertified, for comparison)
 ``clipped_optimal``    clipped-optimal (LQG) control, ``[:FILE]`` a saved design
 ``nmpc_rti[:opts]``    NMPC, real-time iteration (``option=value,...``)
 ``nmpc_ipopt[:opts]``  NMPC solved to convergence by IPOPT (slow, a reference)
@@ -18,7 +19,7 @@ from __future__ import annotations
 
 from typing import Callable
 
-from studio.controllers import clipped_optimal, lpv, nmpc
+from studio.controllers import clipped_optimal, generated, lpv, nmpc
 from studio.controllers.base import Controller
 from studio.controllers.passive import Passive, Without
 from studio.errors import StudioInputError
@@ -51,13 +52,9 @@ def _passive(problem, arg) -> Controller:
 
 
 def _generated_c(problem, arg) -> Controller:
-    # generated C is loaded through the code generator's build step; imported here so that the
-    # controllers layer does not import codegen at start-up
-    from studio.codegen import load_generated
-
     if not arg:
         raise StudioInputError("controller 'c' needs a directory written by `studio codegen`: c:DIR")
-    return load_generated(arg, problem)
+    return generated.load_generated(arg, problem)
 
 
 _FACTORIES: dict[str, Factory] = {
@@ -65,6 +62,7 @@ _FACTORIES: dict[str, Factory] = {
     "passive": _passive,
     "lpv": lpv.from_spec,
     "lpv_no_aw": lpv.from_spec_no_aw,
+    "lpv_paper": lpv.from_spec_paper,
     "clipped_optimal": clipped_optimal.from_spec,
     "nmpc_rti": nmpc.rti_from_spec,
     "nmpc_ipopt": nmpc.ipopt_from_spec,
@@ -92,7 +90,8 @@ def _nmpc_check(problem) -> None:
 
 
 #: what each kind needs of a problem, checked without designing anything
-_CHECKS = {"lpv": _lpv_check, "lpv_no_aw": _lpv_check, "clipped_optimal": lambda p: clipped_optimal.required_inputs(p),
+_CHECKS = {"lpv": _lpv_check, "lpv_no_aw": _lpv_check, "lpv_paper": _lpv_check,
+           "clipped_optimal": lambda p: clipped_optimal.required_inputs(p),
            "nmpc_rti": _nmpc_check, "nmpc_ipopt": _nmpc_check}
 
 

@@ -23,7 +23,8 @@ CASE_LABELS = {("el-centro", 0.2): "El Centro (0.2 g)", ("el-centro", 0.6): "El 
 #: row names of Tables I-II (the paper's for its three rows)
 CONTROLLER_LABELS = {"without": "Without damper", "passive": "Passive damping", "lpv": "LPV control",
                      "clipped_optimal": "Clipped-optimal", "nmpc_ipopt": "NMPC (IPOPT)", "nmpc_rti": "NMPC (RTI)",
-                     "lpv_no_aw": "LPV without anti-windup", "passive_0v": "Passive 0 V"}
+                     "lpv_no_aw": "LPV without anti-windup", "lpv_paper": "LPV, the paper's procedure",
+                     "passive_0v": "Passive 0 V"}
 PASSIVE_NOTE = (f"'Passive damping' is a constant {paper.PASSIVE_VOLTAGE_V:g} V, the paper's passive row; the "
                 "passive sweep (Fig. 3) finds other voltages best here, so the paper's best voltages are not "
                 "reproduced.")
@@ -275,6 +276,10 @@ def design_summaries(specs: list[str], cache, results: dict) -> list[dict]:
                     f"{lpv.get('rate_bound')} m/s², {lpv.get('controller_states')} states; Tustin at "
                     f"{dp.sensors.sample_rate_hz:g} Hz, tables on 41 rho points, zero-velocity rule; anti-windup "
                     + ("off" if kind == "lpv_no_aw" else "on (observer back-calculation)"))
+        elif kind == "lpv_paper":
+            text = ("the paper's procedure taken literally: its weights on the plant alone, Y = Y0 + rho Y1, gamma "
+                    "as the only objective, a uniform grid; its rate-bounded certificate fails, so it runs for "
+                    "comparison only (docs/synthesis.md)")
         elif kind == "clipped_optimal":
             c = dp.design.clipped_optimal
             text = (f"LQR on Bryson's weights x (acc {c.acc_weight:g}, drift {c.drift_weight:g}, force "

@@ -40,6 +40,12 @@ CHECKS: dict[str, str] = {
                            "left its range); None for controllers without a rate bound",
     "warnings": "one message per flag raised",
 }
+#: keys of the rows of LPV controllers only, with what they mean (:func:`case_checks`)
+LPV_CHECKS: dict[str, str] = {
+    "max_rho_dot": "the largest |d rho/dt| of the damper velocity itself (m/s^2)",
+    "rho_dot_beyond_bound_fraction": "the fraction of samples with |d rho/dt| above the design's rate bound",
+    "design_verified": "whether the design earned its rate-bounded certificate",
+}
 
 
 def prepare_motion(problem: Problem, record: str | GroundMotion, pga_g: float, time_scale: float | None = None) -> GroundMotion:
@@ -166,7 +172,8 @@ def run_case(problem: Problem, record: str | GroundMotion, pga_g: float, control
 
 def case_checks(problem: Problem, controller: Controller, motion: GroundMotion, result: SimulationResult,
                 row: dict, shaker) -> dict:
-    """The :data:`CHECKS` flags of a run, and a warning message for each one raised."""
+    """The :data:`CHECKS` flags of a run, and a warning message for each one raised; for LPV
+    controllers also the :data:`LPV_CHECKS`."""
     warnings = []
     faults = int(result.info.get("controller_faults", 0))
     if faults:
@@ -210,5 +217,13 @@ def case_checks(problem: Problem, controller: Controller, motion: GroundMotion, 
         if over_range:
             warnings.append(f"the scheduling parameter reached {peak_rho:.3g} m/s, beyond the design range "
                             f"+-{scheduling['rho_max']:g} m/s (clipped there)")
-    return {"controller_faults": faults, "stroke_exceeded": stroke_exceeded, "pga_played_ratio": ratio,
-            "pga_shortfall": shortfall, "rate_bound_exceeded": rate_exceeded, "warnings": warnings}
+    out = {"controller_faults": faults, "stroke_exceeded": stroke_exceeded, "pga_played_ratio": ratio,
+           "pga_shortfall": shortfall, "rate_bound_exceeded": rate_exceeded, "warnings": warnings}
+    if scheduling is not None and "damper_velocity" in result.outputs:
+        # the design's rate assumption on the true base velocity (the scheduling check above uses
+        # the measured one): was it true in this run?
+        from studio.synthesis.rate import rate_assumption
+
+        out.update(rate_assumption(result, scheduling["rate_bound"]).row())
+        out["design_verified"] = bool(getattr(controller, "design_verified", True))
+    return out
