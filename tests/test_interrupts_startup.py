@@ -4,6 +4,7 @@ one line on stderr and exit status 130, never a traceback nor death by SIGINT. (
 command line's own code runs, the interpreter's start-up is Python's, as for any program.)"""
 
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -28,10 +29,14 @@ def start_up_s():
     return time.perf_counter() - t0
 
 
-def before_the_command_line(err: str) -> bool:
-    """The signal landed in the interpreter's own start-up (site, runpy importing the package),
-    before the command line's code: Python's traceback, as for any program."""
-    return ("<frozen site>" in err or "<frozen runpy>" in err) and "studio/cli/__init__.py" not in err
+def before_the_command_line(returncode: int, err: str) -> bool:
+    """The signal landed in the interpreter's own start-up, before the command line's ``entry``:
+    before Python handles SIGINT at all (killed by it, no output), or in site or runpy importing
+    the packages (Python's traceback), as for any program."""
+    if returncode == -signal.SIGINT and err == "":
+        return True
+    ours = re.search(r'studio/cli/__init__\.py", line \d+, in (entry|main|_run)\n', err) is not None
+    return ("<frozen site>" in err or "<frozen runpy>" in err) and not ours
 
 
 @pytest.mark.parametrize("command", sorted(COMMANDS))
@@ -44,7 +49,7 @@ def test_ctrl_c_while_starting_is_one_line_and_130(command, after_s, start_up_s,
         time.sleep(delay)
         proc.send_signal(signal.SIGINT)
         out, err = proc.communicate(timeout=120)
-        if not before_the_command_line(err):
+        if not before_the_command_line(proc.returncode, err):
             break
         delay += 0.1
     if proc.returncode == 0:  # it finished before the signal (a fast, warm machine): nothing to check

@@ -32,6 +32,7 @@ from typing import Callable
 import numpy as np
 import pandas as pd
 
+from studio import interrupts
 from studio.errors import StudioInputError
 from studio.study.cases import StudyCase, StudyPlan, plan_study
 from studio.study.figures import study_figures
@@ -157,6 +158,8 @@ def _close_quietly(client, cluster, interrupted: bool = False) -> None:
     levels = [lg.level for lg in loggers]
     for lg in loggers:
         lg.setLevel(logging.CRITICAL)
+    if interrupted:
+        interrupts.acknowledge()  # an orderly stop: the command line's watchdog is not needed
     try:
         if interrupted and cluster is not None:
             for nanny in list(getattr(cluster, "workers", {}).values()):
