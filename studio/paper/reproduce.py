@@ -22,9 +22,11 @@ and sets the per-floor peaks beside the paper's Table 2 (:mod:`studio.paper.floo
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import resource
+import signal
 import sys
 import time
 from pathlib import Path
@@ -85,44 +87,79 @@ def _python_loop(problem: Problem, design_problem: Problem, spec: str, record: s
     return run, log, time.perf_counter() - t0, time.process_time() - c0
 
 
-def _python_loops(problem: Problem, design_problem: Problem, cache: RunCache, spec: str, pairs, prog) -> dict:
-    """The closed loops of a controller that runs in a Python loop (IPOPT at every sample: a
-    minute per case), on as many processes as this machine gives the run (at most one per
-    case); returns the controller's log per case. With one process they run here, and the
-    progress bar moves every 100 samples; else it moves as each case ends."""
-    workers = min(len(pairs), len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1)
-    logs = {}
-    if workers <= 1:
-        for record, g in pairs:
-            holder = {}
+def _quiet_worker() -> None:
+    """A loop worker leaves Ctrl-C to the parent (which stops the pool): no tracebacks from it."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
-            def wrap(controller):
-                holder["c"] = nmpc.TickingController(controller, prog.advance)
-                return holder["c"]
 
-            cache.case(record, g, spec, wrap=wrap)
-            logs[(record, g)] = {k: list(v) for k, v in holder["c"].log.items()}
-            prog.note(f"  {case_name(record, g)} {controller_name(spec)}: peak top-floor acc. "
-                      f"{cache.case(record, g, spec).row['peak_acc2_cm_s2']:.1f} cm/s², in "
-                      f"{cache.seconds(record, g, spec):.1f} s")
-        return logs
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor, as_completed
+class _SlowLoops:
+    """The closed loops of the controllers that run in a Python loop (IPOPT at every sample: a
+    minute per case), started on worker processes as soon as the design problem is known, so
+    that they run while this process does the other sections; :meth:`collect` waits for them.
 
-    prog.note(f"  {len(pairs)} {controller_name(spec)} closed loops on {workers} processes")
-    with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) as pool:
-        futures = {pool.submit(_python_loop, problem, design_problem, spec, record, g): (record, g)
-                   for record, g in pairs}
-        for fut in as_completed(futures):
-            record, g = futures[fut]
+    It takes all processors but one (the one this process keeps for the other sections), at
+    most one per loop; on a one-processor machine the loops run in :meth:`collect`, here, with
+    the progress bar moving every 100 samples."""
+
+    def __init__(self, problem: Problem, design_problem: Problem, specs: list[str], pairs):
+        self.problem, self.design_problem, self.specs, self.pairs = problem, design_problem, list(specs), list(pairs)
+        cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+        self.workers = min(len(self.specs) * len(self.pairs), cpus - 1)
+        self.pool, self.futures = None, {}
+        if self.workers >= 1 and self.specs:
+            import multiprocessing
+            from concurrent.futures import ProcessPoolExecutor
+
+            self.pool = ProcessPoolExecutor(self.workers, mp_context=multiprocessing.get_context("spawn"),
+                                            initializer=_quiet_worker)
+            self.futures = {self.pool.submit(_python_loop, problem, design_problem, spec, record, g): (spec, record, g)
+                            for spec in self.specs for record, g in self.pairs}
+
+    def collect(self, cache: RunCache, prog) -> dict:
+        """Put every loop into ``cache``; the controllers' logs per (record, pga)."""
+        if self.pool is None:
+            return self._here(cache, prog)
+        from concurrent.futures import as_completed
+
+        prog.note(f"  {len(self.futures)} {', '.join(map(controller_name, self.specs))} closed loops on "
+                  f"{self.workers} process{'es' if self.workers > 1 else ''}, in the background since the design problem was known")
+        logs = {}
+        for fut in as_completed(self.futures):
+            spec, record, g = self.futures[fut]
             run, log, seconds, cpu = fut.result()
             run.row["controller_spec"] = spec
             cache.put(record, g, spec, run, seconds, cpu)
             logs[(record, g)] = log
-            prog.advance(_samples(problem, record, g))
+            prog.advance(_samples(self.problem, record, g))
             prog.note(f"  {case_name(record, g)} {controller_name(spec)}: peak top-floor acc. "
                       f"{run.row['peak_acc2_cm_s2']:.1f} cm/s², in {seconds:.1f} s")
-    return logs
+        self.close()
+        return logs
+
+    def _here(self, cache: RunCache, prog) -> dict:
+        logs = {}
+        for spec in self.specs:
+            for record, g in self.pairs:
+                holder = {}
+
+                def wrap(controller):
+                    holder["c"] = nmpc.TickingController(controller, prog.advance)
+                    return holder["c"]
+
+                cache.case(record, g, spec, wrap=wrap)
+                logs[(record, g)] = {k: list(v) for k, v in holder["c"].log.items()}
+                prog.note(f"  {case_name(record, g)} {controller_name(spec)}: peak top-floor acc. "
+                          f"{cache.case(record, g, spec).row['peak_acc2_cm_s2']:.1f} cm/s², in "
+                          f"{cache.seconds(record, g, spec):.1f} s")
+        return logs
+
+    def close(self) -> None:
+        """Stop the workers (at once: after an interrupt or an error their loops are not needed)."""
+        if self.pool is not None:
+            for proc in list(getattr(self.pool, "_processes", {}).values()):
+                proc.terminate()
+            self.pool.shutdown(wait=True, cancel_futures=True)
+            self.pool = None
 
 
 def reproduce(problem: Problem | str | Path | None = None, out: str | Path = "results", quick: bool = False,
@@ -220,7 +257,7 @@ def _reproduce_into(problem: Problem, out: Path, quick: bool, design_damper: str
     slow_any = any(s.split(":")[0] in SLOW_CONTROLLERS for _, s in labelled) or not spec.controllers
     sections = _progress_sections(wanted, fit_time_scale, quick, slow_any)
     prog = Progress("reproduce --quick" if quick else "reproduce", sections, quiet=quiet)
-    with prog.captured():
+    with prog.captured(), contextlib.ExitStack() as stack:
         fit = None
         if "identification" in wanted:
             prog.start("identification", 2, "experiments")
@@ -234,6 +271,10 @@ def _reproduce_into(problem: Problem, out: Path, quick: bool, design_damper: str
                   + ", ".join(f"{k} = {v:.4g}" for k, v in design_problem.damper.params.items())
                   + "); every closed loop runs on the problem's own damper")
         cache = RunCache(problem, design_problem)
+        # the slow loops need only the design problem: they run while the sections below do
+        slow_loops = _SlowLoops(problem, design_problem, [s for _, s in labelled if s.split(":")[0] in SLOW_CONTROLLERS]
+                                if "cases" in wanted else [], pairs)
+        stack.callback(slow_loops.close)
 
         if "lpv" in wanted:
             prog.start("LPV design", 1, "designs")
@@ -286,8 +327,7 @@ def _reproduce_into(problem: Problem, out: Path, quick: bool, design_damper: str
             if slow:
                 prog.start("NMPC (IPOPT) closed loops", sum(_samples(problem, r, g) for r, g in pairs) * len(slow),
                            "samples")
-                for sp in slow:
-                    ipopt_logs.update(_python_loops(problem, design_problem, cache, sp, pairs, prog))
+                ipopt_logs.update(slow_loops.collect(cache, prog))
             for record, g in pairs:
                 for label, sp in labelled:
                     run = cache.case(record, g, sp)
