@@ -122,7 +122,8 @@ class _SlowLoops:
         from concurrent.futures import as_completed
 
         prog.note(f"  {len(self.futures)} {', '.join(map(controller_name, self.specs))} closed loops on "
-                  f"{self.workers} process{'es' if self.workers > 1 else ''}, in the background since the design problem was known")
+                  f"{self.workers} process{'es' if self.workers > 1 else ''}, in the background since the design "
+                  "problem was known")
         logs = {}
         for fut in as_completed(self.futures):
             spec, record, g = self.futures[fut]
