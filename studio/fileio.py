@@ -250,3 +250,18 @@ def read_artifact(path: str | Path, fmt: str, version: int, what: str = "file",
         raise StudioInputError(f"{path}: field 'content_sha256' does not match the file's content "
                                "(edited or damaged since it was written)")
     return data
+
+
+def source_hash(names) -> str:
+    """Hash of studio's source files ``names`` (paths below the package: files or folders), so
+    that an on-disk cache of results they compute is invalidated by an edit of them."""
+    import hashlib
+
+    root = Path(__file__).resolve().parent
+    h = hashlib.sha256()
+    for name in names:
+        p = root / name
+        for f in sorted(p.rglob("*.py")) if p.is_dir() else [p]:
+            h.update(f.relative_to(root).as_posix().encode())
+            h.update(f.read_bytes())
+    return h.hexdigest()[:16]

@@ -230,3 +230,24 @@ def test_bound_section_gives_efficiencies(problem, at2_segment, tmp_path):
     assert all(b1 <= b0 * (1 + 5e-3) for (_, b0), (_, b1) in zip(curve, curve[1:]))  # more drift, lower bound
     assert (tmp_path / "bound_pareto.png").stat().st_size > 0 and (tmp_path / "bound_voltage.png").stat().st_size > 0
     json.dumps(out)  # results.json-ready
+
+
+def test_bounds_are_solved_once_and_kept(problem, at2_segment, tmp_path, monkeypatch, capsys):
+    from studio.bound import cache
+
+    monkeypatch.setattr(cache, "bounds_dir", lambda: tmp_path)
+    first, stored = cache.cached_bound(problem, str(at2_segment), PGA, 0.9, BoundSettings())
+    assert not stored and len(list(tmp_path.glob("bound-*.pkl"))) == 1
+    again, stored = cache.cached_bound(problem, str(at2_segment), PGA, 0.9, BoundSettings())
+    assert stored and again.bound_cm_s2 == first.bound_cm_s2 and np.array_equal(again.voltage, first.voltage)
+    # another drift, or another problem, is another bound
+    _, stored = cache.cached_bound(problem, str(at2_segment), PGA, 0.8, BoundSettings())
+    assert not stored
+    heavier = problem.with_masses_scaled(1.1)
+    assert cache.bound_key(heavier, str(at2_segment), PGA, 0.9, BoundSettings(), None) != \
+        cache.bound_key(problem, str(at2_segment), PGA, 0.9, BoundSettings(), None)
+    # a damaged file is solved again and replaced
+    for f in tmp_path.glob("bound-*.pkl"):
+        f.write_bytes(b"not a pickle")
+    redone, stored = cache.cached_bound(problem, str(at2_segment), PGA, 0.9, BoundSettings())
+    assert not stored and redone.bound_cm_s2 == pytest.approx(first.bound_cm_s2, rel=1e-9)

@@ -25,8 +25,9 @@ from pathlib import Path
 
 import numpy as np
 
+from studio.bound.cache import cached_bound
 from studio.bound.figures import figure_pareto, figure_voltage
-from studio.bound.solve import DEFAULT_DRIFT_OF, BoundResult, BoundSettings, semi_active_bound
+from studio.bound.solve import DEFAULT_DRIFT_OF, BoundResult, BoundSettings
 from studio.errors import SolverError
 from studio.frontier import efficiency
 from studio.problem import Problem
@@ -72,10 +73,10 @@ class _CaseBounds:
         key = round(drift_cm, 9)
         if key not in self.solved:
             try:
-                r = semi_active_bound(self.problem, self.record, self.pga_g, drift_cm=drift_cm, settings=self.settings,
-                                      passive_voltages=self.voltages)
+                r, stored = cached_bound(self.problem, self.record, self.pga_g, drift_cm, self.settings, self.voltages)
                 _log(f"{self.record} {self.pga_g:g} g, drift {drift_cm:.4f} cm: {r.bound_cm_s2:.1f} cm/s^2 "
-                     f"({r.ipopt_iterations} iterations, {r.seconds:.1f} s)")
+                     + ("(solved before, from the cache)" if stored
+                        else f"({r.ipopt_iterations} iterations, {r.seconds:.1f} s)"))
             except SolverError as exc:
                 r = str(exc)
                 _log(f"{self.record} {self.pga_g:g} g, drift {drift_cm:.4f} cm: failed: {r}")

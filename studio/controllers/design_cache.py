@@ -21,6 +21,7 @@ from pathlib import Path
 
 from studio import __version__
 from studio.errors import StudioError
+from studio.fileio import source_hash
 from studio.jit import cache_dir
 
 _SOURCES = ("synthesis", "models", "problem.py", "settings.py", "controllers/lpv.py", "controllers/design_cache.py")
@@ -31,14 +32,7 @@ def code_hash() -> str:
     """Hash of the source files that decide an LPV design (so an edit invalidates the cache)."""
     global _code_hash
     if _code_hash is None:
-        root = Path(__file__).resolve().parent.parent
-        h = hashlib.sha256()
-        for name in _SOURCES:
-            p = root / name
-            for f in sorted(p.rglob("*.py")) if p.is_dir() else [p]:
-                h.update(f.relative_to(root).as_posix().encode())
-                h.update(f.read_bytes())
-        _code_hash = h.hexdigest()[:16]
+        _code_hash = source_hash(_SOURCES)
     return _code_hash
 
 
