@@ -49,8 +49,10 @@ from studio.simulation.case import prepare_motion
 #: where the controllers' damper comes from (see :func:`reproduce`)
 DESIGN_DAMPERS = ("identified", "nominal")
 
-SECTIONS = ("identification", "LPV design", "time-scale fit", "passive sweeps", "closed loops",
-            "NMPC (IPOPT) closed loops", "robustness", "code generation", "NMPC comparison", "report")
+#: in the order they run: the slow loops (on worker processes since the start) are collected
+#: after the sections that do not need them
+SECTIONS = ("identification", "LPV design", "time-scale fit", "passive sweeps", "closed loops", "robustness",
+            "code generation", "NMPC (IPOPT) closed loops", "NMPC comparison", "report")
 
 
 #: results.json ``timings_s`` keys (kept from before the progress display) -> its sections
@@ -316,7 +318,6 @@ def _reproduce_into(problem: Problem, out: Path, quick: bool, design_damper: str
         cases, runs = [], {}
         if "cases" in wanted:
             fast = [s for s in specs if s.split(":")[0] not in SLOW_CONTROLLERS]
-            slow = [s for s in specs if s.split(":")[0] in SLOW_CONTROLLERS]
             prog.start("closed loops", len(pairs) * len(fast), "closed loops")
             if spec.controllers:
                 prog.note(f"earthquake cases: {len(pairs)} cases x {len(labelled)} controllers "
@@ -325,6 +326,32 @@ def _reproduce_into(problem: Problem, out: Path, quick: bool, design_damper: str
                 for sp in fast:
                     cache.case(record, g, sp)
                     prog.advance()
+
+        if "robustness" in wanted:
+            prog.start("robustness", robustness.n_loops(problem, out, quick), "closed loops")
+            results["robustness"] = robustness.reproduce_section(problem, out, quick, design_problem, cache=cache,
+                                                                 progress=prog)
+        else:
+            results["skipped"].append("robustness")
+
+        rti_codegen = None
+        if "codegen" in wanted:
+            prog.start("code generation", len(codegen.section_specs(out)) + ("nmpc" in wanted), "controllers")
+            results["codegen"] = codegen.reproduce_section(problem, out, quick, design_problem, cache=cache,
+                                                           progress=prog)
+            if "nmpc" in wanted:
+                rti = cache.controller("nmpc_rti")
+                rti_codegen = codegen.codegen_report(
+                    problem, rti, out / "c" / "nmpc_rti", name="nmpc_rti", quick=quick,
+                    log=lambda msg: prog.note(f"codegen: {msg}"),
+                    python_run=cache.case("el-centro", 0.6, "nmpc_rti", noise_seed=1).result,
+                    python_seconds=cache.seconds("el-centro", 0.6, "nmpc_rti", noise_seed=1))
+                prog.advance()
+        else:
+            results["skipped"].append("codegen")
+
+        if "cases" in wanted:  # the slow loops, then every case's row
+            slow = [s for s in specs if s.split(":")[0] in SLOW_CONTROLLERS]
             if slow:
                 prog.start("NMPC (IPOPT) closed loops", sum(_samples(problem, r, g) for r, g in pairs) * len(slow),
                            "samples")
@@ -355,29 +382,6 @@ def _reproduce_into(problem: Problem, out: Path, quick: bool, design_damper: str
             results["paper"] = paper.as_dict()
         if spec.published:
             results["published"] = {"source": spec.source, "comparison": floors.comparison(cases, spec.published)}
-
-        if "robustness" in wanted:
-            prog.start("robustness", robustness.n_loops(problem, out, quick), "closed loops")
-            results["robustness"] = robustness.reproduce_section(problem, out, quick, design_problem, cache=cache,
-                                                                 progress=prog)
-        else:
-            results["skipped"].append("robustness")
-
-        rti_codegen = None
-        if "codegen" in wanted:
-            prog.start("code generation", len(codegen.section_specs(out)) + ("nmpc" in wanted), "controllers")
-            results["codegen"] = codegen.reproduce_section(problem, out, quick, design_problem, cache=cache,
-                                                           progress=prog)
-            if "nmpc" in wanted:
-                rti = cache.controller("nmpc_rti")
-                rti_codegen = codegen.codegen_report(
-                    problem, rti, out / "c" / "nmpc_rti", name="nmpc_rti", quick=quick,
-                    log=lambda msg: prog.note(f"codegen: {msg}"),
-                    python_run=cache.case("el-centro", 0.6, "nmpc_rti", noise_seed=1).result,
-                    python_seconds=cache.seconds("el-centro", 0.6, "nmpc_rti", noise_seed=1))
-                prog.advance()
-        else:
-            results["skipped"].append("codegen")
 
         if "nmpc" in wanted:
             prog.start("NMPC comparison", 0, "solves and loops")
