@@ -54,6 +54,50 @@ int studio_rollout(const casadi_real* carry0, const casadi_real* U, const casadi
 """
 
 
+_BATCH_DRIVER = r"""
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+/* Roll FN over many cases in one call. Case c starts from carry0[c*NC], reads the samples
+   offsets[c] .. offsets[c+1]-1 of U (NU each) and its parameters P[c*NP]; per output channel j
+   it keeps stats[c*3*NO + j] = max |out_j| (NaN once a NaN appears), [NO + j] = sum out_j,
+   [2*NO + j] = sum out_j^2, and its final carry in carry_end[c*NC]. */
+int studio_batch(long long n_cases, const long long* offsets, const casadi_real* carry0, const casadi_real* U,
+                 const casadi_real* P, casadi_real* stats, casadi_real* carry_end) {
+  casadi_int sz_arg, sz_res, sz_iw, sz_w;
+  FN_work(&sz_arg, &sz_res, &sz_iw, &sz_w);
+  const casadi_real** arg = (const casadi_real**) malloc(sizeof(casadi_real*) * (sz_arg > 3 ? sz_arg : 3));
+  casadi_real** res = (casadi_real**) malloc(sizeof(casadi_real*) * (sz_res > 2 ? sz_res : 2));
+  casadi_int* iw = (casadi_int*) malloc(sizeof(casadi_int) * (sz_iw > 0 ? sz_iw : 1));
+  casadi_real* w = (casadi_real*) malloc(sizeof(casadi_real) * (sz_w > 0 ? sz_w : 1));
+  casadi_real* a = (casadi_real*) malloc(sizeof(casadi_real) * (NC > 0 ? NC : 1));
+  casadi_real* b = (casadi_real*) malloc(sizeof(casadi_real) * (NC > 0 ? NC : 1));
+  casadi_real out[NO > 0 ? NO : 1];
+  int flag = 0;
+  for (long long c = 0; c < n_cases && !flag; ++c) {
+    casadi_real *cur = a, *nxt = b, *tmp;
+    casadi_real *pk = stats + c * 3 * NO, *sm = pk + NO, *sq = sm + NO;
+    memcpy(cur, carry0 + c * NC, sizeof(casadi_real) * NC);
+    for (int j = 0; j < NO; ++j) { pk[j] = 0; sm[j] = 0; sq[j] = 0; }
+    for (long long k = offsets[c]; k < offsets[c + 1]; ++k) {
+      arg[0] = cur; arg[1] = U + k * NU; arg[2] = P + c * NP;
+      res[0] = nxt; res[1] = out;
+      if (FN(arg, res, iw, w, 0)) { flag = 1; break; }
+      for (int j = 0; j < NO; ++j) {
+        casadi_real v = out[j], m = fabs(v);
+        if (m > pk[j] || m != m) pk[j] = m;
+        sm[j] += v; sq[j] += v * v;
+      }
+      tmp = cur; cur = nxt; nxt = tmp;
+    }
+    memcpy(carry_end + c * NC, cur, sizeof(casadi_real) * NC);
+  }
+  free(arg); free(res); free(iw); free(w); free(a); free(b);
+  return flag;
+}
+"""
+
+
 def cache_dir() -> Path:
     d = Path(os.environ.get("STUDIO_CACHE", Path.home() / ".cache" / "studio"))
     d.mkdir(parents=True, exist_ok=True)
@@ -67,11 +111,11 @@ def c_compiler() -> str | None:
     return None
 
 
-def _build(fun: ca.Function, extra_c: str, tag: str) -> Path | None:
+def _build(fun: ca.Function, extra_c: str, tag: str, flags: tuple[str, ...] = CFLAGS) -> Path | None:
     cc = c_compiler()
     if cc is None:
         return None
-    key = hashlib.sha256((fun.serialize() + extra_c + " ".join(CFLAGS) + cc + ca.__version__).encode()).hexdigest()[:20]
+    key = hashlib.sha256((fun.serialize() + extra_c + " ".join(flags) + cc + ca.__version__).encode()).hexdigest()[:20]
     lib = cache_dir() / f"{fun.name()}_{tag}_{key}.so"
     if lib.exists():
         return lib
@@ -83,7 +127,7 @@ def _build(fun: ca.Function, extra_c: str, tag: str) -> Path | None:
         if extra_c:
             src.write_text(src.read_text() + extra_c)
         tmp_lib = Path(tmp) / lib.name
-        proc = subprocess.run([cc, *CFLAGS, str(src), "-o", str(tmp_lib), "-lm"], capture_output=True, text=True)
+        proc = subprocess.run([cc, *flags, str(src), "-o", str(tmp_lib), "-lm"], capture_output=True, text=True)
         if proc.returncode != 0:
             raise RuntimeError(f"compiling {fun.name()} failed:\n{proc.stderr[-2000:]}")
         shutil.move(str(tmp_lib), lib)  # atomic within one filesystem: safe for parallel workers
@@ -142,5 +186,66 @@ def rollout(fun: ca.Function) -> Callable[[np.ndarray, np.ndarray, np.ndarray], 
         if dll.studio_rollout(ptr_(c0), ptr_(Ut), ptr_(pp), N, ptr_(carries), ptr_(outs)):
             raise RuntimeError(f"{name}: evaluation failed in the compiled roll-out")
         return carries.T, outs.T
+
+    return run
+
+
+#: flags of the batched roll-out: -O3 lets gcc vectorise the statistics and schedule the long
+#: straight-line sample function; no -march=native, so that a shared cache serves any x86-64
+BATCH_CFLAGS = ("-O3", "-fPIC", "-shared")
+
+
+def batch_rollout(fun: ca.Function) -> Callable:
+    """A fast roll-out of a sample function ``(carry, u, p) -> (carry_next, out)`` over many cases
+    in one call: ``run(offsets, carry0[n x nc], U[N_total x nu], P[n x np]) -> (stats[n x 3 x no],
+    carry_end[n x nc])`` with, per case and output channel, ``max |out|``, ``sum out`` and
+    ``sum out^2`` over the case's samples ``offsets[c]:offsets[c+1]`` (no time histories are
+    kept). Compiled C driver; ``mapaccum`` per case without a compiler."""
+    nc, nu, npar, no = fun.size1_in(0), fun.size1_in(1), fun.size1_in(2), fun.size1_out(1)
+    name = fun.name()
+    driver = (_BATCH_DRIVER.replace("FN", name).replace("NC", str(nc)).replace("NU", str(nu))
+              .replace("NO", str(no)).replace("NP", str(npar)))
+    lib = _build(fun, driver, "batch", BATCH_CFLAGS)
+
+    if lib is None:
+        warnings.warn("no C compiler found: the closed loop runs in CasADi's virtual machine (slower)",
+                      RuntimeWarning, stacklevel=2)
+
+        def vm(offsets, carry0, U, P):
+            n = len(offsets) - 1
+            stats, ends = np.empty((n, 3, no)), np.empty((n, nc))
+            for c in range(n):
+                k0, k1 = int(offsets[c]), int(offsets[c + 1])
+                carries, outs = fun.mapaccum("rollout", k1 - k0)(carry0[c], U[k0:k1].T,
+                                                                 np.repeat(np.reshape(P[c], (-1, 1)), k1 - k0, axis=1))
+                outs = np.asarray(outs)
+                stats[c] = [np.max(np.abs(outs), axis=1), outs.sum(axis=1), np.square(outs).sum(axis=1)]
+                ends[c] = np.asarray(carries)[:, -1]
+            return stats, ends
+
+        return vm
+    key = str(lib)
+    if key not in _loaded:
+        dll = ctypes.CDLL(key)
+        dll.studio_batch.restype = ctypes.c_int
+        ptr = ctypes.POINTER(ctypes.c_double)
+        dll.studio_batch.argtypes = [ctypes.c_longlong, ctypes.POINTER(ctypes.c_longlong), ptr, ptr, ptr, ptr, ptr]
+        _loaded[key] = dll
+    dll = _loaded[key]
+
+    def run(offsets, carry0, U, P):
+        off = np.ascontiguousarray(offsets, dtype=np.int64)
+        n = off.size - 1
+        c0 = np.ascontiguousarray(np.reshape(carry0, (n, nc)), dtype=float)
+        Uc = np.ascontiguousarray(U, dtype=float)
+        Pc = np.ascontiguousarray(np.reshape(P, (n, npar)), dtype=float)
+        if Uc.shape != (int(off[-1]), nu):
+            raise ValueError(f"{name}: U is {Uc.shape}, expected ({int(off[-1])}, {nu})")
+        stats, ends = np.empty((n, 3, no)), np.empty((n, nc))
+        ptr_ = lambda a: a.ctypes.data_as(ctypes.POINTER(ctypes.c_double))  # noqa: E731
+        if dll.studio_batch(n, off.ctypes.data_as(ctypes.POINTER(ctypes.c_longlong)), ptr_(c0), ptr_(Uc), ptr_(Pc),
+                            ptr_(stats), ptr_(ends)):
+            raise RuntimeError(f"{name}: evaluation failed in the compiled batch roll-out")
+        return stats, ends
 
     return run

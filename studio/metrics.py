@@ -79,6 +79,44 @@ def case_metrics(result: "SimulationResult") -> dict[str, float]:
     }
 
 
+def case_metrics_from_stats(output_names, stats: np.ndarray, n_samples: int, ground_acc: np.ndarray) -> dict[str, float]:
+    """:func:`case_metrics` from per-channel summaries instead of time histories.
+
+    Parameters
+    ----------
+    output_names : the plant's output names; the channels are these outputs, then the applied
+        voltage (then anything else, ignored)
+    stats : ``(3, channels)``: ``max |x|``, ``sum x``, ``sum x^2`` over the samples
+    n_samples : number of samples
+    ground_acc : table acceleration as played (m/s^2)
+    """
+    peak, total, sumsq = (np.asarray(r, dtype=float) for r in stats)
+    n = max(int(n_samples), 1)
+    rms = np.sqrt(np.maximum(sumsq, 0.0) / n)
+    rms[~np.isfinite(sumsq)] = np.nan
+    idx = {name: i for i, name in enumerate(output_names)}
+    acc = [i for name, i in idx.items() if name.startswith("acc_")]
+    stories = [i for name, i in idx.items() if name.startswith("drift_story")]
+    top, drift, force, vel, volt = acc[-1], idx["drift_base"], idx["damper_force"], idx["damper_velocity"], len(idx)
+    return {
+        "peak_acc2_cm_s2": float(peak[top]) * CM,
+        "rms_acc2_cm_s2": float(rms[top]) * CM,
+        "peak_drift_cm": float(peak[drift]) * CM,
+        "rms_drift_cm": float(rms[drift]) * CM,
+        "peak_voltage_v": float(peak[volt]),
+        "mean_voltage_v": float(total[volt]) / n,
+        "rms_voltage_v": float(rms[volt]),
+        "peak_interstory_drift_cm": max((float(peak[i]) for i in stories), default=0.0) * CM,
+        "peak_floor_acc_cm_s2": max(float(peak[i]) for i in acc) * CM,
+        "rms_floor_acc_cm_s2": max(float(rms[i]) for i in acc) * CM,
+        "peak_force_n": float(peak[force]),
+        "rms_force_n": float(rms[force]),
+        "peak_ground_acc_cm_s2": _peak(ground_acc) * CM,
+        "rms_ground_acc_cm_s2": _rms(ground_acc) * CM,
+        "peak_damper_velocity_m_s": float(peak[vel]),
+    }
+
+
 def shears(result: "SimulationResult", mass: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Base shear (force into the foundation, N) and first-story (structural) shear (N)."""
     acc = np.vstack(_floors(result, "acc_"))

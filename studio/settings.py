@@ -141,6 +141,13 @@ class LPVSettings:
         of ``w``): without it ``D21 = 0`` and the modal objective drives the observer gain to
         infinity
     solver : SDP solver, ``"CLARABEL"`` or ``"SCS"``
+    ws_gain : performance weight on ``y`` (m/s^2), ``W_s(s) = ws_gain (w^2 / 10) / (s^2 + 2 zeta w s + w^2)``
+        with ``w = 2 pi ws_freq_hz``, ``zeta = ws_damping``; the defaults are the paper's
+        ``1 / (s^2 + s + 10)``
+    ws_freq_hz, ws_damping : corner (Hz) and damping ratio of ``W_s``
+    wu_gain : control weight ``W_u(s) = wu_gain s / (s + 2 pi wu_corner_hz)`` (1/V); the paper's
+        ``1.2e-4 s / (s + 40)``
+    wu_corner_hz : corner (Hz) of ``W_u``
     """
 
     grid_points: int = 21
@@ -153,12 +160,18 @@ class LPVSettings:
     modal_band_hz: tuple[float, ...] = (1.5, 10.0)
     sensor_noise: float = 0.1
     solver: str = "CLARABEL"
+    ws_gain: float = 1.0
+    ws_freq_hz: float = 0.5032921210448704      # sqrt(10) / (2 pi)
+    ws_damping: float = 0.15811388300841897     # 1 / (2 sqrt(10))
+    wu_gain: float = 1.2e-4
+    wu_corner_hz: float = 6.366197723675814     # 40 / (2 pi)
 
     def replace(self, **changes) -> "LPVSettings":
         return dataclasses.replace(self, **changes).validate()
 
     def validate(self, where: str = "LPV settings") -> "LPVSettings":
-        _check_numbers(self, where, positive=("rho_max", "rate_bound", "eps"), nonneg=("backoff", "sensor_noise"),
+        _check_numbers(self, where, positive=("rho_max", "rate_bound", "eps", "ws_gain", "ws_freq_hz", "ws_damping",
+                                              "wu_gain", "wu_corner_hz"), nonneg=("backoff", "sensor_noise"),
                        positive_int=("grid_points",))
         if self.grid_points < 3:
             raise StudioInputError(f"{where}: field 'grid_points' must be at least 3, got {self.grid_points}")

@@ -17,11 +17,11 @@ LAYERS = [
     {"problem"},
     {"excitation", "synthesis"},
     {"controllers"},
-    {"metrics"},
+    {"metrics", "frontier"},
     {"simulation"},
     {"identification"},  # its chirp experiment runs in the simulator
     {"codegen"},
-    {"study"},
+    {"study", "tuning"},
     {"paper"},
     {"api", "cli", "__init__", "__main__"},
 ]

@@ -22,12 +22,22 @@ def saturate(v, v_max: float):
 def sensed_step(controller: CasadiController, sensors: SensorModel, v_max: float) -> ca.Function:
     """``(s, xc, raw[4]) -> (s_next, xc_next, v_cmd, v, meas)``: the sensor filters and velocity
     estimator on the raw channels, the controller's step on the five measurements, and its
-    command ``v_cmd`` saturated to ``v`` in ``[0, v_max]`` (V)."""
+    command ``v_cmd`` saturated to ``v`` in ``[0, v_max]`` (V).
+
+    A parametric step function ``(xc, meas, p) -> (xc_next, v)`` (its numbers an input, so one
+    compiled loop serves a whole family of controllers, see :mod:`studio.controllers.parametric`)
+    gives ``(s, xc, raw, p) -> ...``."""
     sf = controller.step_function
     s = ca.SX.sym("s", sensors.n_states)
     xc = ca.SX.sym("xc", sf.size1_in(0))
     raw = ca.SX.sym("raw", N_RAW)
     s_next, meas = sensors.step_function()(s, raw)
-    xc_next, v_cmd = (sf if sf.is_a("SXFunction") else sf.expand())(xc, meas)
+    step = sf if sf.is_a("SXFunction") else sf.expand()
+    if sf.n_in() == 3:
+        p = ca.SX.sym("p", sf.size1_in(2))
+        xc_next, v_cmd = step(xc, meas, p)
+        return ca.Function("sensed_step", [s, xc, raw, p], [s_next, xc_next, v_cmd, saturate(v_cmd, v_max), meas],
+                           ["s", "xc", "raw", "p"], ["s_next", "xc_next", "v_cmd", "v", "meas"])
+    xc_next, v_cmd = step(xc, meas)
     return ca.Function("sensed_step", [s, xc, raw], [s_next, xc_next, v_cmd, saturate(v_cmd, v_max), meas],
                        ["s", "xc", "raw"], ["s_next", "xc_next", "v_cmd", "v", "meas"])

@@ -99,10 +99,12 @@ def _sample_function(plant: CoupledPlant, sensors: SensorModel, controller, dt: 
         return sense, advance
     loop = sensed_step(controller, sensors, v_max)
     xc = ca.SX.sym("xc", loop.size1_in(1))
-    s_next, xc_next, _, v, meas = loop(s, xc, raw)
+    # a parametric controller's numbers follow the plant's in the parameter input
+    pc = ca.SX.sym("pc", loop.size1_in(3) if loop.n_in() == 4 else 0)
+    s_next, xc_next, _, v, meas = loop(s, xc, raw, pc) if loop.n_in() == 4 else loop(s, xc, raw)
     y = outputs(x, v, u[0])
     out = ca.vertcat(y, v, meas)
-    return ca.Function("closed_loop_sample", [ca.vertcat(x, s, xc, v_prev), u, theta],
+    return ca.Function("closed_loop_sample", [ca.vertcat(x, s, xc, v_prev), u, ca.vertcat(theta, pc)],
                        [ca.vertcat(step(x, v, u[0], u[1]), s_next, xc_next, v), out], ["carry", "u", "theta"],
                        ["carry_next", "out"])
 
@@ -167,7 +169,7 @@ def _run_compiled(plant, sensors, controller, dt, substeps, v_max, U, compiled):
         _ROLLOUTS[key] = (controller.step_function, F, jit.rollout(F) if compiled else None)
     _, F, run = _ROLLOUTS[key]
     carry0 = np.concatenate([plant.initial_state(), sensors.initial_state(), controller.x0, [0.0]])
-    theta = plant.parameter_vector()
+    theta = np.concatenate([plant.parameter_vector(), getattr(controller, "parameters", np.zeros(0))])
     if compiled:
         carry, out = run(carry0, U, theta)
     else:

@@ -122,6 +122,13 @@ def _connect(scheduler: str | None, workers: int | None):
     return Client(cluster), cluster
 
 
+def connect(scheduler: str | None = None, workers: int | None = None):
+    """``(client, cluster)``: a Dask client of the scheduler at ``scheduler``, or of a local
+    cluster of ``workers`` processes (one thread each; default one per core) that the caller
+    closes (``cluster`` is ``None`` for a remote scheduler)."""
+    return _connect(scheduler, workers)
+
+
 def _dispatch(client, plan: StudyPlan, todo: list[StudyCase], batch_size: int, store: CaseStore, token: str,
               bar: ProgressBar | None, on_progress, done0: int) -> int:
     from dask.distributed import as_completed

@@ -9,8 +9,10 @@ import time
 class ProgressBar:
     """Counts finished cases of ``total``; ``initial`` of them were already stored."""
 
-    def __init__(self, total: int, initial: int = 0, label: str = "study", stream=None, width: int = 30):
+    def __init__(self, total: int, initial: int = 0, label: str = "study", stream=None, width: int = 30,
+                 unit: str = "cases"):
         self.total, self.done, self.initial = total, initial, initial
+        self.unit = unit
         self.label, self.width = label, width
         self.stream = stream if stream is not None else sys.stderr
         self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
@@ -37,8 +39,8 @@ class ProgressBar:
         rate = computed / elapsed if elapsed > 0 else 0.0
         eta = (self.total - self.done) / rate if rate > 0 else float("nan")
         eta_s = f"eta {eta:5.0f} s" if eta == eta else "eta     ? s"
-        return (f"{self.label}: [{'#' * filled}{'.' * (self.width - filled)}] {self.done}/{self.total} cases "
-                f"({self.initial} stored)  {rate:6.1f} cases/s  {eta_s}")
+        return (f"{self.label}: [{'#' * filled}{'.' * (self.width - filled)}] {self.done}/{self.total} {self.unit} "
+                f"({self.initial} stored)  {rate:6.1f} {self.unit}/s  {eta_s}")
 
     def _draw(self, force: bool = False) -> None:
         if self.tty:

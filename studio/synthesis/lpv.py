@@ -41,6 +41,7 @@ from studio.synthesis.scaling import Scaling, make_scaling
 from studio.synthesis.weights import (
     DesignWeights,
     GeneralizedPlant,
+    TransferWeight,
     augment,
     modal_band_weight,
 )
@@ -292,8 +293,8 @@ def _validate(grid_points, rho_max, rate_bound, eps, backoff, objective, basis_n
         raise StudioInputError(f"unknown basis {basis_name!r}; known: {', '.join(lmi.BASES)}")
 
 
-def _solve(prob, objective, solver, label, stats):
-    res = prob.solve(objective, solver=solver, check=False)
+def _solve(prob, objective, solver, label, stats, fallback=True):
+    res = prob.solve(objective, solver=solver, check=False, fallback=fallback)
     stats[label] = res.stats()
     if res.status in ("infeasible", "infeasible_inaccurate"):
         return res
@@ -331,7 +332,28 @@ def design_lpv(problem=None, settings: LPVSettings | None = None, **options) -> 
     chosen = {k: v for k, v in options.items() if k in fields}
     settings = dataclasses.replace(settings, **chosen).validate(where="design_lpv")
     numerics = {k: v for k, v in options.items() if k not in fields}
-    return design_lpv_with(problem, **dataclasses.asdict(settings), **numerics)
+    table = dataclasses.asdict(settings)
+    shaped = {k: table.pop(k) for k in WEIGHT_FIELDS}
+    if numerics.get("weights") is None:
+        numerics["weights"] = settings_weights(**shaped)
+    return design_lpv_with(problem, **table, **numerics)
+
+
+#: the fields of :class:`~studio.settings.LPVSettings` that shape the weights ``W_s``, ``W_u``
+WEIGHT_FIELDS = ("ws_gain", "ws_freq_hz", "ws_damping", "wu_gain", "wu_corner_hz")
+
+
+def settings_weights(ws_gain: float, ws_freq_hz: float, ws_damping: float, wu_gain: float,
+                     wu_corner_hz: float) -> DesignWeights:
+    """``W_s = ws_gain (w^2/10) / (s^2 + 2 zeta w s + w^2)``, ``W_u = wu_gain s / (s + 2 pi f_u)``
+    (see :class:`~studio.settings.LPVSettings`). Coefficients are rounded to 12 significant
+    digits, so that the default settings give the paper's weights exactly (``1/(s^2 + s + 10)``,
+    ``1.2e-4 s/(s + 40)``)."""
+    r = lambda x: float(f"{x:.12g}")  # noqa: E731
+    w = 2.0 * np.pi * ws_freq_hz
+    ws = TransferWeight((r(ws_gain * w * w / 10.0),), (1.0, r(2.0 * ws_damping * w), r(w * w)), "W_s")
+    wu = TransferWeight((r(wu_gain), 0.0), (1.0, r(2.0 * np.pi * wu_corner_hz)), "W_u")
+    return DesignWeights(ws, wu)
 
 
 def design_lpv_with(problem, *, grid_points: int, rho_max: float, rate_bound: float, eps: float | None,
@@ -339,7 +361,7 @@ def design_lpv_with(problem, *, grid_points: int, rho_max: float, rate_bound: fl
                     solver: str, sensor_noise: float | None, verify: bool = True,
                     weights: DesignWeights | None = None, exploit_symmetry: bool = True, margin: float = 1e-7,
                     variable_bound: float = 1e4, reconstruction_relax: float = DEFAULT_RELAX,
-                    verify_density: int = 10) -> LPVDesign:
+                    verify_density: int = 10, fallback: bool = True) -> LPVDesign:
     """:func:`design_lpv` with every setting explicit (see the module docstring).
 
     Parameters
@@ -371,6 +393,9 @@ def design_lpv_with(problem, *, grid_points: int, rho_max: float, rate_bound: fl
         default ``problem.sensors.noise_acc_m_s2`` (the accelerometer's noise, 0.01 m/s^2):
         without it ``D21 = 0`` and the modal objective drives the observer gain to infinity.
         Not used in phase 1 (``gamma_opt`` is the paper's problem taken literally).
+    fallback : bool
+        Retry a failed Clarabel solve with SCS (slow; a tuner that can afford a failed candidate
+        switches it off).
     reconstruction_relax : float
         The controller is rebuilt at bounds ``(1 + relax)`` times those solved for (phase 2 is
         solved with ``gamma <= (1 + backoff) gamma_opt / (1 + relax)``, so that the guaranteed
@@ -428,7 +453,7 @@ def design_lpv_with(problem, *, grid_points: int, rho_max: float, rate_bound: fl
     coupling = _coupling(bas, rhos, keep1, masks1)
     prob1, h1 = lmi.build(scaled1, rhos[keep1], bas, rate_bound, mode="gamma", margin=margin,
                           coupling_margin=margin, bound=variable_bound, masks=masks1, coupling_points=coupling)
-    res1 = _solve(prob1, {h1.gains[0][0]: 1.0}, solver, "phase1", stats)
+    res1 = _solve(prob1, {h1.gains[0][0]: 1.0}, solver, "phase1", stats, fallback)
     if not res1.optimal:
         raise SolverError(_infeasible_message(problem, rhos, rate_bound, base_weights, eps, solver, margin, variable_bound))
     gamma_opt = h1.gains[0][0].value(res1.x)
@@ -467,7 +492,7 @@ def design_lpv_with(problem, *, grid_points: int, rho_max: float, rate_bound: fl
         w = np.where(np.abs(kept) > 1e-15, 2.0, 1.0) if masks is not None else np.ones(kept.size)
         obj = {g: wi / w.sum() for g, wi in zip(h.gains[1], w)}
         try:
-            res2 = _solve(prob, obj, solver, "phase2", stats)
+            res2 = _solve(prob, obj, solver, "phase2", stats, fallback)
         except SolverError as exc:
             raise SolverError(f"{exc}; the phase-2 bound gamma <= {gamma_max:.6g} may be too tight: increase the back-off") from None
         if not res2.optimal:

@@ -1,0 +1,186 @@
+"""What can be tuned: per controller kind, its search space and how a candidate becomes a
+controller (designed, and certified where the design has a certificate).
+
+=====================  =====================================================================
+``lpv``                the ``[design.lpv]`` weights (W_s gain, corner and damping; W_u gain
+                       and corner), modal channel (on/off, band), noise weight, eps,
+                       scheduling range and rate bound, back-off; the LPV design must be
+                       verified (certified), else the candidate is infeasible
+``clipped_optimal``    the ``[design.clipped_optimal]`` LQR weight factors, design PGA, ground
+                       band, velocity source and force estimate
+``nmpc``               the ``[design.nmpc]`` cost weights, design PGA, ground prediction and
+                       horizon (RTI, compiled per candidate: small budgets)
+=====================  =====================================================================
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import Callable
+
+from studio.errors import StudioError, StudioInputError
+from studio.problem import Problem
+from studio.tuning.space import Parameter, SearchSpace
+
+LPV_SPACE = SearchSpace((
+    Parameter("ws_gain", 0.1, 10.0, log=True, doc="gain of W_s (x the paper's)"),
+    Parameter("ws_freq_hz", 0.2, 3.0, log=True, doc="corner of W_s (Hz)"),
+    Parameter("ws_damping", 0.05, 1.0, log=True, doc="damping ratio of W_s"),
+    Parameter("wu_gain", 1e-6, 1e-2, log=True, doc="gain of W_u (1/V)"),
+    Parameter("wu_corner_hz", 1.0, 60.0, log=True, doc="corner of W_u (Hz)"),
+    Parameter("objective", choices=("modal", "gamma"), doc="second objective: modal channel or none"),
+    Parameter("modal_low_hz", 0.5, 3.0, log=True, doc="lower corner of the modal band (Hz)"),
+    Parameter("modal_high_hz", 5.0, 30.0, log=True, doc="upper corner of the modal band (Hz)"),
+    Parameter("sensor_noise", 0.01, 1.0, log=True, doc="measurement-noise weight"),
+    Parameter("eps", 2e-3, 5e-2, log=True, doc="quasi-LPV eps (m/s)"),
+    Parameter("rho_max", 0.1, 0.6, doc="scheduling range (m/s)"),
+    Parameter("rate_bound", 1.0, 20.0, log=True, doc="rate bound (m/s^2)"),
+    Parameter("backoff", 0.08, 1.5, log=True, doc="back-off of gamma"),
+))
+
+CLIPPED_SPACE = SearchSpace((
+    Parameter("acc_weight", 0.01, 100.0, log=True, doc="top-floor acceleration weight factor"),
+    Parameter("drift_weight", 0.001, 100.0, log=True, doc="base drift weight factor"),
+    Parameter("force_weight", 0.01, 100.0, log=True, doc="damper force weight factor"),
+    Parameter("ground_band_hz", 2.0, 60.0, log=True, doc="ground-acceleration model corner (Hz)"),
+    Parameter("design_pga_g", 0.1, 0.8, doc="design PGA (g)"),
+    Parameter("velocity_source", choices=("measured", "estimated")),
+    Parameter("force_estimate", choices=("model", "corrected")),
+))
+
+NMPC_SPACE = SearchSpace((
+    Parameter("drift_weight", 0.01, 100.0, log=True, doc="base drift weight"),
+    Parameter("rate_weight", 0.01, 10.0, log=True, doc="voltage rate weight"),
+    Parameter("terminal_weight", 0.0, 2.0, doc="terminal energy weight"),
+    Parameter("design_pga_g", 0.1, 0.8, doc="estimator design PGA (g)"),
+    Parameter("ground_prediction", choices=("decay", "zero", "hold")),
+    Parameter("horizon", 8, 30, integer=True, doc="prediction intervals"),
+))
+
+
+def lpv_settings(problem: Problem, values: dict):
+    """The problem's ``[design.lpv]`` with a candidate's values."""
+    v = dict(values)
+    lo, hi = v.pop("modal_low_hz", None), v.pop("modal_high_hz", None)
+    if lo is not None and hi is not None:
+        v["modal_band_hz"] = (float(lo), float(hi))
+    return problem.design.lpv.replace(**v)
+
+
+def lpv_values(settings) -> dict:
+    """The search-space values of LPV settings (the start point of a tuning)."""
+    from studio.models.plant import LPV_EPS
+
+    out = {p.name: getattr(settings, p.name) for p in LPV_SPACE.parameters if hasattr(settings, p.name)}
+    out["modal_low_hz"], out["modal_high_hz"] = settings.modal_band_hz
+    if out.get("eps") is None:
+        out["eps"] = LPV_EPS
+    return out
+
+
+def build_lpv(problem: Problem, values: dict):
+    """``(controller or None, certificate dict, message)`` of an LPV candidate."""
+    from studio.controllers.lpv import controller_for
+    from studio.synthesis import design_lpv
+
+    settings = lpv_settings(problem, values)
+    design = design_lpv(problem, settings, fallback=False)  # a failed solve is a failed candidate, not a retry
+    v = design.verification
+    cert = {"verified": bool(design.verified), "gamma": float(design.gamma), "gamma_opt": float(design.gamma_opt),
+            "worst_frozen_norm": getattr(v, "worst_frozen_norm", None),
+            "certified_rate_bound": getattr(v, "certified_rate_bound", getattr(design, "certified_rate_bound", None)),
+            "requested_rate_bound": float(design.rate_bound), "controller_states": int(design.n_states)}
+    if not design.verified:
+        messages = "; ".join(getattr(v, "messages", []) or ["not verified"])
+        return None, cert, f"not certified: {messages}"
+    return controller_for(problem, design), cert, ""
+
+
+def build_clipped_optimal(problem: Problem, values: dict):
+    from studio.controllers.clipped_optimal import ClippedOptimal, design_clipped_optimal
+
+    settings = problem.design.clipped_optimal.replace(**values)
+    design = design_clipped_optimal(problem, settings)
+    return ClippedOptimal(design), {"verified": True}, ""
+
+
+def build_nmpc(problem: Problem, values: dict):
+    from studio.controllers.nmpc import NMPCRTI
+
+    settings = problem.design.nmpc.replace(**values)
+    settings.validate(problem.damper.v_max)
+    return NMPCRTI(problem, settings), {"verified": True}, ""
+
+
+@dataclass(frozen=True)
+class Tunable:
+    """A controller kind's search space, its settings table and its candidate builder."""
+
+    kind: str
+    table: str                     # the problem's [design.<table>]
+    space: SearchSpace
+    build: Callable
+    start: Callable                # problem -> start values
+
+    def settings(self, problem: Problem, values: dict):
+        if self.kind == "lpv":
+            return lpv_settings(problem, values)
+        return getattr(problem.design, self.table).replace(**values)
+
+
+def _fields(space: SearchSpace, table: str):
+    def start(problem):
+        s = getattr(problem.design, table)
+        return {p.name: getattr(s, p.name) for p in space.parameters}
+    return start
+
+
+TUNABLES = {
+    "lpv": Tunable("lpv", "lpv", LPV_SPACE, build_lpv, lambda problem: lpv_values(problem.design.lpv)),
+    "clipped_optimal": Tunable("clipped_optimal", "clipped_optimal", CLIPPED_SPACE, build_clipped_optimal,
+                               _fields(CLIPPED_SPACE, "clipped_optimal")),
+    "nmpc": Tunable("nmpc", "nmpc", NMPC_SPACE, build_nmpc, _fields(NMPC_SPACE, "nmpc")),
+}
+
+
+def tunable(kind: str) -> Tunable:
+    key = kind.strip().lower().replace("-", "_")
+    if key not in TUNABLES:
+        raise StudioInputError(f"studio tune: unknown controller {kind!r}; tunable: {', '.join(TUNABLES)}")
+    return TUNABLES[key]
+
+
+def build_candidate(t: Tunable, problem: Problem, values: dict):
+    """``(controller or None, certificate, status, message)``: a design that fails (solver,
+    infeasible LMIs, bad settings) or is not certified is an infeasible candidate, not an error."""
+    try:
+        ctl, cert, msg = t.build(problem, values)
+    except StudioError as exc:
+        return None, {"verified": False}, "design_failed", f"{type(exc).__name__}: {exc}"
+    if ctl is None:
+        return None, cert, "uncertified", msg
+    return ctl, cert, "ok", ""
+
+
+def start_values(t: Tunable, problem: Problem) -> dict:
+    values = t.start(problem)
+    clean = {}
+    for p in t.space.parameters:
+        v = values[p.name]
+        if v is None:
+            continue
+        clean[p.name] = v
+    return clean
+
+
+def as_settings_table(t: Tunable, problem: Problem, values: dict) -> dict:
+    """The candidate's settings as a ``[design.<table>]`` TOML table (every tuned field)."""
+    s = t.settings(problem, values)
+    out = {}
+    for f in dataclasses.fields(s):
+        v = getattr(s, f.name)
+        if v is None:
+            continue
+        out[f.name] = list(v) if isinstance(v, tuple) else v
+    return out
