@@ -28,7 +28,7 @@ and its design settings, as data), :mod:`studio.excitation`, :mod:`studio.identi
 
 __version__ = "0.2.0"
 
-from studio.api import controller, generate_c, load_c, lpv_controller, reproduce, run_study
+from studio.api import controller, generate_c, load_c, lpv_controller, reproduce, run_study, tune_lpv
 from studio.controllers.base import CasadiController, Controller, PythonController
 from studio.controllers.clipped_optimal import design_clipped_optimal
 from studio.errors import SolverError, StudioError, StudioInputError
@@ -43,5 +43,5 @@ __all__ = [
     "CasadiController", "Controller", "GroundMotion", "METRICS", "Problem", "PythonController", "SolverError",
     "StudioError", "StudioInputError", "controller", "design_clipped_optimal", "design_lpv", "generate_c",
     "identify", "load_c", "load_csv", "load_problem", "load_record", "lpv_controller", "reproduce", "run_case",
-    "run_study", "simulate", "simulate_experiment",
+    "run_study", "simulate", "simulate_experiment", "tune_lpv",
 ]

@@ -92,6 +92,44 @@ def run_study(spec, out: str | Path, scheduler: str | None = None, **kwargs):
     return _run(spec, out, scheduler=scheduler, **kwargs)
 
 
+def tune_lpv(problem: Problem | None = None, train=None, budget: int = 200, out_dir: str | Path = "tune-lpv",
+             validation=None, seed: int = 0, workers: int | None = None, statistic: str = "median+q80", **kwargs):
+    """Tune the problem's ``[design.lpv]`` settings by closed-loop optimisation, then validate.
+
+    CMA-ES over the LPV design's free choices (weights' gains, corners and damping, modal
+    channel, noise weight, eps, scheduling range and rate bound, back-off); every candidate is
+    synthesised, certified (an uncertified design is an infeasible candidate) and run over the
+    training suite on Dask; the objective is a robust statistic of the peak 2nd-floor
+    acceleration over the passive frontier at the same drift. Resumable: candidates are stored in
+    ``out_dir``. The best is then judged on ``validation`` (other seeds, plus the problem's
+    cases). See :func:`studio.tuning.tune` and :mod:`studio.tuning`.
+
+    Parameters
+    ----------
+    problem : default the paper's testbed (its ``[design.lpv]`` is the start point)
+    train, validation : suite specs (``"n=40,seed=1000,pga=0.2/0.3/0.4/0.5,at2=DIR"``) or suites
+    budget : candidates to evaluate, the start point included
+    out_dir : the store, ``history.csv``, ``convergence.png``, ``pareto.png``, ``validation.md``,
+        ``tuning.json``
+    workers : local Dask workers (``0``: in this process)
+    statistic : ``median``, ``q80``, ``cvar20`` or ``median+q80``
+
+    Returns
+    -------
+    studio.tuning.TuningResult
+        ``best`` (values, figures, certificate), ``table`` (the tuned ``[design.lpv]``),
+        ``history``, ``validation`` (train and validation figures, the markdown table).
+    """
+    from studio.tuning import tune
+    from studio.tuning.validate import validate_result
+
+    problem = problem if problem is not None else default_problem()
+    result = tune("lpv", problem, train=train, budget=budget, out_dir=out_dir, seed=seed, workers=workers,
+                  statistic=statistic, **kwargs)
+    validate_result(result, problem, validation, statistic)
+    return result
+
+
 def reproduce(problem=None, out: str | Path = "results", quick: bool = False, design_damper: str = "identified"):
     """Reproduce the paper end to end on ``problem`` into ``out`` (see
     :func:`studio.paper.reproduce.reproduce`); returns the contents of ``results.json``."""

@@ -10,10 +10,10 @@ from __future__ import annotations
 import argparse
 import sys
 
-from studio.cli import codegen, core, design, identify, sweep
+from studio.cli import codegen, core, design, identify, sweep, tune
 from studio.errors import StudioError
 
-COMMAND_MODULES = (core, identify, design, codegen, sweep)
+COMMAND_MODULES = (core, identify, design, codegen, sweep, tune)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -293,10 +293,14 @@ def _validate(grid_points, rho_max, rate_bound, eps, backoff, objective, basis_n
         raise StudioInputError(f"unknown basis {basis_name!r}; known: {', '.join(lmi.BASES)}")
 
 
-def _solve(prob, objective, solver, label, stats, fallback=True):
+def _solve(prob, objective, solver, label, stats, fallback=True, accept_inaccurate=False):
     res = prob.solve(objective, solver=solver, check=False, fallback=fallback)
     stats[label] = res.stats()
     if res.status in ("infeasible", "infeasible_inaccurate"):
+        return res
+    if accept_inaccurate and res.status == "optimal_inaccurate" and res.x is not None and np.all(np.isfinite(res.x)):
+        # the caller relies on the a-posteriori verification of the rebuilt controller
+        res.optimal = True
         return res
     if not res.optimal:
         raise SolverError(f"LPV synthesis ({label}): solver status '{res.status}' "
@@ -361,7 +365,7 @@ def design_lpv_with(problem, *, grid_points: int, rho_max: float, rate_bound: fl
                     solver: str, sensor_noise: float | None, verify: bool = True,
                     weights: DesignWeights | None = None, exploit_symmetry: bool = True, margin: float = 1e-7,
                     variable_bound: float = 1e4, reconstruction_relax: float = DEFAULT_RELAX,
-                    verify_density: int = 10, fallback: bool = True) -> LPVDesign:
+                    verify_density: int = 10, fallback: bool = True, accept_inaccurate: bool = False) -> LPVDesign:
     """:func:`design_lpv` with every setting explicit (see the module docstring).
 
     Parameters
@@ -396,6 +400,9 @@ def design_lpv_with(problem, *, grid_points: int, rho_max: float, rate_bound: fl
     fallback : bool
         Retry a failed Clarabel solve with SCS (slow; a tuner that can afford a failed candidate
         switches it off).
+    accept_inaccurate : bool
+        Use an "optimal_inaccurate" solver answer (recorded in ``solver_stats``) instead of
+        raising: the design then stands or falls by its verification (``verify=True`` needed).
     reconstruction_relax : float
         The controller is rebuilt at bounds ``(1 + relax)`` times those solved for (phase 2 is
         solved with ``gamma <= (1 + backoff) gamma_opt / (1 + relax)``, so that the guaranteed
@@ -420,6 +427,8 @@ def design_lpv_with(problem, *, grid_points: int, rho_max: float, rate_bound: fl
 
     t_start = time.perf_counter()
     problem = problem if problem is not None else default_problem()
+    if accept_inaccurate and not verify:
+        raise StudioInputError("accept_inaccurate needs verify=True: an inaccurate solve stands only if verified")
     eps = LPV_EPS if eps is None else eps
     _validate(grid_points, rho_max, rate_bound, eps, backoff, objective, basis)
     noise = float(sensor_noise)
@@ -453,7 +462,7 @@ def design_lpv_with(problem, *, grid_points: int, rho_max: float, rate_bound: fl
     coupling = _coupling(bas, rhos, keep1, masks1)
     prob1, h1 = lmi.build(scaled1, rhos[keep1], bas, rate_bound, mode="gamma", margin=margin,
                           coupling_margin=margin, bound=variable_bound, masks=masks1, coupling_points=coupling)
-    res1 = _solve(prob1, {h1.gains[0][0]: 1.0}, solver, "phase1", stats, fallback)
+    res1 = _solve(prob1, {h1.gains[0][0]: 1.0}, solver, "phase1", stats, fallback, accept_inaccurate)
     if not res1.optimal:
         raise SolverError(_infeasible_message(problem, rhos, rate_bound, base_weights, eps, solver, margin, variable_bound))
     gamma_opt = h1.gains[0][0].value(res1.x)
@@ -492,7 +501,7 @@ def design_lpv_with(problem, *, grid_points: int, rho_max: float, rate_bound: fl
         w = np.where(np.abs(kept) > 1e-15, 2.0, 1.0) if masks is not None else np.ones(kept.size)
         obj = {g: wi / w.sum() for g, wi in zip(h.gains[1], w)}
         try:
-            res2 = _solve(prob, obj, solver, "phase2", stats, fallback)
+            res2 = _solve(prob, obj, solver, "phase2", stats, fallback, accept_inaccurate)
         except SolverError as exc:
             raise SolverError(f"{exc}; the phase-2 bound gamma <= {gamma_max:.6g} may be too tight: increase the back-off") from None
         if not res2.optimal:

@@ -19,6 +19,8 @@ import dataclasses
 from dataclasses import dataclass
 from typing import Callable
 
+import numpy as np
+
 from studio.errors import StudioError, StudioInputError
 from studio.problem import Problem
 from studio.tuning.space import Parameter, SearchSpace
@@ -81,18 +83,26 @@ def lpv_values(settings) -> dict:
 
 def build_lpv(problem: Problem, values: dict):
     """``(controller or None, certificate dict, message)`` of an LPV candidate."""
-    from studio.controllers.lpv import controller_for
     from studio.synthesis import design_lpv
 
     settings = lpv_settings(problem, values)
-    design = design_lpv(problem, settings, fallback=False)  # a failed solve is a failed candidate, not a retry
+    # a failed solve is a failed candidate (no slow retry with the fallback solver); an inaccurate
+    # one stands or falls by the verification, which is what certifies a candidate
+    return certificate_of(problem, design_lpv(problem, settings, fallback=False, accept_inaccurate=True))
+
+
+def certificate_of(problem: Problem, design):
+    """``(controller or None, certificate, message)``: the runtime controller of a certified
+    (verified) design, or ``None`` and why not."""
+    from studio.controllers.lpv import controller_for
+
     v = design.verification
     cert = {"verified": bool(design.verified), "gamma": float(design.gamma), "gamma_opt": float(design.gamma_opt),
             "worst_frozen_norm": getattr(v, "worst_frozen_norm", None),
             "certified_rate_bound": getattr(v, "certified_rate_bound", getattr(design, "certified_rate_bound", None)),
             "requested_rate_bound": float(design.rate_bound), "controller_states": int(design.n_states)}
     if not design.verified:
-        messages = "; ".join(getattr(v, "messages", []) or ["not verified"])
+        messages = "; ".join(getattr(v, "messages", None) or ["not verified"])
         return None, cert, f"not certified: {messages}"
     return controller_for(problem, design), cert, ""
 
@@ -132,7 +142,14 @@ class Tunable:
 def _fields(space: SearchSpace, table: str):
     def start(problem):
         s = getattr(problem.design, table)
-        return {p.name: getattr(s, p.name) for p in space.parameters}
+        values = {p.name: getattr(s, p.name) for p in space.parameters}
+        if values.get("design_pga_g") is None and "design_pga_g" in values:
+            from studio.controllers.clipped_optimal import DEFAULT_DESIGN_PGA_G
+
+            # the design's own default: the mean PGA of the problem's cases
+            pgas = [c.pga_g for c in problem.cases]
+            values["design_pga_g"] = float(np.mean(pgas)) if pgas else DEFAULT_DESIGN_PGA_G
+        return values
     return start
 
 
@@ -156,7 +173,8 @@ def build_candidate(t: Tunable, problem: Problem, values: dict):
     infeasible LMIs, bad settings) or is not certified is an infeasible candidate, not an error."""
     try:
         ctl, cert, msg = t.build(problem, values)
-    except StudioError as exc:
+    except (StudioError, ArithmeticError, np.linalg.LinAlgError) as exc:
+        # ArithmeticError: e.g. slycot's H-infinity norm not converging inside the verification
         return None, {"verified": False}, "design_failed", f"{type(exc).__name__}: {exc}"
     if ctl is None:
         return None, cert, "uncertified", msg

@@ -1,0 +1,88 @@
+"""``studio tune KIND``: tune a controller's design settings by closed-loop optimisation.
+
+See :mod:`studio.tuning`: CMA-ES over the design's free choices, every candidate designed,
+certified and run over a training suite on Dask, scored by acceleration at equal drift against
+the passive frontier; resumable (``--dir``), then validated on a separate suite.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from studio.cli.common import add_problem_option
+from studio.errors import StudioInputError
+
+
+def register(sub) -> None:
+    p = sub.add_parser("tune", help="tune a controller's design settings on a record suite (CMA-ES, Dask)",
+                       description="Tune the [design.KIND] settings of the problem by closed-loop optimisation on "
+                                   "a training suite; every candidate is stored in --dir, so rerunning the same "
+                                   "command resumes. The best settings are validated on --validation and written "
+                                   "as a [design.KIND] TOML table to --out.")
+    add_problem_option(p)
+    p.add_argument("kind", choices=("lpv", "clipped_optimal", "nmpc"), help="the controller to tune")
+    p.add_argument("--train", metavar="SPEC", default=None,
+                   help="training suite, e.g. 'n=40,seed=1000,pga=0.2/0.3/0.4/0.5,at2=DIR' (default: that)")
+    p.add_argument("--validation", metavar="SPEC", default=None,
+                   help="validation suite (default: 'n=40,seed=2000,pga=0.2/0.3/0.4/0.5,cases=problem'); "
+                        "'none' to skip")
+    p.add_argument("--budget", type=int, default=200, metavar="N", help="candidates to evaluate (default 200)")
+    p.add_argument("--out", metavar="FILE", default=None,
+                   help="write the tuned [design.KIND] table here (TOML; default DIR/design_KIND.toml)")
+    p.add_argument("--dir", metavar="DIR", default=None, help="store, history, figures (default ./tune-KIND)")
+    p.add_argument("--seed", type=int, default=0, help="CMA-ES seed (the same seed resumes the same run)")
+    p.add_argument("--population", type=int, default=None, metavar="N", help="candidates per generation")
+    p.add_argument("--statistic", default="median+q80", help="median, q80, cvar20 or median+q80 (default)")
+    p.add_argument("--workers", type=int, default=None, metavar="N",
+                   help="local Dask workers (default: one per core; 0: in this process)")
+    p.add_argument("--scheduler", metavar="ADDRESS", default=None, help="Dask scheduler address")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    p.set_defaults(handler=cmd_tune)
+
+
+def toml_table(name: str, table: dict) -> str:
+    """``[design.<name>]`` with ``key = value`` lines (numbers, strings, booleans, lists)."""
+    def fmt(v):
+        if isinstance(v, bool):
+            return "true" if v else "false"
+        if isinstance(v, str):
+            return '"' + v.replace('"', '\\"') + '"'
+        if isinstance(v, (list, tuple)):
+            return "[" + ", ".join(fmt(x) for x in v) + "]"
+        if isinstance(v, float):
+            return repr(float(f"{v:.6g}"))
+        return repr(v)
+    return f"[design.{name}]\n" + "".join(f"{k} = {fmt(v)}\n" for k, v in table.items())
+
+
+def cmd_tune(args) -> int:
+    from studio.problem import default_problem, load_problem
+    from studio.tuning import tunable, tune
+    from studio.tuning.validate import validate_result
+
+    if args.budget < 1:
+        raise StudioInputError(f"--budget must be >= 1, got {args.budget}")
+    if args.workers is not None and args.workers < 0:
+        raise StudioInputError(f"--workers must be >= 0, got {args.workers}")
+    t = tunable(args.kind)
+    problem = load_problem(args.problem) if args.problem else default_problem()
+    out_dir = Path(args.dir) if args.dir else Path(f"tune-{t.kind}")
+    result = tune(t.kind, problem, train=args.train, budget=args.budget, out_dir=out_dir, seed=args.seed,
+                  population=args.population, statistic=args.statistic, workers=args.workers,
+                  scheduler=args.scheduler, progress=not args.no_progress)
+    if (args.validation or "").strip().lower() != "none":
+        validate_result(result, problem, args.validation, args.statistic)
+    out = Path(args.out) if args.out else out_dir / f"design_{t.table}.toml"
+    out.write_text(f"# studio tune {t.kind}: best of {len(result.history)} candidates on "
+                   f"{result.train.n_cases} training cases ({result.train.spec.text})\n" + toml_table(t.table, result.table))
+    b, s = result.best, result.start
+    print(f"tune {t.kind}: {len(result.history)} candidates ({result.evaluated} evaluated, {result.reused} stored), "
+          f"{result.seconds:.0f} s wall, {result.cpu_seconds:.0f} s CPU")
+    print(f"training, start: objective {s['objective']:.4f}, median ratio to the passive frontier "
+          f"{s.get('median_ratio', float('nan')):.3f}, better on {100 * s.get('share_better', 0):.0f} %")
+    print(f"training, best:  objective {b['objective']:.4f}, median ratio to the passive frontier "
+          f"{b.get('median_ratio', float('nan')):.3f}, better on {100 * b.get('share_better', 0):.0f} %")
+    if result.validation.get("table"):
+        print(result.validation["table"])
+    print(f"tuned settings in {out}; history, convergence.png, pareto.png and tuning.json in {out_dir}/")
+    return 0 if b.get("feasible") else 1

@@ -1,0 +1,191 @@
+"""studio.tuning: the frontier at equal drift, the robust statistics, the search space, and the
+engine on small budgets (the objective improves, resume re-evaluates nothing, failed and
+uncertified designs are infeasible candidates), the CLI and the validation table."""
+
+import dataclasses
+import json
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from studio.frontier import passive_frontier
+from studio.tuning import STATISTICS, Parameter, SearchSpace, build_suite, parse_suite, ratio_at_equal_drift, statistic
+from studio.tuning.evaluate import INFEASIBLE, evaluate_candidate
+from studio.tuning.tunables import LPV_SPACE, build_candidate, lpv_values, tunable
+
+# a hand-made frontier: 0 V drifts most and accelerates least until 4 V, then acceleration rises
+VOLTS = [0.0, 2.0, 4.0, 8.0]
+DRIFTS = [0.30, 0.24, 0.20, 0.15]
+ACCS = [150.0, 146.0, 150.0, 170.0]
+
+
+def test_frontier_at_equal_drift_interpolates_between_the_bracketing_voltages():
+    f = passive_frontier(VOLTS, DRIFTS, ACCS)
+    # at a voltage's own drift: that voltage's acceleration
+    for d, a in zip(DRIFTS, ACCS):
+        assert f.at(d) == pytest.approx(a)
+    # between 2 V (0.24) and 4 V (0.20): linear in drift
+    assert f.at(0.22) == pytest.approx(148.0)
+    assert f.bracket(0.22) == (2.0, 4.0)
+    # a controller at 0.22 cm with 133.2 cm/s^2 is 10 % below the frontier
+    r, where = ratio_at_equal_drift(133.2, 0.22, f)
+    assert where == "inside" and r == pytest.approx(0.9)
+    # stiffer than 8 V: against 8 V's acceleration; softer than 0 V: 0 V's, times the excess drift
+    assert ratio_at_equal_drift(153.0, 0.10, f) == (pytest.approx(153.0 / 170.0), "stiffer")
+    r, where = ratio_at_equal_drift(150.0, 0.36, f)
+    assert where == "softer" and r == pytest.approx(1.2)
+    assert ratio_at_equal_drift(float("nan"), 0.2, f)[1] == "failed"
+
+
+def test_statistics_are_the_robust_figures_they_name():
+    r = np.array([0.8, 0.85, 0.9, 0.95, 1.0, 1.05, 1.1, 1.2, 1.3, 2.0])
+    assert statistic(r, "median") == pytest.approx(1.025)
+    assert statistic(r, "q80") == pytest.approx(np.quantile(r, 0.8))
+    assert statistic(r, "cvar20") == pytest.approx((1.3 + 2.0) / 2)
+    assert statistic(r, "median+q80") == pytest.approx(0.5 * (1.025 + np.quantile(r, 0.8)))
+    # a failed case (nan) is worst: it moves the tail, never improves it
+    assert statistic(np.append(r, np.nan), "cvar20") > statistic(r, "cvar20")
+    assert set(STATISTICS) == {"median", "q80", "cvar20", "median+q80"}
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.floats(0.0, 1.0), min_size=len(LPV_SPACE.parameters), max_size=len(LPV_SPACE.parameters)))
+def test_search_space_decodes_inside_its_box_and_encodes_back(u):
+    values = LPV_SPACE.decode(u)
+    for p in LPV_SPACE.parameters:
+        v = values[p.name]
+        if p.choices:
+            assert v in p.choices
+        else:
+            assert p.low * (1 - 1e-12) <= v <= p.high * (1 + 1e-12)
+    again = LPV_SPACE.decode(LPV_SPACE.encode(values))
+    for p in LPV_SPACE.parameters:
+        if p.choices:
+            assert again[p.name] == values[p.name]
+        else:
+            assert again[p.name] == pytest.approx(values[p.name], rel=1e-9)
+
+
+def test_the_lpv_start_point_is_the_problem_settings(problem):
+    values = lpv_values(problem.design.lpv)
+    s = tunable("lpv").settings(problem, values)
+    assert s == problem.design.lpv.replace(eps=values["eps"])
+    space = SearchSpace((Parameter("n", 1, 9, integer=True), Parameter("c", choices=("a", "b", "c"))))
+    assert space.decode([0.5, 0.99]) == {"n": 5, "c": "c"}
+
+
+def test_suite_spec_is_parsed_strictly():
+    s = parse_suite("n=4,seed=3,pga=0.2/0.5,cases=problem")
+    assert (s.n, s.seed, s.pga_g, s.problem_cases) == (4, 3, (0.2, 0.5), True)
+    from studio.errors import StudioInputError
+
+    for bad in ("n=4,sed=3", "n=x", "pga=0", "seed=1", "cases=all"):
+        with pytest.raises(StudioInputError):
+            parse_suite(bad)
+
+
+@pytest.fixture(scope="module")
+def toy_suite(problem):
+    return build_suite(problem, "n=3,seed=7,pga=0.3/0.5,duration=6")
+
+
+def test_suite_frontiers_are_physical(problem, toy_suite):
+    assert toy_suite.n_cases == 3 and toy_suite.pga_g == [0.3, 0.5, 0.3]
+    for f in toy_suite.frontiers:
+        assert np.all(np.diff(f.drifts) < 0)          # more voltage, less drift, on every record
+        assert f.voltages_v[0] == 0.0 and f.voltages_v[-1] == problem.damper.v_max
+
+
+def _bad_clipped(problem):
+    """A deliberately poor start: the LQR almost ignores acceleration."""
+    co = problem.design.clipped_optimal.replace(acc_weight=0.02, drift_weight=50.0, force_weight=0.05)
+    return dataclasses.replace(problem, design=dataclasses.replace(problem.design, clipped_optimal=co))
+
+
+def test_tuning_improves_the_objective_and_resumes_without_evaluating_again(problem, toy_suite, tmp_path):
+    from studio.tuning import tune
+
+    bad = _bad_clipped(problem)
+    first = tune("clipped_optimal", bad, toy_suite, budget=5, out_dir=tmp_path, seed=3, population=4, workers=0,
+                 progress=False)
+    assert first.evaluated == 5 and first.reused == 0
+    # resumed with a larger budget: the 5 stored candidates are read, only the new ones evaluated
+    more = tune("clipped_optimal", bad, toy_suite, budget=9, out_dir=tmp_path, seed=3, population=4, workers=0,
+                progress=False)
+    assert more.reused == 5 and more.evaluated == 4
+    assert [r["key"] for r in more.history[:5]] == [r["key"] for r in first.history]
+    again = tune("clipped_optimal", bad, toy_suite, budget=9, out_dir=tmp_path, seed=3, population=4, workers=0,
+                 progress=False)
+    assert again.evaluated == 0 and again.reused == 9
+    assert [r["objective"] for r in again.history] == [r["objective"] for r in more.history]
+    # the objective improved on the poor start, and the tuned settings are what the best candidate ran
+    assert more.best["objective"] < more.start["objective"]
+    assert more.table["acc_weight"] == pytest.approx(more.best["values"]["acc_weight"])
+    assert (tmp_path / "convergence.png").stat().st_size > 10_000
+    summary = json.loads((tmp_path / "tuning.json").read_text())
+    assert summary["candidates"] == 9 and summary["best"]["key"] == more.best["key"]
+    assert len(list((tmp_path / "candidates").glob("*.json"))) == 9
+
+
+def test_a_failed_or_uncertified_design_is_an_infeasible_candidate(problem, toy_suite):
+    from studio.tuning.engine import suite_payload
+
+    payload = suite_payload(toy_suite, problem)
+    p5 = dataclasses.replace(problem, design=dataclasses.replace(problem.design,
+                                                                 lpv=problem.design.lpv.replace(grid_points=5)))
+    values = lpv_values(p5.design.lpv)
+    # a back-off below the reconstruction slack cannot be certified: phase 2 is infeasible by construction
+    res = evaluate_candidate("lpv", p5, {**values, "backoff": 0.04}, payload, "median+q80")
+    assert res["status"] == "design_failed" and not res["feasible"] and res["objective"] > INFEASIBLE
+    assert res["closed_loops"] == 0
+    ok = evaluate_candidate("lpv", p5, values, payload, "median+q80")
+    assert ok["status"] == "ok" and ok["certificate"]["verified"]
+    assert ok["closed_loops"] == toy_suite.n_cases and len(ok["ratios"]) == toy_suite.n_cases
+    assert all(math.isfinite(r) and 0.5 < r < 2.0 for r in ok["ratios"])
+    # a certified design is scored by its statistic unless it breaks the drift constraints
+    expected = statistic(ok["ratios"], "median+q80") if ok["drift_violation"] == 0 else INFEASIBLE + ok["drift_violation"]
+    assert ok["objective"] == pytest.approx(expected) and ok["objective"] < res["objective"]
+    # an unverified design is refused before any closed loop runs
+    from studio.synthesis import design_lpv
+
+    design = design_lpv(p5, grid_points=5, verify=False)
+    assert not design.verified
+    ctl, cert, status, message = build_candidate(_Unverified(design), p5, values)
+    assert ctl is None and status == "uncertified" and "not certified" in message
+
+
+class _Unverified:
+    """The LPV candidate builder on a design whose verification was not run."""
+
+    kind = "lpv"
+
+    def __init__(self, design):
+        self.design = design
+
+    def build(self, problem, values):
+        from studio.tuning.tunables import certificate_of
+
+        return certificate_of(problem, self.design)
+
+
+def test_cli_tune_writes_the_tuned_table_and_the_validation(problem, tmp_path, capsys):
+    import tomllib
+
+    from studio.cli import main
+
+    out = tmp_path / "co.toml"
+    code = main(["tune", "clipped_optimal", "--budget", "2", "--workers", "0", "--train", "n=2,seed=7,duration=4",
+                 "--validation", "n=2,seed=8,duration=4", "--dir", str(tmp_path / "d"), "--out", str(out),
+                 "--no-progress"])
+    assert code == 0
+    table = tomllib.loads(out.read_text())["design"]["clipped_optimal"]
+    from studio.settings import ClippedOptimalSettings, settings_from_table
+
+    assert isinstance(settings_from_table(ClippedOptimalSettings, table, "tuned"), ClippedOptimalSettings)
+    text = capsys.readouterr().out
+    assert "vs frontier at equal drift" in text and "clipped_optimal (tuned)" in text and "passive 4 V" in text
+    assert (tmp_path / "d" / "pareto.png").stat().st_size > 10_000
+    assert main(["tune", "lpv", "--budget", "0"]) == 2
