@@ -148,6 +148,11 @@ class LPVSettings:
     wu_gain : control weight ``W_u(s) = wu_gain s / (s + 2 pi wu_corner_hz)`` (1/V); the paper's
         ``1.2e-4 s / (s + 40)``
     wu_corner_hz : corner (Hz) of ``W_u``
+    drift_gain, velocity_gain : which measurements the LPV reads: its measured output is
+        ``y = -(a_2 + drift_gain x_b + velocity_gain v_b)`` with ``a_2`` the absolute 2nd-floor
+        acceleration (m/s^2), ``x_b`` the base drift (laser, m) and ``v_b`` the estimated base
+        velocity (m/s); gains in 1/s^2 and 1/s. 0 and 0: the paper's one accelerometer. The
+        performance channel stays ``W_s a_2``.
     """
 
     grid_points: int = 21
@@ -165,6 +170,8 @@ class LPVSettings:
     ws_damping: float = 0.15811388300841897     # 1 / (2 sqrt(10))
     wu_gain: float = 1.2e-4
     wu_corner_hz: float = 6.366197723675814     # 40 / (2 pi)
+    drift_gain: float = 0.0
+    velocity_gain: float = 0.0
 
     def replace(self, **changes) -> "LPVSettings":
         return dataclasses.replace(self, **changes).validate()
@@ -173,6 +180,10 @@ class LPVSettings:
         _check_numbers(self, where, positive=("rho_max", "rate_bound", "eps", "ws_gain", "ws_freq_hz", "ws_damping",
                                               "wu_gain", "wu_corner_hz"), nonneg=("backoff", "sensor_noise"),
                        positive_int=("grid_points",))
+        for name in ("drift_gain", "velocity_gain"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+                raise StudioInputError(f"{where}: field '{name}' must be a finite number, got {value!r}")
         if self.grid_points < 3:
             raise StudioInputError(f"{where}: field 'grid_points' must be at least 3, got {self.grid_points}")
         _check_choice(self, "objective", LPV_OBJECTIVES, where)

@@ -82,3 +82,25 @@ def test_metrics_from_statistics_are_the_metrics_of_the_time_histories(problem, 
     chans = np.vstack([r.outputs[n] for n in r.outputs] + [r.voltage[None, :]])
     stats = np.stack([np.max(np.abs(chans), axis=1), chans.sum(axis=1), np.square(chans).sum(axis=1)])
     _close(case_metrics_from_stats(list(r.outputs), stats, r.time.size, r.ground_acc), case_metrics(r), rtol=1e-12)
+
+
+def test_a_study_batch_gives_the_rows_of_one_case_at_a_time(problem):
+    """The study runner's batched path: the same metrics as run_study_case, case by case."""
+    from studio.study import plan_study, spec_from_dict
+    from studio.study.runner import run_batch, run_study_case
+
+    spec = spec_from_dict({"study": {"controllers": ["without", "passive:0", "passive:6", "clipped_optimal"],
+                                     "figures": False},
+                           "records": {"stochastic": {"n": 2, "seed": 9, "duration_s": 5.0}},
+                           "intensity": {"pga_g": [0.2, 0.5]},
+                           "uncertainty": {"samples": 2, "damper_pct": 20.0, "mass_pct": 5.0, "sensor_noise": True}},
+                          source="test")
+    plan = plan_study(spec, problem)
+    rows = run_batch(problem, plan.records, plan.cases, plan.setups)
+    assert [r["case_id"] for r in rows] == [c.case_id for c in plan.cases]
+    for case, row in zip(plan.cases, rows):
+        ref = run_study_case(problem, plan.records[case.record], case, plan.setups[case.controller])
+        assert row["status"] == ref["status"] == "ok"
+        assert row["duration_s"] == pytest.approx(ref["duration_s"])
+        for k in METRICS:
+            assert row[k] == pytest.approx(ref[k], rel=1e-9, abs=1e-12), (case.key, k)

@@ -45,6 +45,7 @@ ZERO_VELOCITY_THRESHOLD = 2.0e-3  # m/s
 RUNTIME_GRID_POINTS = 41
 ACC2 = MEASUREMENT_NAMES.index("floor2_acc_m_s2")
 RHO = MEASUREMENT_NAMES.index("base_vel_m_s")
+BASE_DISP = MEASUREMENT_NAMES.index("base_disp_m")
 
 
 def tustin(A, B, C, D, dt):
@@ -79,6 +80,8 @@ class LPVRuntime:
     dt: float
     v_max: float
     zero_velocity_threshold: float = ZERO_VELOCITY_THRESHOLD
+    #: (drift_gain, velocity_gain): the controller's input is ``y = -(a2 + kd x_b + kv v_b)``
+    measurement: tuple = (0.0, 0.0)
 
     @property
     def n_states(self) -> int:
@@ -86,13 +89,15 @@ class LPVRuntime:
 
     def to_dict(self) -> dict:
         return {k: (getattr(self, k).tolist() if isinstance(getattr(self, k), np.ndarray) else getattr(self, k))
-                for k in ("rho_grid", "Ad", "Bd", "Cd", "Dd", "L", "dt", "v_max", "zero_velocity_threshold")}
+                for k in ("rho_grid", "Ad", "Bd", "Cd", "Dd", "L", "dt", "v_max", "zero_velocity_threshold")} \
+            | {"measurement": list(self.measurement)}
 
     @classmethod
     def from_dict(cls, d: dict) -> "LPVRuntime":
         arr = {k: np.asarray(d[k], dtype=float) for k in ("rho_grid", "Ad", "Bd", "Cd", "Dd", "L")}
         return cls(**arr, dt=float(d["dt"]), v_max=float(d["v_max"]),
-                   zero_velocity_threshold=float(d["zero_velocity_threshold"]))
+                   zero_velocity_threshold=float(d["zero_velocity_threshold"]),
+                   measurement=tuple(float(x) for x in d.get("measurement", (0.0, 0.0))))
 
 
 def runtime_from_design(design, dt: float, v_max: float, grid_points: int | None = None, antiwindup: bool = True,
@@ -106,7 +111,8 @@ def runtime_from_design(design, dt: float, v_max: float, grid_points: int | None
         L = np.stack([antiwindup_gain(Ad[i], Cd[i], aw_weight) for i in range(rho.size)])
     else:
         L = np.zeros_like(Bd)
-    return LPVRuntime(rho, Ad, Bd, Cd, Dd, L, dt, v_max, zero_velocity_threshold)
+    return LPVRuntime(rho, Ad, Bd, Cd, Dd, L, dt, v_max, zero_velocity_threshold,
+                      tuple(getattr(design, "measurement", (0.0, 0.0))))
 
 
 #: Half-width (m/s) of the grid interval that straddles rho = 0: the input matrix has the Coulomb
@@ -156,7 +162,10 @@ def step_function(runtime: LPVRuntime, name: str = "lpv_step") -> ca.Function:
     xc = ca.SX.sym("xc", n)
     meas = ca.SX.sym("meas", N_MEAS)
     rho = meas[RHO]
-    y = -meas[ACC2]  # the design's measured output: minus the absolute 2nd-floor acceleration
+    kd, kv = runtime.measurement
+    # the design's measured output: minus the absolute 2nd-floor acceleration (plus, if the design
+    # reads them, the base drift and velocity)
+    y = -meas[ACC2] - kd * meas[BASE_DISP] - kv * meas[RHO]
     Ad, Bd, Cd, Dd, L = interpolated(runtime, rho)
     u = ca.mtimes(Cd, xc) + Dd * y
     v = ca.if_else(ca.fabs(rho) < runtime.zero_velocity_threshold, 0.0, ca.fmin(ca.fmax(u, 0.0), runtime.v_max))

@@ -16,7 +16,7 @@ import numpy as np
 
 from studio.controllers.base import CasadiController
 from studio.controllers.clipped_optimal import ClippedOptimal
-from studio.controllers.lpv import ACC2, RHO, LPVController, _packed
+from studio.controllers.lpv import ACC2, BASE_DISP, RHO, LPVController, _packed
 from studio.controllers.passive import Passive
 from studio.models.sensors import N_MEAS
 
@@ -45,7 +45,8 @@ _FAMILIES: dict[tuple, ca.Function] = {}
 
 def lpv_family_step(n_states: int, n_grid: int) -> ca.Function:
     """The step function of every LPV runtime with ``n_states`` states on ``n_grid`` table points,
-    ``p = [rho grid (n_grid), packed tables (n_grid x m, row-major), v_max, zero-velocity threshold]``
+    ``p = [rho grid (n_grid), packed tables (n_grid x m, row-major), v_max, zero-velocity threshold,
+    drift gain, velocity gain]``
     (the same sample as :func:`studio.controllers.lpv.step_function`)."""
     key = ("lpv", n_states, n_grid)
     if key not in _FAMILIES:
@@ -53,12 +54,12 @@ def lpv_family_step(n_states: int, n_grid: int) -> ca.Function:
         m = n * n + 3 * n + 1
         xc = ca.SX.sym("xc", n)
         meas = ca.SX.sym("meas", N_MEAS)
-        p = ca.SX.sym("p", n_grid + n_grid * m + 2)
+        p = ca.SX.sym("p", n_grid + n_grid * m + 4)
         grid, table = p[:n_grid], p[n_grid:n_grid + n_grid * m]
-        v_max, threshold = p[-2], p[-1]
+        v_max, threshold, kd, kv = p[-4], p[-3], p[-2], p[-1]
         lut = ca.interpolant("lpv_tables_p", "linear", [n_grid], m)
         rho = meas[RHO]
-        y = -meas[ACC2]
+        y = -meas[ACC2] - kd * meas[BASE_DISP] - kv * meas[RHO]
         flat = lut(ca.fmin(ca.fmax(rho, grid[0]), grid[n_grid - 1]), grid, table)
         parts, k = [], 0
         for rows, cols in ((n, n), (n, 1), (1, n), (1, 1), (n, 1)):
@@ -86,7 +87,8 @@ def passive_family_step() -> ca.Function:
 
 def lpv_parameters(runtime) -> np.ndarray:
     """The ``p`` of :func:`lpv_family_step` for an :class:`~studio.controllers.lpv.LPVRuntime`."""
-    return np.concatenate([runtime.rho_grid, _packed(runtime).ravel(), [runtime.v_max, runtime.zero_velocity_threshold]])
+    return np.concatenate([runtime.rho_grid, _packed(runtime).ravel(),
+                           [runtime.v_max, runtime.zero_velocity_threshold, *runtime.measurement]])
 
 
 def parametric(controller):

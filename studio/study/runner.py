@@ -14,13 +14,14 @@ import time
 
 import numpy as np
 
-from studio.controllers.base import Controller
+from studio.controllers.base import CasadiController, Controller
 from studio.controllers.registry import resolve
 from studio.errors import StudioError
 from studio.excitation import GroundMotion
 from studio.metrics import METRICS
 from studio.problem import Problem
-from studio.simulation.case import run_case
+from studio.simulation.batch import BatchCase, simulate_batch
+from studio.simulation.case import prepare_motion, run_case
 from studio.simulation.variants import variant_plant
 from studio.study.cases import StudyCase
 
@@ -77,20 +78,67 @@ def run_study_case(problem: Problem, motion: GroundMotion, case: StudyCase, cont
 
 def run_batch(problem: Problem, motions: dict[str, GroundMotion], cases: list[StudyCase],
               setups: dict[str, Controller | str], token: str = "") -> list[dict]:
-    """Run ``cases`` in order and return their rows (the unit of work of a Dask task).
+    """Run ``cases`` and return their rows in order (the unit of work of a Dask task).
 
     ``setups[label]`` is the controller resolved on the client, or, when that could not be
     shipped (not picklable), its spec string: then the worker resolves it, once per thread.
-    ``token`` identifies the study run that computed the rows (stored with them).
+    ``token`` identifies the study run that computed the rows (stored with them). Cases whose
+    controller is compiled into the loop run together through
+    :func:`studio.simulation.batch.simulate_batch` (one compiled call per controller family);
+    the others one by one.
     """
     where = f"{socket.gethostname()}:{os.getpid()}"
-    rows = []
+    resolved = {}
     for case in cases:
         setup = setups[case.controller]
-        if isinstance(setup, str):
-            setup = _resolved(setup, problem)
-        row = run_study_case(problem, motions[case.record], case, setup)
+        resolved[case.controller] = _resolved(setup, problem) if isinstance(setup, str) else setup
+    compiled = [c for c in cases if isinstance(resolved[c.controller], CasadiController)]
+    rows = {c.case_id: r for c, r in zip(compiled, _run_compiled_cases(problem, motions, compiled, resolved))}
+    out = []
+    for case in cases:
+        row = rows.get(case.case_id)
+        if row is None:
+            row = run_study_case(problem, motions[case.record], case, resolved[case.controller])
         row["worker"] = where
         row["run_token"] = token
+        out.append(row)
+    return out
+
+
+def _run_compiled_cases(problem: Problem, motions: dict[str, GroundMotion], cases: list[StudyCase],
+                        resolved: dict[str, Controller]) -> list[dict]:
+    """The rows of :func:`run_study_case` for compiled controllers, through one batched roll-out."""
+    if not cases:
+        return []
+    t0 = time.perf_counter()
+    dt = problem.sensors.dt
+    plants, prepared, batch = {}, {}, []
+    for case in cases:
+        ctl = resolved[case.controller]
+        pkey = (repr(case.variant), ctl.damper)
+        if pkey not in plants:
+            plants[pkey] = variant_plant(problem, case.variant, damper=ctl.damper)
+        mkey = (case.record, case.pga_g, case.time_scale)
+        if mkey not in prepared:
+            m = prepare_motion(problem, motions[case.record], case.pga_g, case.time_scale)
+            prepared[mkey] = m.resampled(dt) if abs(m.dt - dt) > 1e-12 else m
+        batch.append(BatchCase(prepared[mkey], ctl, plant=plants[pkey], noise_seed=case.noise_seed))
+    try:
+        metrics = simulate_batch(problem, batch)
+        errors = [""] * len(cases)
+    except StudioError as exc:
+        metrics = [{k: float("nan") for k in METRICS} for _ in cases]
+        errors = [f"{type(exc).__name__}: {exc}"] * len(cases)
+    wall = (time.perf_counter() - t0) / len(cases)
+    rows = []
+    for case, m, err, b in zip(cases, metrics, errors, batch):
+        row = case_row(case)
+        row.update(m)
+        finite = all(np.isfinite(v) for v in m.values())
+        n = b.motion.n
+        row.update(status="error" if err else ("ok" if finite else "diverged"),
+                   error=err or ("" if finite else "non-finite response"),
+                   controller_name=resolved[case.controller].kind, duration_s=(n - 1) * dt if not err else float("nan"),
+                   wall_s=wall)
         rows.append(row)
     return rows

@@ -58,7 +58,7 @@ DEFAULT_RELAX = 0.05
 class PlantFamily:
     """The generalised plant as a function of ``rho`` (physical units) for given weights."""
 
-    def __init__(self, problem, weights: DesignWeights, eps: float):
+    def __init__(self, problem, weights: DesignWeights, eps: float, measurement: tuple[float, float] = (0.0, 0.0)):
         from studio.models.plant import CoupledPlant
 
         if not (np.isfinite(eps) and eps > 0):
@@ -69,6 +69,12 @@ class PlantFamily:
             raise StudioInputError(f"problem {getattr(problem, 'name', '?')}: {exc}") from None
         self.weights = weights
         self.eps = float(eps)
+        self.measurement = (float(measurement[0]), float(measurement[1]))
+        # measured y = -(a2 + kd x_b + kv v_b); x_b, v_b are the states q0, q0' (no feedthrough)
+        n = self.qlpv.C2.shape[1] // 2
+        blend = np.zeros((1, 2 * n))
+        blend[0, 0], blend[0, n] = self.measurement
+        self.C2_measured = self.qlpv.C2 - blend
         self._cache: dict[float, GeneralizedPlant] = {}
 
     def at(self, rho: float) -> GeneralizedPlant:
@@ -77,7 +83,9 @@ class PlantFamily:
         gp = self._cache.get(key)
         if gp is None:
             q = self.qlpv
-            gp = augment(q.A(key), q.B1, q.B2(key), q.C2, q.D21, q.D22, self.weights)
+            blended = self.measurement != (0.0, 0.0)
+            gp = augment(q.A(key), q.B1, q.B2(key), self.C2_measured, q.D21, q.D22, self.weights,
+                         C_perf=q.C2 if blended else None)
             if len(self._cache) < 4096:
                 self._cache[key] = gp
         return gp
@@ -166,6 +174,7 @@ class LPVDesign:
     symmetric: bool
     modal_bounds: np.ndarray | None = None
     relax: float = 0.0
+    measurement: tuple = (0.0, 0.0)
     verification: object = None
     solver_stats: dict = field(default_factory=dict)
     solve_seconds: float = 0.0
@@ -180,7 +189,7 @@ class LPVDesign:
     @property
     def family(self) -> PlantFamily:
         if self._family is None:
-            self._family = PlantFamily(self.problem, self.weights, self.eps)
+            self._family = PlantFamily(self.problem, self.weights, self.eps, self.measurement)
         return self._family
 
     @property
@@ -270,6 +279,7 @@ class LPVDesign:
         return {"gamma": self.gamma, "gamma_opt": self.gamma_opt, "grid_points": int(self.grid.size),
                 "rho_max": self.rho_max, "rate_bound": self.rate_bound, "eps": self.eps,
                 "objective": self.objective, "backoff": self.backoff, "basis": self.basis_name,
+                "measurement_gains": list(self.measurement),
                 "controller_states": self.n_states, "symmetric": self.symmetric,
                 "verified": self.verified, "worst_frozen_norm": v.worst_frozen_norm if v else None,
                 "worst_rho": v.worst_rho if v else None,
@@ -340,6 +350,8 @@ def design_lpv(problem=None, settings: LPVSettings | None = None, **options) -> 
     shaped = {k: table.pop(k) for k in WEIGHT_FIELDS}
     if numerics.get("weights") is None:
         numerics["weights"] = settings_weights(**shaped)
+    gains = (table.pop("drift_gain"), table.pop("velocity_gain"))
+    numerics.setdefault("measurement", gains)
     return design_lpv_with(problem, **table, **numerics)
 
 
@@ -365,7 +377,8 @@ def design_lpv_with(problem, *, grid_points: int, rho_max: float, rate_bound: fl
                     solver: str, sensor_noise: float | None, verify: bool = True,
                     weights: DesignWeights | None = None, exploit_symmetry: bool = True, margin: float = 1e-7,
                     variable_bound: float = 1e4, reconstruction_relax: float = DEFAULT_RELAX,
-                    verify_density: int = 10, fallback: bool = True, accept_inaccurate: bool = False) -> LPVDesign:
+                    verify_density: int = 10, fallback: bool = True, accept_inaccurate: bool = False,
+                    measurement: tuple[float, float] = (0.0, 0.0)) -> LPVDesign:
     """:func:`design_lpv` with every setting explicit (see the module docstring).
 
     Parameters
@@ -397,6 +410,9 @@ def design_lpv_with(problem, *, grid_points: int, rho_max: float, rate_bound: fl
         default ``problem.sensors.noise_acc_m_s2`` (the accelerometer's noise, 0.01 m/s^2):
         without it ``D21 = 0`` and the modal objective drives the observer gain to infinity.
         Not used in phase 1 (``gamma_opt`` is the paper's problem taken literally).
+    measurement : (drift_gain, velocity_gain)
+        The measured output ``y = -(a2 + drift_gain x_b + velocity_gain v_b)`` (1/s^2, 1/s);
+        ``(0, 0)``: the top-floor accelerometer alone. The performance channel stays ``a2``.
     fallback : bool
         Retry a failed Clarabel solve with SCS (slow; a tuner that can afford a failed candidate
         switches it off).
@@ -442,7 +458,10 @@ def design_lpv_with(problem, *, grid_points: int, rho_max: float, rate_bound: fl
     bas = lmi.basis(basis, rho_max)
     stats: dict = {}
 
-    fam1 = PlantFamily(problem, base_weights.with_modal_channel(None), eps)
+    measurement = (float(measurement[0]), float(measurement[1]))
+    if not all(np.isfinite(measurement)):
+        raise StudioInputError(f"measurement gains must be finite numbers, got {measurement!r}")
+    fam1 = PlantFamily(problem, base_weights.with_modal_channel(None), eps, measurement)
     plants1 = [fam1.at(float(r)) for r in rhos]
     for r, gp in zip(rhos, plants1):
         check_stabilisable_detectable(gp, where=f"generalised plant at rho = {r:+.4f} m/s")
@@ -484,10 +503,11 @@ def design_lpv_with(problem, *, grid_points: int, rho_max: float, rate_bound: fl
                               f"above reconstruction_relax = {relax:g}")
         if objective == "modal":
             wm = modal_band_weight(*modal_band_hz)
-            family = PlantFamily(problem, base_weights.with_modal_channel(wm).regularised(noise, base_weights.control_penalty), eps)
+            family = PlantFamily(problem, base_weights.with_modal_channel(wm).regularised(noise, base_weights.control_penalty),
+                                 eps, measurement)
             plants = [family.at(float(r)) for r in rhos]
         else:
-            family = PlantFamily(problem, base_weights.regularised(noise, base_weights.control_penalty), eps)
+            family = PlantFamily(problem, base_weights.regularised(noise, base_weights.control_penalty), eps, measurement)
         plants = [family.at(float(r)) for r in rhos]
         scaling, masks, keep, scaled = setup(family, plants)
         coupling = _coupling(bas, rhos, keep, masks)
@@ -524,7 +544,8 @@ def design_lpv_with(problem, *, grid_points: int, rho_max: float, rate_bound: fl
                        weights=family.weights, gamma=gamma, gamma_opt=float(gamma_opt), X=X, Y=Ys,
                        bound_mode=bound_mode, bound_values=bvals, scaling=scaling, tau_y=1.0, tau_x=1.0,
                        symmetric=masks is not None, modal_bounds=modal_bounds, solver_stats=stats,
-                       solve_seconds=solve_seconds, relax=relax if objective != "gamma" else 0.0)
+                       solve_seconds=solve_seconds, relax=relax if objective != "gamma" else 0.0,
+                       measurement=measurement)
     design._family = family
     design.tau_y, design.tau_x = _choose_taus(design, rhos[keep])
     design.design_seconds = time.perf_counter() - t_start

@@ -41,6 +41,7 @@ def design_to_dict(design) -> dict:
         "verification": v.to_dict() if v is not None else None,
         "solver_stats": design.solver_stats, "solve_seconds": design.solve_seconds,
         "design_seconds": design.design_seconds, "fingerprint": _fingerprint(design),
+        "measurement": list(design.measurement),
     }
 
 
@@ -82,7 +83,8 @@ def load_design(path):
             relax=float(d.get("relax", 0.0)),
             verification=Verification.from_dict(d["verification"]) if d.get("verification") else None,
             solver_stats=d.get("solver_stats", {}), solve_seconds=float(d.get("solve_seconds", 0.0)),
-            design_seconds=float(d.get("design_seconds", 0.0)), metadata=d.get("metadata", {}))
+            design_seconds=float(d.get("design_seconds", 0.0)), metadata=d.get("metadata", {}),
+            measurement=tuple(float(x) for x in d.get("measurement", (0.0, 0.0))))
     except (KeyError, TypeError, ValueError) as exc:
         raise StudioInputError(f"{path}: malformed design file ({type(exc).__name__}: {exc})") from None
     if not design.verified:

@@ -223,7 +223,7 @@ class GeneralizedPlant:
                                 [list(g) for g in self.z_groups], list(self.state_names))
 
 
-def augment(A, B1, B2, C2, D21, D22, weights: DesignWeights) -> GeneralizedPlant:
+def augment(A, B1, B2, C2, D21, D22, weights: DesignWeights, C_perf=None) -> GeneralizedPlant:
     """Mixed-sensitivity generalised plant of a SISO-measurement plant (see module docstring).
 
     Parameters
@@ -232,6 +232,9 @@ def augment(A, B1, B2, C2, D21, D22, weights: DesignWeights) -> GeneralizedPlant
         Plant with disturbance ``w`` (``B1``, ``D21``), control ``u`` (``B2``, ``D22``) and one
         measured output ``y``. ``D22`` must be zero.
     weights : DesignWeights
+    C_perf : array_like, optional
+        Row of the performance output that ``W_s`` and ``W_m`` weigh, when it is not the
+        measured output ``C2`` (a measurement that blends other channels in); same ``D21``.
 
     Returns
     -------
@@ -250,6 +253,7 @@ def augment(A, B1, B2, C2, D21, D22, weights: DesignWeights) -> GeneralizedPlant
         raise StudioInputError(f"D22 must be zero (measured output without feedthrough from u), got {D22.tolist()}")
     if not (np.all(np.isfinite(A)) and np.all(np.isfinite(B2))):
         raise StudioInputError("plant matrices contain NaN or inf")
+    Cp = C2 if C_perf is None else np.atleast_2d(np.asarray(C_perf, dtype=float))
     As, Bs, Cs, Ds = weights.ws.state_space()
     Au, Bu, Cu, Du = weights.wu.state_space()
     ns, nuw = As.shape[0], Au.shape[0]
@@ -260,14 +264,14 @@ def augment(A, B1, B2, C2, D21, D22, weights: DesignWeights) -> GeneralizedPlant
     nwe = B1e.shape[1]
     rows_C1, rows_D11, rows_D12 = [], [], []
     # W_s driven by y = C2 x + D21e w
-    Ws_row = np.hstack([Bs @ C2, As, np.zeros((ns, nuw))])
+    Ws_row = np.hstack([Bs @ Cp, As, np.zeros((ns, nuw))])
     Wu_row = np.hstack([np.zeros((nuw, n + ns)), Au])
     Atot = np.vstack([np.hstack([A, np.zeros((n, ns + nuw))]), Ws_row, Wu_row])
     B1tot = np.vstack([B1e, Bs @ D21e, np.zeros((nuw, nwe))])
     B2tot = np.vstack([B2, np.zeros((ns, nu)), Bu])
     ntot = n + ns + nuw
     # z1 = W_s y = Cs xs + Ds y
-    rows_C1.append(np.hstack([Ds @ C2, Cs, np.zeros((1, nuw))]))
+    rows_C1.append(np.hstack([Ds @ Cp, Cs, np.zeros((1, nuw))]))
     rows_D11.append(Ds @ D21e)
     rows_D12.append(np.zeros((1, nu)))
     # z2 = -W_u u
@@ -299,11 +303,11 @@ def augment(A, B1, B2, C2, D21, D22, weights: DesignWeights) -> GeneralizedPlant
         Am, Bm, Cm, Dm = weights.wm.state_space()
         nm = Am.shape[0]
         Atot = np.vstack([np.hstack([Atot, np.zeros((ntot, nm))]),
-                          np.hstack([Bm @ C2, np.zeros((nm, ntot - n)), Am])])
+                          np.hstack([Bm @ Cp, np.zeros((nm, ntot - n)), Am])])
         B1tot = np.vstack([B1tot, Bm @ D21e])
         B2tot = np.vstack([B2tot, np.zeros((nm, nu))])
         rows_C1 = [np.hstack([r, np.zeros((1, nm))]) for r in rows_C1]
-        rows_C1.append(np.hstack([Dm @ C2, np.zeros((1, ntot - n)), Cm]))
+        rows_C1.append(np.hstack([Dm @ Cp, np.zeros((1, ntot - n)), Cm]))
         rows_D11.append(Dm @ D21e)
         rows_D12.append(np.zeros((1, nu)))
         groups.append([len(rows_C1) - 1])

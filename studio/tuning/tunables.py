@@ -39,6 +39,8 @@ LPV_SPACE = SearchSpace((
     Parameter("rho_max", 0.1, 0.6, doc="scheduling range (m/s)"),
     Parameter("rate_bound", 1.0, 20.0, log=True, doc="rate bound (m/s^2)"),
     Parameter("backoff", 0.08, 1.5, log=True, doc="back-off of gamma"),
+    Parameter("drift_gain", -150.0, 150.0, doc="base drift in the measured output (1/s^2)"),
+    Parameter("velocity_gain", -15.0, 15.0, doc="base velocity in the measured output (1/s)"),
 ))
 
 CLIPPED_SPACE = SearchSpace((
