@@ -5,7 +5,9 @@ One 53.7 s El Centro record (0.2 g, recorded time scale) at 500 Hz with 4 RK4 su
 stiction, sensors omitted) with a Python loop over steps. Prints, last, a JSON object with
 ``seconds_per_run``, ``speedup_vs_numpy_loop``, ``numpy_loop_seconds``, ``first_run_seconds``
 (includes code generation and compilation unless cached), the same run time with the LPV and
-clipped-optimal controllers in the loop, and ``peak_rss_mb``.
+clipped-optimal controllers in the loop, the per-case wall and CPU time of those two in batches of
+16 cases per compiled call (``lpv_batch_ms_per_case``, ``lpv_batch_cpu_ms_per_case``, ...), and
+``peak_rss_mb``.
 """
 
 import statistics
@@ -94,6 +96,20 @@ def main():
             simulate(problem, motion, c)
             ts.append(time.perf_counter() - t0)
         others[f"{spec}_seconds_per_run"] = round(statistics.median(ts), 4)
+        # the same record, 16 cases per compiled call (studio.simulation.batch): per-case time
+        # beside the single run above; CPU time too, the machine may be shared
+        from studio.simulation.batch import BatchCase, simulate_batch
+
+        cases = [BatchCase(motion, c) for _ in range(16)]
+        simulate_batch(problem, cases[:1])
+        walls, cpus = [], []
+        for _ in range(3):
+            t0, c0 = time.perf_counter(), time.process_time()
+            simulate_batch(problem, cases)
+            walls.append((time.perf_counter() - t0) / len(cases))
+            cpus.append((time.process_time() - c0) / len(cases))
+        others[f"{spec}_batch_ms_per_case"] = round(1e3 * statistics.median(walls), 2)
+        others[f"{spec}_batch_cpu_ms_per_case"] = round(1e3 * statistics.median(cpus), 2)
     emit({**others, "seconds_per_run": round(med, 4), "min_seconds_per_run": round(min(times), 4),
           "first_run_seconds": round(first, 3), "numpy_loop_seconds": round(t_np, 3),
           "speedup_vs_numpy_loop": round(t_np / med, 1), "samples": int(motion.n), "substeps": 4,

@@ -20,7 +20,7 @@ import numpy as np
 from studio import __version__
 from studio.controllers.registry import resolve
 from studio.errors import StudioInputError
-from studio.paper import baselines, codegen, identification, lpv, nmpc, report, robustness
+from studio.paper import baselines, codegen, frontier, identification, lpv, nmpc, report, robustness
 from studio.paper import published as paper
 from studio.paper.controllers import table_controllers
 from studio.fileio import json_default
@@ -126,6 +126,7 @@ def reproduce(problem: Problem | str | Path | None = None, out: str | Path = "re
         ref = runs.get((row["record"], row["pga_g"], "without"))
         if ref is not None and row["controller"] != "without":
             row["j_indices"] = j_indices(runs[(row["record"], row["pga_g"], row["controller"])], ref, mass)
+    results["frontier"] = frontier.frontier_section(problem, cases, out)
     results["cases"] = cases
     timings["cases"] = round(time.perf_counter() - t0, 3)
     results["paper"] = paper.as_dict()

@@ -98,11 +98,12 @@ def simulate_batch(problem: Problem, cases: list[BatchCase], substeps: int | Non
         groups.setdefault(id(run), []).append(i)
         prepared.append((ctl, plant, run))
     results: list[dict | None] = [None] * len(cases)
+    s0 = sensors.initial_state()
     for idx in groups.values():
         run = prepared[idx[0]][2]
         Us = [_inputs(cases[i].motion, dt, sensors, cases[i].noise_seed) for i in idx]
         offsets = np.concatenate([[0], np.cumsum([U.shape[0] for U in Us])])
-        carry0 = np.stack([np.concatenate([p.initial_state(), sensors.initial_state(), c.x0, [0.0]])
+        carry0 = np.stack([np.concatenate([p.initial_state(), s0, c.x0, [0.0]])
                            for c, p, _ in (prepared[i] for i in idx)])
         P = np.stack([np.concatenate([p.parameter_vector(), getattr(c, "parameters", np.zeros(0))])
                       for c, p, _ in (prepared[i] for i in idx)])

@@ -26,6 +26,7 @@ from studio.simulation.variants import variant_plant
 from studio.study.cases import StudyCase
 
 _local = threading.local()
+_PLANTS: dict[tuple, object] = {}
 
 
 def _resolved(spec: str, problem: Problem) -> Controller:
@@ -115,9 +116,11 @@ def _run_compiled_cases(problem: Problem, motions: dict[str, GroundMotion], case
     plants, prepared, batch = {}, {}, []
     for case in cases:
         ctl = resolved[case.controller]
-        pkey = (repr(case.variant), ctl.damper)
+        pkey = (problem.fingerprint(), repr(case.variant), ctl.damper)
         if pkey not in plants:
-            plants[pkey] = variant_plant(problem, case.variant, damper=ctl.damper)
+            if pkey not in _PLANTS:  # a worker builds each plant variant once, whatever the batch
+                _PLANTS[pkey] = variant_plant(problem, case.variant, damper=ctl.damper)
+            plants[pkey] = _PLANTS[pkey]
         mkey = (case.record, case.pga_g, case.time_scale)
         if mkey not in prepared:
             m = prepare_motion(problem, motions[case.record], case.pga_g, case.time_scale)

@@ -32,10 +32,32 @@ def _ratios(ok: pd.DataFrame, metrics: list[str], reference: str | None, suffix:
     return pd.DataFrame(out, index=ok.index)
 
 
+def _frontier_ratios(ok: pd.DataFrame) -> pd.Series:
+    """``peak_acc2_cm_s2/frontier``: each row's peak 2nd-floor acceleration over the passive
+    frontier at its own peak drift (the study's ``passive:V`` controllers of the same record, PGA,
+    time scale and sample, interpolated in drift; :mod:`studio.frontier`); ``nan`` with fewer than
+    two passive voltages or a drift outside their range."""
+    from studio.frontier import frontier_from_rows
+
+    out = pd.Series(np.nan, index=ok.index, name="peak_acc2_cm_s2/frontier")
+    if not {"peak_acc2_cm_s2", "peak_drift_cm"} <= set(ok.columns):
+        return out
+    for _, group in ok.groupby(PAIR_COLUMNS, sort=False):
+        f = frontier_from_rows(group.to_dict("records"), label="controller")
+        if f is None:
+            continue
+        for i, row in group.iterrows():
+            value = f.at(row["peak_drift_cm"])
+            out[i] = row["peak_acc2_cm_s2"] / value if np.isfinite(value) and value > 0 else np.nan
+    return out
+
+
 def with_ratios(rows: pd.DataFrame, metrics: list[str], passive: str | None, without: str | None) -> pd.DataFrame:
-    """The successful rows with columns ``<metric>/passive`` and ``<metric>/without`` added."""
+    """The successful rows with columns ``<metric>/passive``, ``<metric>/without`` and
+    ``peak_acc2_cm_s2/frontier`` added."""
     ok = rows[rows["status"] == "ok"].copy()
-    return pd.concat([ok, _ratios(ok, metrics, passive, "passive"), _ratios(ok, metrics, without, "without")], axis=1)
+    return pd.concat([ok, _ratios(ok, metrics, passive, "passive"), _ratios(ok, metrics, without, "without"),
+                      _frontier_ratios(ok)], axis=1)
 
 
 def summarise(rows: pd.DataFrame, metrics: list[str], controllers: list[str], passive: str | None,
@@ -43,7 +65,9 @@ def summarise(rows: pd.DataFrame, metrics: list[str], controllers: list[str], pa
     """One row per (controller, *by, metric).
 
     Columns: ``n`` (successful cases), ``failed``, ``median`` and ``max`` of the metric,
-    ``median_vs_passive``, ``worst_vs_passive``, ``median_vs_without``, ``worst_vs_without``.
+    ``median_vs_passive``, ``worst_vs_passive``, ``median_vs_without``, ``worst_vs_without``, and
+    for ``peak_acc2_cm_s2`` ``median_vs_frontier`` and ``better_than_frontier`` (share of cases
+    below the passive frontier at equal drift; the study needs two passive voltages or more).
     """
     ratios = with_ratios(rows, metrics, passive, without)
     out = []
@@ -54,13 +78,16 @@ def summarise(rows: pd.DataFrame, metrics: list[str], controllers: list[str], pa
         n_failed = int((group["status"] != "ok").sum())
         for m in metrics:
             vp, vw = ok[f"{m}/passive"].dropna(), ok[f"{m}/without"].dropna()
+            vf = ok["peak_acc2_cm_s2/frontier"].dropna() if m == "peak_acc2_cm_s2" else pd.Series(dtype=float)
             out.append({**base, "metric": m, "n": int(ok[m].notna().sum()), "failed": n_failed,
                         "median": float(ok[m].median()) if len(ok) else np.nan,
                         "max": float(ok[m].max()) if len(ok) else np.nan,
                         "median_vs_passive": float(vp.median()) if len(vp) else np.nan,
                         "worst_vs_passive": float(vp.max()) if len(vp) else np.nan,
                         "median_vs_without": float(vw.median()) if len(vw) else np.nan,
-                        "worst_vs_without": float(vw.max()) if len(vw) else np.nan})
+                        "worst_vs_without": float(vw.max()) if len(vw) else np.nan,
+                        "median_vs_frontier": float(vf.median()) if len(vf) else np.nan,
+                        "better_than_frontier": float((vf < 1.0).mean()) if len(vf) else np.nan})
     table = pd.DataFrame(out)
     if table.empty:
         return table

@@ -1,0 +1,65 @@
+"""Reproduce's fair-ground section: every controller of the tables against the passive frontier.
+
+Per case of the tables (record, PGA), the constant voltages ``0, 0.5, ..., v_max`` are run in one
+batch (:func:`studio.simulation.batch.simulate_batch`); the frontier of peak 2nd-floor
+acceleration against peak base drift is interpolated at each controller's drift
+(:mod:`studio.frontier`). Each case row gets ``frontier_acc2_cm_s2`` (the passive damper that
+drifts as much), ``acc2_vs_frontier`` and ``acc2_vs_passive4`` (the paper's baseline); the
+section writes ``table_frontier.txt``/``.csv`` and ``pareto_cases.png``.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from studio.controllers.passive import Passive
+from studio.frontier import passive_frontier
+from studio.simulation.batch import BatchCase, simulate_batch
+from studio.simulation.case import prepare_motion
+from studio.paper import report
+
+
+def frontier_section(problem, cases: list[dict], out: Path) -> dict:
+    """Add the frontier columns to ``cases`` (rows of reproduce) and write the table and figure."""
+    from studio.tuning.figures import pareto_figure
+
+    v_max = float(problem.damper.v_max)
+    volts = [v_max * k / 16 for k in range(17)]
+    pairs = report.case_list(cases)
+    motions = [prepare_motion(problem, rec, g) for rec, g in pairs]
+    metrics = simulate_batch(problem, [BatchCase(m, Passive(v)) for v in volts for m in motions])
+    n = len(pairs)
+    section = {"voltages_v": volts, "cases": {}}
+    groups = {}
+    lines = [["case", "controller", "peak acc2 (cm/s^2)", "peak drift (cm)", "passive 4 V acc2", "frontier acc2",
+              "vs passive 4 V", "vs frontier"]]
+    for j, (rec, g) in enumerate(pairs):
+        drifts = [metrics[i * n + j]["peak_drift_cm"] for i in range(len(volts))]
+        accs = [metrics[i * n + j]["peak_acc2_cm_s2"] for i in range(len(volts))]
+        f = passive_frontier(volts, drifts, accs)
+        p4 = accs[int(np.argmin(np.abs(np.asarray(volts) - min(4.0, v_max))))]
+        key = f"{rec} {g:g} g"
+        section["cases"][key] = {"drifts_cm": drifts, "acc2_cm_s2": accs}
+        points = {}
+        for row in cases:
+            if row["record"] != rec or abs(row["pga_g"] - g) > 1e-9 or row["controller"] == "without":
+                continue
+            fa = f.at(row["peak_drift_cm"])
+            row["frontier_acc2_cm_s2"] = fa
+            row["acc2_vs_frontier"] = row["peak_acc2_cm_s2"] / fa if np.isfinite(fa) else float("nan")
+            row["acc2_vs_passive4"] = row["peak_acc2_cm_s2"] / p4
+            name = report.CONTROLLER_LABELS.get(row["controller"], row["controller"])
+            points[name] = (row["peak_drift_cm"], row["peak_acc2_cm_s2"])
+            lines.append([report.case_label(rec, g), name, row["peak_acc2_cm_s2"], row["peak_drift_cm"], p4, fa,
+                          row["acc2_vs_passive4"], row["acc2_vs_frontier"]])
+        groups[report.case_label(rec, g)] = {"passive": (volts, drifts, accs), "controllers": points}
+    report.write_csv(lines, out / "table_frontier.csv")
+    (out / "table_frontier.txt").write_text(
+        "Fair ground: each controller against passive 4 V (the paper's baseline) and against the passive frontier\n"
+        "at its own peak drift (constant voltages 0-8 V interpolated in drift; nan: drift outside the passive range)\n"
+        + report.text_table(lines) + "\n")
+    pareto_figure(groups, out / "pareto_cases.png", "peak 2nd-floor acceleration vs peak base drift: "
+                                                     "passive voltages (curve) and controllers (points)")
+    return section
