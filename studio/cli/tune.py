@@ -39,6 +39,36 @@ def register(sub) -> None:
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     p.set_defaults(handler=cmd_tune)
 
+    f = sub.add_parser("fair", help="controllers on the training and validation suites, against the passive frontier",
+                       description="Run each controller over the training and the validation suite and print, per "
+                                   "suite, the medians of peak acceleration and drift, the ratio to passive 4 V and "
+                                   "to the passive frontier at equal drift; writes fair.md and pareto.png to --dir.")
+    add_problem_option(f)
+    f.add_argument("--controllers", default="lpv,clipped_optimal,nmpc_rti", metavar="LIST",
+                   help="comma-separated controller specs (default: lpv,clipped_optimal,nmpc_rti)")
+    f.add_argument("--train", metavar="SPEC", default=None, help="training suite (default: the tuner's)")
+    f.add_argument("--validation", metavar="SPEC", default=None, help="validation suite (default: the tuner's)")
+    f.add_argument("--dir", metavar="DIR", default="fair", help="output folder (default ./fair)")
+    f.set_defaults(handler=cmd_fair)
+
+
+def cmd_fair(args) -> int:
+    from studio.controllers.registry import resolve
+    from studio.problem import default_problem, load_problem
+    from studio.tuning.suite import TRAIN_SPEC, VALIDATION_SPEC
+    from studio.tuning.validate import fair_comparison
+
+    problem = load_problem(args.problem) if args.problem else default_problem()
+    specs = [s.strip() for s in args.controllers.split(",") if s.strip()]
+    if not specs:
+        raise StudioInputError("--controllers lists no controller")
+    controllers = {s: resolve(s, problem) for s in specs}
+    res = fair_comparison(problem, controllers, {"training": args.train or TRAIN_SPEC,
+                                                 "validation": args.validation or VALIDATION_SPEC}, args.dir)
+    print(res["table"])
+    print(f"fair.md and pareto.png in {args.dir}/")
+    return 0
+
 
 def toml_table(name: str, table: dict) -> str:
     """``[design.<name>]`` with ``key = value`` lines (numbers, strings, booleans, lists)."""

@@ -145,3 +145,28 @@ def _str_keys(x):
     if isinstance(x, (list, tuple)):
         return [_str_keys(v) for v in x]
     return x
+
+
+def fair_comparison(problem: Problem, controllers: dict, suites: dict, out_dir, statistic: str = "median+q80") -> dict:
+    """Every controller on every suite (name -> spec or :class:`Suite`), against passive 4 V and
+    the passive frontier at equal drift; writes ``fair.md`` and ``pareto.png`` into ``out_dir``.
+    Returns ``{suite name: figures}`` (:func:`compare`) and the markdown under ``"table"``."""
+    from pathlib import Path
+
+    from studio.tuning.figures import pareto_figure
+    from studio.tuning.suite import build_suite
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    result, text, groups = {}, "", {}
+    for name, spec in suites.items():
+        s = spec if isinstance(spec, Suite) else build_suite(problem, spec, name)
+        figs = compare(problem, s, controllers, statistic)
+        result[name] = figs
+        text += table_markdown(figs, f"{name} ({s.spec.text}, {s.n_cases} cases)") + "\n"
+        groups.update(pareto_groups(s, figs, name))
+    (out / "fair.md").write_text(text)
+    pareto_figure(groups, out / "pareto.png", "peak 2nd-floor acceleration vs peak base drift (medians): "
+                                              "passive 0-8 V (curve), controllers (points)")
+    result["table"] = text
+    return result
