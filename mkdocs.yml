@@ -33,3 +33,5 @@ nav:
       - LPV controller at 500 Hz: lpv-runtime.md
       - Robustness: robustness.md
       - Studies on a Dask cluster: dask-cluster.md
+      - Design by closed-loop optimisation: tuning.md
+      - What each controller reads: controllers-read.md

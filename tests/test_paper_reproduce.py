@@ -43,6 +43,29 @@ def test_results_json_contract(reproduced):
             assert 0 < c["j_indices"]["J5_floor_acc"] < 1
 
 
+def test_every_controller_is_judged_against_the_passive_frontier(reproduced):
+    out, res = reproduced
+    volts = res["frontier"]["voltages_v"]
+    assert volts[0] == 0.0 and volts[-1] == 8.0
+    for c in res["cases"]:
+        if c["controller"] == "without":
+            assert "acc2_vs_frontier" not in c
+            continue
+        assert {"frontier_acc2_cm_s2", "acc2_vs_frontier", "acc2_vs_passive4"} <= set(c)
+        if c["controller"] == "passive":  # 4 V is a point of its own frontier
+            assert c["acc2_vs_passive4"] == pytest.approx(1.0) and c["acc2_vs_frontier"] == pytest.approx(1.0, abs=1e-9)
+        # the frontier at the controller's drift, recomputed from the stored curve
+        from studio.frontier import passive_frontier
+
+        curve = res["frontier"]["cases"][f"{c['record']} {c['pga_g']:g} g"]
+        f = passive_frontier(volts, curve["drifts_cm"], curve["acc2_cm_s2"])
+        expected = f.at(c["peak_drift_cm"])
+        if expected == expected:
+            assert c["frontier_acc2_cm_s2"] == pytest.approx(expected)
+    assert "vs frontier" in (out / "table_frontier.txt").read_text()
+    assert (out / "pareto_cases.png").stat().st_size > 10_000
+
+
 def test_tables_laid_out_like_paper(reproduced):
     out, res = reproduced
     rows = list(csv.reader(open(out / "table1.csv")))
