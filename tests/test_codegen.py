@@ -47,7 +47,8 @@ def el_centro(problem, co, co_dir):
 @pytest.mark.parametrize("real", ["double", "float"])
 def test_sources_compile_with_the_strict_flags_and_call_no_malloc_or_io(co_dir, tmp_path, real):
     m = json.loads((co_dir / "codegen.json").read_text())
-    assert STRICT_CFLAGS == ("-std=c99", "-pedantic", "-Wall", "-Wextra", "-Werror", "-O2")
+    assert STRICT_CFLAGS == ("-std=c99", "-pedantic", "-Wall", "-Wextra", "-Werror", "-Wconversion", "-Wdouble-promotion",
+                            "-O2")
     undefined, defined = set(), set()
     for src in m["files"]["sources"]:
         text = (co_dir / src).read_text()
@@ -142,7 +143,8 @@ def test_makefile_and_cmake_build_the_example(co_dir, tmp_path):
     src = tmp_path / "src"
     shutil.copytree(co_dir, src)
     subprocess.run(["make", "-s", "all", "REAL=float"], cwd=src, check=True, capture_output=True)
-    assert (src / "clipped_optimal_main").exists() and (src / "libclipped_optimal.a").exists()
+    out = src / "build" / "float"
+    assert (out / "clipped_optimal_main").exists() and (out / "libclipped_optimal.a").exists()
     if shutil.which("cmake") is None:
         pytest.skip("no cmake")
     subprocess.run(["cmake", "-S", str(src), "-B", str(tmp_path / "b")], check=True, capture_output=True)

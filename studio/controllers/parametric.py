@@ -16,7 +16,7 @@ import numpy as np
 
 from studio.controllers.base import CasadiController
 from studio.controllers.clipped_optimal import ClippedOptimal
-from studio.controllers.lpv import ACC2, BASE_DISP, RHO, LPVController, _packed
+from studio.controllers.lpv import ACC2, BASE_DISP, RHO, LPVController, _mirror_pattern, _packed
 from studio.controllers.passive import Passive
 from studio.models.sensors import N_MEAS
 
@@ -43,29 +43,41 @@ class ParametricController(CasadiController):
 _FAMILIES: dict[tuple, ca.Function] = {}
 
 
+#: the LPV tables of a family are padded to a multiple of this many grid points (the
+#: error-bounded grid's size varies from design to design; one compiled loop per bucket)
+GRID_BUCKET = 16
+
+
 def lpv_family_step(n_states: int, n_grid: int) -> ca.Function:
-    """The step function of every LPV runtime with ``n_states`` states on ``n_grid`` table points,
-    ``p = [rho grid (n_grid), packed tables (n_grid x m, row-major), v_max, zero-velocity threshold,
-    drift gain, velocity gain]``
-    (the same sample as :func:`studio.controllers.lpv.step_function`)."""
+    """The step function of every LPV runtime with ``n_states`` states and at most ``n_grid``
+    table points (the same sample as :func:`studio.controllers.lpv.step_function`, mirrored or
+    not), ``p = [grid (n_grid), packed tables (n_grid x m, row-major), signs (m), mirrored,
+    r_lo, r_hi, v_max, zero-velocity threshold, drift gain, velocity gain]``: ``signs`` are the
+    factors (+-1) of the mirror pattern, ``r_lo``/``r_hi`` the ends of the real grid (the table
+    is padded beyond ``r_hi``)."""
     key = ("lpv", n_states, n_grid)
     if key not in _FAMILIES:
         n = n_states
         m = n * n + 3 * n + 1
         xc = ca.SX.sym("xc", n)
         meas = ca.SX.sym("meas", N_MEAS)
-        p = ca.SX.sym("p", n_grid + n_grid * m + 4)
+        p = ca.SX.sym("p", n_grid + n_grid * m + m + 7)
         grid, table = p[:n_grid], p[n_grid:n_grid + n_grid * m]
-        v_max, threshold, kd, kv = p[-4], p[-3], p[-2], p[-1]
-        lut = ca.interpolant("lpv_tables_p", "linear", [n_grid], m)
+        signs = p[n_grid + n_grid * m:n_grid + n_grid * m + m]
+        mirrored, r_lo, r_hi, v_max, threshold, kd, kv = (p[n_grid + n_grid * m + m + i] for i in range(7))
+        lut = ca.interpolant("lpv_tables_p", "linear", [n_grid], m, {"lookup_mode": ["binary"]})
         rho = meas[RHO]
-        y = -meas[ACC2] - kd * meas[BASE_DISP] - kv * meas[RHO]
-        flat = lut(ca.fmin(ca.fmax(rho, grid[0]), grid[n_grid - 1]), grid, table)
+        # mirrored tables hold |rho| only; the entries of a negative sign flip with rho < 0
+        r = ca.if_else(mirrored > 0, ca.fabs(rho), rho)
+        flat = lut(ca.fmin(ca.fmax(r, r_lo), r_hi), grid, table)
+        flip = (rho < 0) * (mirrored > 0)
+        flat = ca.vertcat(*[ca.if_else(flip * (signs[i] < 0), -flat[i], flat[i]) for i in range(m)])
         parts, k = [], 0
         for rows, cols in ((n, n), (n, 1), (1, n), (1, 1), (n, 1)):
             parts.append(ca.reshape(flat[k:k + rows * cols], rows, cols))
             k += rows * cols
         Ad, Bd, Cd, Dd, L = parts
+        y = -meas[ACC2] - kd * meas[BASE_DISP] - kv * meas[RHO]
         u = ca.mtimes(Cd, xc) + Dd * y
         v = ca.if_else(ca.fabs(rho) < threshold, 0.0, ca.fmin(ca.fmax(u, 0.0), v_max))
         x_next = ca.mtimes(Ad, xc) + Bd * y + L * (v - u)
@@ -85,10 +97,23 @@ def passive_family_step() -> ca.Function:
     return _FAMILIES[key]
 
 
-def lpv_parameters(runtime) -> np.ndarray:
-    """The ``p`` of :func:`lpv_family_step` for an :class:`~studio.controllers.lpv.LPVRuntime`."""
-    return np.concatenate([runtime.rho_grid, _packed(runtime).ravel(),
-                           [runtime.v_max, runtime.zero_velocity_threshold, *runtime.measurement]])
+def lpv_parameters(runtime, n_grid: int | None = None) -> np.ndarray:
+    """The ``p`` of :func:`lpv_family_step` for an :class:`~studio.controllers.lpv.LPVRuntime`,
+    its table padded to ``n_grid`` points (default: the next multiple of :data:`GRID_BUCKET`)."""
+    g = np.asarray(runtime.rho_grid, dtype=float)
+    table = _packed(runtime)
+    n_grid = n_grid or padded_size(g.size)
+    pad = n_grid - g.size
+    grid = np.concatenate([g, g[-1] + np.arange(1, pad + 1)])   # beyond the clip at r_hi: never read
+    table = np.vstack([table, np.repeat(table[-1:], pad, axis=0)])
+    mirrored = runtime.mirror is not None
+    signs = _mirror_pattern(runtime) if mirrored else np.ones(table.shape[1])
+    return np.concatenate([grid, table.ravel(), signs, [1.0 if mirrored else 0.0, g[0], g[-1], runtime.v_max,
+                                                         runtime.zero_velocity_threshold, *runtime.measurement]])
+
+
+def padded_size(n: int) -> int:
+    return int(GRID_BUCKET * np.ceil(max(n, 2) / GRID_BUCKET))
 
 
 def parametric(controller):
@@ -98,9 +123,9 @@ def parametric(controller):
         return controller
     if isinstance(controller, LPVController):
         rt = controller.runtime
-        return ParametricController(controller.name, lpv_family_step(rt.n_states, rt.rho_grid.size),
-                                    np.zeros(rt.n_states), lpv_parameters(rt), kind=controller.kind,
-                                    family=("lpv", rt.n_states, rt.rho_grid.size))
+        g = padded_size(rt.rho_grid.size)
+        return ParametricController(controller.name, lpv_family_step(rt.n_states, g), np.zeros(rt.n_states),
+                                    lpv_parameters(rt, g), kind=controller.kind, family=("lpv", rt.n_states, g))
     if isinstance(controller, Passive):
         return ParametricController(controller.name, passive_family_step(), [], [controller.voltage_v],
                                     kind=controller.kind, family=("passive",), damper=controller.damper)

@@ -77,7 +77,8 @@ def _inputs(motion: "GroundMotion", dt: float, sensors: SensorModel, noise_seed:
 
 
 def simulate_batch(problem: Problem, cases: list[BatchCase], substeps: int | None = None) -> list[dict[str, float]]:
-    """The metrics (:data:`studio.metrics.METRICS`) of every case, in order.
+    """The metrics (:data:`studio.metrics.METRICS`) of every case, in order, each with
+    ``samples`` and ``controller_faults`` (samples whose command was not finite) beside them.
 
     Cases whose controller is not a :class:`~studio.controllers.base.CasadiController` (Python
     controllers, generated C) cannot be compiled into the loop: a :class:`StudioInputError`
@@ -112,4 +113,7 @@ def simulate_batch(problem: Problem, cases: list[BatchCase], substeps: int | Non
             plant = prepared[i][1]
             ag = Us[j][:, 0]
             results[i] = case_metrics_from_stats(plant.output_names, stats[j], Us[j].shape[0], ag)
+            # beside the metrics: the samples and the samples with a non-finite command (0 V applied)
+            results[i]["samples"] = int(Us[j].shape[0])
+            results[i]["controller_faults"] = int(round(stats[j][1][-1]))
     return results

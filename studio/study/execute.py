@@ -12,6 +12,7 @@ thread each) is started when no scheduler address is given.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import itertools
 import json
@@ -19,7 +20,9 @@ import logging
 import math
 import os
 import pickle
+import signal
 import sys
+import threading
 import time
 import uuid
 from dataclasses import dataclass, field
@@ -34,10 +37,11 @@ from studio.study.cases import StudyCase, StudyPlan, plan_study
 from studio.study.figures import study_figures
 from studio.metrics import METRICS
 from studio.study.progress import ProgressBar
-from studio.study.runner import case_row, run_batch
+from studio.study.runner import case_row, check_columns, run_batch
+from studio.study import workers as workers_module
 from studio.study.spec import StudySpec
 from studio.study.store import CaseStore
-from studio.study.summary import format_summary, summarise
+from studio.study.summary import format_summary, summarise, with_efficiency
 
 #: cases per task never exceed this (so progress, load balance and lost work stay fine-grained)
 MAX_BATCH = 32
@@ -85,7 +89,8 @@ def make_batches(cases: list[StudyCase], batch_size: int) -> list[list[StudyCase
 
 
 def _shippable(plan: StudyPlan) -> dict:
-    """Resolved controllers that pickle travel with the tasks; others go as spec strings."""
+    """Resolved controllers that pickle travel with the tasks; others go as spec strings. Bound
+    tasks travel as their :class:`~studio.study.cases.BoundTask`."""
     out = {}
     for label, setup in plan.setups.items():
         try:
@@ -93,12 +98,14 @@ def _shippable(plan: StudyPlan) -> dict:
             out[label] = setup
         except Exception:  # noqa: BLE001 - any pickling failure: let the worker resolve it
             out[label] = plan.controller_specs[label]
+    out.update(plan.bound_tasks)
     return out
 
 
 def _failed_row(case: StudyCase, message: str, token: str) -> dict:
     row = case_row(case)
     row.update({k: float("nan") for k in METRICS})
+    row.update(check_columns({}))
     row.update(status="error", error=message, controller_name="", duration_s=float("nan"), wall_s=float("nan"),
                worker="", run_token=token)
     return row
@@ -117,9 +124,51 @@ def _connect(scheduler: str | None, workers: int | None):
     if workers is not None and workers < 1:
         raise StudioInputError(f"workers must be >= 1, got {workers}")
     n = workers or os.cpu_count() or 1
-    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
-                           silence_logs=logging.ERROR)
-    return Client(cluster), cluster
+    # A Ctrl-C in a terminal goes to the whole process group. SIGINT is blocked while the
+    # cluster starts: its IO thread, and through it every worker process (the mask is inherited
+    # across fork and exec, restarts included), keeps it blocked, so only this process sees a
+    # Ctrl-C; one that arrives meanwhile is delivered when it is unblocked here.
+    blocked = threading.current_thread() is threading.main_thread()
+    if blocked:
+        signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    cluster = None
+    try:
+        try:
+            cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
+                                   silence_logs=logging.ERROR, preload=[workers_module.PRELOAD])
+        finally:
+            if blocked:
+                signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+        return Client(cluster), cluster
+    except KeyboardInterrupt:
+        if cluster is not None:
+            _close_quietly(None, cluster, interrupted=True)
+        raise
+
+
+def _close_quietly(client, cluster, interrupted: bool = False) -> None:
+    """Close the client and the local cluster without the tracebacks and warnings Dask logs when
+    it is shut down in the middle of work. After an interrupt the local workers are killed first
+    (their cases are lost work, not lost results: the store is the resume state), which makes
+    the shutdown take a fraction of a second instead of a graceful drain."""
+    loggers = [logging.getLogger(n) for n in ("distributed", "tornado", "asyncio")]
+    levels = [lg.level for lg in loggers]
+    for lg in loggers:
+        lg.setLevel(logging.CRITICAL)
+    try:
+        if interrupted and cluster is not None:
+            for nanny in list(getattr(cluster, "workers", {}).values()):
+                pid = getattr(nanny, "pid", None)
+                if pid:
+                    with contextlib.suppress(OSError):
+                        os.kill(pid, signal.SIGKILL)
+        if client is not None:
+            client.close(timeout=10)
+        if cluster is not None:
+            cluster.close(timeout=10)
+    finally:
+        for lg, level in zip(loggers, levels):
+            lg.setLevel(level)
 
 
 def connect(scheduler: str | None = None, workers: int | None = None):
@@ -143,13 +192,19 @@ def _dispatch(client, plan: StudyPlan, todo: list[StudyCase], batch_size: int, s
     def submit(batch):
         motions = {r: plan.records[r] for r in dict.fromkeys(c.record for c in batch)}
         labels = dict.fromkeys(c.controller for c in batch)
+        for c in batch:  # a bound task needs the controller whose drift is its limit
+            if c.controller in plan.bound_tasks:
+                labels[plan.bound_tasks[c.controller].drift_of] = None
         fut = client.submit(run_batch, plan.problem, motions, batch, {k: setups[k] for k in labels}, token,
                             key=f"studio-batch-{token}-{next(counter)}", pure=False)
         pending[fut.key] = batch
         live[fut.key] = fut
         return fut
 
-    futures = [submit(b) for b in make_batches(todo, batch_size)]
+    # bound cases are long (an IPOPT solve each): one task per case, submitted first
+    bound = [[c] for c in todo if c.controller in plan.bound_tasks]
+    rest = [c for c in todo if c.controller not in plan.bound_tasks]
+    futures = [submit(b) for b in bound + make_batches(rest, batch_size)]
     done, computed, total = done0, 0, len(plan.cases)
     queue = as_completed(futures)
     try:
@@ -230,6 +285,7 @@ def run_study(spec: StudySpec | StudyPlan, out_dir: str | Path, *, problem=None,
         own = client is None
         if own:
             client, cluster = _connect(scheduler, workers)
+        interrupted = True  # until the dispatch returns
         try:
             n_workers = len(client.scheduler_info()["workers"])
             timings["cluster_s"] = time.perf_counter() - t1
@@ -242,11 +298,10 @@ def run_study(spec: StudySpec | StudyPlan, out_dir: str | Path, *, problem=None,
                 if bar is not None:
                     bar.close()
             timings["compute_s"] = time.perf_counter() - t2
+            interrupted = False
         finally:
             if own:
-                client.close()
-                if cluster is not None:
-                    cluster.close()
+                _close_quietly(client, cluster, interrupted)
     t3 = time.perf_counter()
     result = write_outputs(plan, out, computed=computed, reused=reused, workers=n_workers)
     timings["outputs_s"] = time.perf_counter() - t3
@@ -277,7 +332,11 @@ def write_outputs(plan: StudyPlan, out: Path, computed: int = 0, reused: int = 0
     spec = plan.spec
     store = CaseStore(out)
     rows = collect_rows(plan, store)
-    metrics, controllers = list(spec.metrics), list(spec.controllers)
+    metrics, controllers = list(spec.metrics), plan.labels
+    if plan.bound_tasks:
+        objective = next(iter(plan.bound_tasks.values())).objective
+        rows = with_efficiency(rows, plan.bound_tasks, "peak_acc2_cm_s2" if objective == "peak" else "rms_acc2_cm_s2")
+        metrics.append("efficiency")
     summary = summarise(rows, metrics, controllers, plan.passive_reference, plan.without_reference)
     by_pga = summarise(rows, metrics, controllers, plan.passive_reference, plan.without_reference,
                        by=("time_scale", "pga_g"))
@@ -291,11 +350,14 @@ def write_outputs(plan: StudyPlan, out: Path, computed: int = 0, reused: int = 0
     n_rec = len(plan.records)
     title = (f"study {spec.name}: {len(rows)} cases = {n_rec} records x {len(spec.pga_g)} PGA x "
              f"{len(plan.time_scales)} time scales x {len(controllers)} controllers x {spec.uncertainty.samples} samples")
+    if plan.bound_tasks:
+        title += (f" (controllers include {len(plan.bound_tasks)} bound task(s) {', '.join(plan.bound_tasks)}; "
+                  "efficiency = (passive frontier - controller) / (passive frontier - bound) at the controller's drift)")
     text = format_summary(summary, title, plan.passive_reference, plan.without_reference)
     text += "\nby PGA\n" + format_summary(by_pga, "", plan.passive_reference, plan.without_reference).lstrip("\n")
     files["summary_txt"].write_text(text)
     if spec.figures:
-        for p in study_figures(rows, metrics, controllers, out / "figures"):
+        for p in study_figures(rows, [m for m in metrics if m != "efficiency"], controllers, out / "figures"):
             files[p.stem] = p
     failed = int((rows["status"] != "ok").sum())
     return StudyResult(plan, out, rows, summary, by_pga, computed, reused, failed, workers, 0.0, files=files)

@@ -1,6 +1,10 @@
 """Summary tables of a study: per controller (and per intensity), each metric's median and
-maximum, and the median and worst ratio to the passive reference and to the structure without
-damper.
+maximum, the median and worst ratio to the passive reference and to the structure without
+damper, and, with two passive voltages or more, the peak acceleration's ratio to the passive
+frontier at equal drift (``median_vs_frontier``, ``better_than_frontier``).
+
+With bound tasks (``[bound]`` in the spec), :func:`with_efficiency` adds each controller's share
+of the achievable gain over the passive frontier as a further metric, ``efficiency``.
 
 Ratios are paired: a controller's case is divided by the reference's case with the same record,
 PGA, time scale and uncertainty sample (the same plant and the same noise). All metrics are
@@ -13,7 +17,31 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from studio.frontier import efficiency_at_drift, frontier_from_rows
+
 PAIR_COLUMNS = ["record", "pga_g", "time_scale", "sample"]
+
+
+def with_efficiency(rows: pd.DataFrame, bound_tasks: dict, metric: str) -> pd.DataFrame:
+    """``rows`` with an ``efficiency`` column: for each controller that a bound task takes its
+    drift from, ``(frontier - controller) / (frontier - bound)`` in ``metric``, the frontier
+    interpolated from the study's ``passive:V`` rows of the same record, PGA, time scale and
+    sample at the controller's drift (see :mod:`studio.frontier`); ``nan`` elsewhere, and where
+    fewer than two passive voltages or no bracketing pair exist."""
+    out = rows.copy()
+    out["efficiency"] = np.nan
+    ok = out[out["status"] == "ok"]
+    for _, group in ok.groupby(PAIR_COLUMNS, sort=False):
+        frontier = frontier_from_rows(group.to_dict("records"), metric=metric, label="controller")
+        if frontier is None:
+            continue
+        for label, task in bound_tasks.items():
+            bound = group.loc[group["controller"] == label, metric]
+            for i, r in group[group["controller"] == task.drift_of].iterrows():
+                if len(bound):
+                    out.at[i, "efficiency"] = efficiency_at_drift(r[metric], r["peak_drift_cm"], frontier,
+                                                                  float(bound.iloc[0]))
+    return out
 
 
 def _ratios(ok: pd.DataFrame, metrics: list[str], reference: str | None, suffix: str) -> pd.DataFrame:
@@ -37,8 +65,6 @@ def _frontier_ratios(ok: pd.DataFrame) -> pd.Series:
     frontier at its own peak drift (the study's ``passive:V`` controllers of the same record, PGA,
     time scale and sample, interpolated in drift; :mod:`studio.frontier`); ``nan`` with fewer than
     two passive voltages or a drift outside their range."""
-    from studio.frontier import frontier_from_rows
-
     out = pd.Series(np.nan, index=ok.index, name="peak_acc2_cm_s2/frontier")
     if not {"peak_acc2_cm_s2", "peak_drift_cm"} <= set(ok.columns):
         return out
