@@ -153,6 +153,9 @@ class LPVSettings:
         acceleration (m/s^2), ``x_b`` the base drift (laser, m) and ``v_b`` the estimated base
         velocity (m/s); gains in 1/s^2 and 1/s. 0 and 0: the paper's one accelerometer. The
         performance channel stays ``W_s a_2``.
+    accept_inaccurate : use the SDP solver's "optimal_inaccurate" answer (Clarabel's, no retry
+        with SCS) and let the a-posteriori verification decide: the design is used only if it is
+        verified. ``false``: such an answer is an error (the default)
     """
 
     grid_points: int = 21
@@ -172,6 +175,7 @@ class LPVSettings:
     wu_corner_hz: float = 6.366197723675814     # 40 / (2 pi)
     drift_gain: float = 0.0
     velocity_gain: float = 0.0
+    accept_inaccurate: bool = False
 
     def replace(self, **changes) -> "LPVSettings":
         return dataclasses.replace(self, **changes).validate()

@@ -15,7 +15,10 @@ from studio.synthesis.storage import FORMAT_VERSION
 
 @pytest.fixture(scope="module")
 def design():
-    return design_lpv(default_problem(), grid_points=7)
+    from studio.settings import LPVSettings
+
+    # the paper's weights explicitly: the testbed's [design.lpv] holds tuned ones
+    return design_lpv(default_problem(), LPVSettings(), grid_points=7)
 
 
 def test_round_trip_rebuilds_the_same_controller(design, tmp_path):

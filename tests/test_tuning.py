@@ -60,19 +60,20 @@ def test_search_space_decodes_inside_its_box_and_encodes_back(u):
         if p.choices:
             assert v in p.choices
         else:
-            assert p.low * (1 - 1e-12) <= v <= p.high * (1 + 1e-12)
+            assert p.low - 1e-12 * abs(p.low) <= v <= p.high + 1e-12 * abs(p.high)
     again = LPV_SPACE.decode(LPV_SPACE.encode(values))
     for p in LPV_SPACE.parameters:
         if p.choices:
             assert again[p.name] == values[p.name]
         else:
-            assert again[p.name] == pytest.approx(values[p.name], rel=1e-9)
+            assert again[p.name] == pytest.approx(values[p.name], rel=1e-9, abs=1e-9 * max(abs(p.low), abs(p.high)))
 
 
 def test_the_lpv_start_point_is_the_problem_settings(problem):
     values = lpv_values(problem.design.lpv)
     s = tunable("lpv").settings(problem, values)
-    assert s == problem.design.lpv.replace(eps=values["eps"])
+    # the tuner's designs take the solver's answer as the verification judges it
+    assert s == problem.design.lpv.replace(eps=values["eps"], accept_inaccurate=True)
     space = SearchSpace((Parameter("n", 1, 9, integer=True), Parameter("c", choices=("a", "b", "c"))))
     assert space.decode([0.5, 0.99]) == {"n": 5, "c": "c"}
 

@@ -353,6 +353,9 @@ def design_lpv(problem=None, settings: LPVSettings | None = None, **options) -> 
         numerics["weights"] = settings_weights(**shaped)
     gains = (table.pop("drift_gain"), table.pop("velocity_gain"))
     numerics.setdefault("measurement", gains)
+    if table.pop("accept_inaccurate"):
+        numerics.setdefault("accept_inaccurate", True)
+        numerics.setdefault("fallback", False)  # Clarabel's answer, judged by the verification
     return design_lpv_with(problem, **table, **numerics)
 
 
@@ -419,7 +422,8 @@ def design_lpv_with(problem, *, grid_points: int, rho_max: float, rate_bound: fl
         switches it off).
     accept_inaccurate : bool
         Use an "optimal_inaccurate" solver answer (recorded in ``solver_stats``) instead of
-        raising: the design then stands or falls by its verification (``verify=True`` needed).
+        raising: the design then stands or falls by its verification (an unverified design is
+        neither saved nor run).
     reconstruction_relax : float
         The controller is rebuilt at bounds ``(1 + relax)`` times those solved for (phase 2 is
         solved with ``gamma <= (1 + backoff) gamma_opt / (1 + relax)``, so that the guaranteed
@@ -444,8 +448,6 @@ def design_lpv_with(problem, *, grid_points: int, rho_max: float, rate_bound: fl
 
     t_start = time.perf_counter()
     problem = problem if problem is not None else default_problem()
-    if accept_inaccurate and not verify:
-        raise StudioInputError("accept_inaccurate needs verify=True: an inaccurate solve stands only if verified")
     eps = LPV_EPS if eps is None else eps
     _validate(grid_points, rho_max, rate_bound, eps, backoff, objective, basis)
     noise = float(sensor_noise)

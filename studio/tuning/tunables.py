@@ -69,7 +69,9 @@ def lpv_settings(problem: Problem, values: dict):
     lo, hi = v.pop("modal_low_hz", None), v.pop("modal_high_hz", None)
     if lo is not None and hi is not None:
         v["modal_band_hz"] = (float(lo), float(hi))
-    return problem.design.lpv.replace(**v)
+    # the tuner's designs use the solver's answer as the verification judges it; the tuned
+    # table carries that, so that the problem's design is the one the tuner scored
+    return problem.design.lpv.replace(**v, accept_inaccurate=True)
 
 
 def lpv_values(settings) -> dict:
@@ -90,7 +92,7 @@ def build_lpv(problem: Problem, values: dict):
     settings = lpv_settings(problem, values)
     # a failed solve is a failed candidate (no slow retry with the fallback solver); an inaccurate
     # one stands or falls by the verification, which is what certifies a candidate
-    return certificate_of(problem, design_lpv(problem, settings, fallback=False, accept_inaccurate=True))
+    return certificate_of(problem, design_lpv(problem, settings))
 
 
 def certificate_of(problem: Problem, design):
@@ -175,8 +177,9 @@ def build_candidate(t: Tunable, problem: Problem, values: dict):
     infeasible LMIs, bad settings) or is not certified is an infeasible candidate, not an error."""
     try:
         ctl, cert, msg = t.build(problem, values)
-    except (StudioError, ArithmeticError, np.linalg.LinAlgError) as exc:
-        # ArithmeticError: e.g. slycot's H-infinity norm not converging inside the verification
+    except (StudioError, ArithmeticError, np.linalg.LinAlgError, ValueError) as exc:
+        # ArithmeticError: slycot's H-infinity norm not converging inside the verification;
+        # ValueError: scipy's Riccati solver on an ill-conditioned grid point of the runtime tables
         return None, {"verified": False}, "design_failed", f"{type(exc).__name__}: {exc}"
     if ctl is None:
         return None, cert, "uncertified", msg
