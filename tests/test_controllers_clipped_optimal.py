@@ -185,8 +185,10 @@ def test_bad_design_file_names_the_field(problem, design, tmp_path):
         ClippedOptimalDesign.load(bad)
     # a file edited after it was written is refused: its content hash no longer matches
     good = design.save(tmp_path / "good.json")
-    text = good.read_text().replace('"acc_weight": 1.0', '"acc_weight": 2.0')
-    assert '"acc_weight": 2.0' in text
+    import re
+
+    text = re.sub(r'"acc_weight": [-+0-9.eE]+', '"acc_weight": 1234.5', good.read_text(), count=1)
+    assert '"acc_weight": 1234.5' in text
     good.write_text(text)
     with pytest.raises(StudioInputError, match="content_sha256"):
         ClippedOptimalDesign.load(good)

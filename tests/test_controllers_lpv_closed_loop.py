@@ -49,6 +49,13 @@ def design_eps(design):
 
 @pytest.fixture(scope="module")
 def rows(problem):
+    """The studio's default LPV design (the paper's weights, the accelerometer alone); the
+    testbed's tuned [design.lpv] is judged in tests/test_tuning.py and docs/tuning.md."""
+    import dataclasses
+
+    from studio.settings import LPVSettings
+
+    problem = dataclasses.replace(problem, design=dataclasses.replace(problem.design, lpv=LPVSettings()))
     out = {}
     for record, g in (("el-centro", 0.2), ("el-centro", 0.6)):
         for spec in ("without", "passive:4", "lpv", "lpv_no_aw"):

@@ -31,6 +31,13 @@ SETTLE_S = 0.5  # estimator transient from rest, excluded from tracking errors
 
 
 @pytest.fixture(scope="module")
+def problem(problem):
+    """The testbed with the studio's default [design.nmpc] (the figures below are that design's;
+    the testbed's own table is tuned, docs/tuning.md)."""
+    return dataclasses.replace(problem, design=dataclasses.replace(problem.design, nmpc=NMPCSettings()))
+
+
+@pytest.fixture(scope="module")
 def rti(problem):
     return NMPCRTI(problem)
 

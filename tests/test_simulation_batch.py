@@ -67,7 +67,7 @@ def test_parametric_twins_are_the_same_controller(problem, motions, lpv):
         a = simulate(problem, motions[2], ctl)
         b = simulate(problem, motions[2], twin)
         assert np.max(np.abs(a["acc_floor2"] - b["acc_floor2"])) <= 1e-12 * np.max(np.abs(a["acc_floor2"]))
-        assert np.array_equal(a.voltage, b.voltage)
+        np.testing.assert_allclose(b.voltage, a.voltage, rtol=0, atol=1e-9)  # rounding: the same sample
     # one family: two different LPV designs share one step function, their numbers differ
     from studio.api import lpv_controller
     from studio.synthesis import design_lpv

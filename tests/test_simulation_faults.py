@@ -109,7 +109,7 @@ def test_lpv_rate_bound_is_checked(problem):
     assert calm.row["rate_bound_exceeded"] is False
     hard = run_case(problem, "northridge", 1.5, "lpv")
     assert hard.row["rate_bound_exceeded"] is True
-    assert any("rate bound 5 m/s^2" in w for w in hard.warnings)
+    assert any(f"rate bound {problem.design.lpv.rate_bound:g} m/s^2" in w for w in hard.warnings)
 
 
 @pytest.mark.parametrize("argv, message", [

@@ -5,7 +5,19 @@ import numpy as np
 import pytest
 
 from studio.errors import SolverError, StudioInputError
-from studio.problem import default_problem
+from studio.problem import default_problem as testbed
+
+
+def default_problem():
+    """The testbed with the studio's default [design.lpv] (the paper's weights, the accelerometer
+    alone): the physics below is that of the paper's design problem; the testbed's own table is
+    tuned (docs/tuning.md)."""
+    import dataclasses
+
+    from studio.settings import LPVSettings
+
+    p = testbed()
+    return dataclasses.replace(p, design=dataclasses.replace(p.design, lpv=LPVSettings()))
 from studio.synthesis import design_lpv
 from studio.synthesis import reconstruct as rc
 from studio.synthesis.lpv import PlantFamily, mirror_signs
