@@ -50,8 +50,10 @@ def cmd_bound(args) -> int:
         delta=args.delta_mm_s * 1e-3 if args.delta_mm_s is not None else defaults.delta)
     problem = load_problem(args.problem)
 
+    stream = sys.stderr  # bound now: the solver's own stderr is held back while IPOPT runs, progress is not
+
     def progress(line: str) -> None:
-        print(f"[bound] {line}", file=sys.stderr, flush=True)
+        print(f"[bound] {line}", file=stream, flush=True)
 
     result = semi_active_bound(problem, args.record, args.pga, drift_cm=args.drift_cm, drift_of=args.drift_of,
                                time_scale=args.time_scale, settings=BoundSettings(transcription),
@@ -60,6 +62,8 @@ def cmd_bound(args) -> int:
         path = Path(args.voltage_csv)
         lines = ["time_s,voltage_v"] + [f"{t:.6f},{v:.6f}" for t, v in zip(result.time, result.voltage)]
         path.write_text("\n".join(lines) + "\n")
+    for warning in result.checks.get("warnings", []):
+        print(f"warning: {warning}", file=sys.stderr)
     figures = result.as_dict()
     if args.json:
         print(finite_json(figures))
