@@ -29,7 +29,7 @@ and its design settings, as data), :mod:`studio.excitation`, :mod:`studio.identi
 
 __version__ = "0.2.0"
 
-from studio.api import controller, generate_c, load_c, lpv_controller, reproduce, run_study, tune_lpv
+from studio.api import check, controller, generate_c, load_c, lpv_controller, reproduce, run_study, tune_lpv
 from studio.bound import semi_active_bound
 from studio.controllers.base import CasadiController, Controller, PythonController
 from studio.controllers.clipped_optimal import design_clipped_optimal
@@ -43,7 +43,7 @@ from studio.synthesis import design_lpv
 
 __all__ = [
     "CasadiController", "Controller", "GroundMotion", "METRICS", "Problem", "PythonController", "SolverError",
-    "StudioError", "StudioInputError", "controller", "design_clipped_optimal", "design_lpv", "generate_c",
+    "StudioError", "StudioInputError", "check", "controller", "design_clipped_optimal", "design_lpv", "generate_c",
     "identify", "load_c", "load_csv", "load_problem", "load_record", "lpv_controller", "reproduce", "run_case",
     "run_study", "semi_active_bound", "simulate", "simulate_experiment", "tune_lpv",
 ]

@@ -96,14 +96,16 @@ def settings_as_table(settings) -> dict:
     return out
 
 
-def _check_numbers(settings, where: str, positive=(), nonneg=(), positive_int=()) -> None:
+def _check_numbers(settings, where: str, positive=(), nonneg=(), positive_int=(), optional=()) -> None:
+    """Raise naming the first field that is not a positive integer (``positive_int``), a
+    positive or a non-negative finite number; the fields in ``optional`` may also be ``None``."""
     for name in positive_int:
         value = getattr(settings, name)
         if isinstance(value, bool) or not isinstance(value, int) or value < 1:
             raise StudioInputError(f"{where}: field '{name}' must be a positive integer, got {value!r}")
     for name in tuple(positive) + tuple(nonneg):
         value = getattr(settings, name)
-        if value is None:
+        if value is None and name in optional:
             continue
         ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
         if not ok or (value <= 0 if name in positive else value < 0):
@@ -117,57 +119,129 @@ def _check_choice(settings, name: str, choices, where: str) -> None:
         raise StudioInputError(f"{where}: field '{name}' is {value!r}; known: {', '.join(choices)}")
 
 
+class _Settings:
+    """The common method of the settings dataclasses: ``replace`` returns a validated copy."""
+
+    def replace(self, **changes):
+        fields = {f.name for f in dataclasses.fields(self)}
+        for key in changes:
+            if key not in fields:
+                raise StudioInputError(unknown_key_message(key, fields, type(self).__name__, "option"))
+        return dataclasses.replace(self, **changes).validate()
+
+
 LPV_OBJECTIVES = ("modal", "gamma")
 LPV_BASES = ("abs", "affine", "constant", "quadratic")
 LPV_SOLVERS = ("CLARABEL", "SCS")
+LPV_GRID_SPACINGS = ("graded", "uniform")
+LPV_HOLDS = ("filter", "pade", "none")
+LPV_BALANCINGS = ("system", "state")
+#: the fields of :class:`LPVSettings` that shape the weights ``W_s``, ``W_u``
+LPV_WEIGHT_FIELDS = ("ws_gain", "ws_freq_hz", "ws_damping", "wu_gain", "wu_corner_hz")
+#: the fields of :class:`LPVSettings` that blend more measurements into the LPV's input
+LPV_MEASUREMENT_GAINS = ("drift_gain", "velocity_gain")
+#: the named LPV designs (``studio design lpv --design NAME``, ``--controller NAME``)
+LPV_NAMES = ("lpv", "lpv_paper")
 
 
 @dataclass(frozen=True)
-class LPVSettings:
+class LPVSettings(_Settings):
     """The gridded, rate-bounded LPV H-infinity design (:func:`studio.synthesis.design_lpv`).
 
-    grid_points : design grid points, uniform in ``[-rho_max, rho_max]``
+    Two designs have names: ``lpv`` (these defaults, the studio's design) and ``lpv_paper``
+    (:meth:`paper`, the paper's procedure taken literally). ``docs/synthesis.md`` explains every
+    choice with measured figures.
+
+    Design problem
+    --------------
+    name : the design's name in tables and files (``"lpv"`` or ``"lpv_paper"``)
+    grid_points : design grid points over ``[-rho_max, rho_max]`` (odd: a point at 0)
+    grid_spacing : ``"graded"`` (uniform in ``log(1 + |rho|/eps)``: the Coulomb secant
+        ``f_a/(|rho| + eps)`` changes by the same factor over every interval) or ``"uniform"``
     rho_max : range of the scheduling parameter, the base velocity (m/s)
     rate_bound : ``|d rho/dt| <= rate_bound`` (m/s^2)
     eps : quasi-LPV ``sign(rho)/rho -> 1/(|rho| + eps)`` (m/s); ``None``: the plant model's
         :data:`studio.models.plant.LPV_EPS`
-    backoff : relative back-off of ``gamma`` from ``gamma_opt`` for the second objective
-    objective : second objective at the backed-off gamma, ``"modal"`` (per-point bounds of a
-        modal band channel) or ``"gamma"`` (none: the paper's procedure)
     basis : basis of ``Y(rho)``: ``"affine"`` the paper's ``Y0 + rho Y1``, ``"abs"`` adds
         ``|rho| Y2``
-    modal_band_hz : band (Hz) of the modal channel of the ``"modal"`` objective
-    sensor_noise : measurement-noise input of the second objective (m/s^2 on ``y`` per m/s^2
-        of ``w``): without it ``D21 = 0`` and the modal objective drives the observer gain to
-        infinity
-    solver : SDP solver, ``"CLARABEL"`` or ``"SCS"``
-    ws_gain : performance weight on ``y`` (m/s^2), ``W_s(s) = ws_gain (w^2 / 10) / (s^2 + 2 zeta w s + w^2)``
-        with ``w = 2 pi ws_freq_hz``, ``zeta = ws_damping``; the defaults are the paper's
-        ``1 / (s^2 + s + 10)``
+    objective : second objective at the backed-off gamma, ``"modal"`` (per-point bounds of a
+        modal channel) or ``"gamma"`` (none: the paper's procedure)
+    backoff : ``gamma <= (1 + backoff) gamma_opt`` in the later stages
+    modal_band_hz : band-pass corners (Hz) of the modal channel ``W_m``; empty: ``W_m = 1`` (the
+        transmissibility itself)
+    modal_penalty : price of the voltage in the modal group (per V, in the units of ``z``)
+    sensor_noise : measurement noise of the later stages (m/s^2 on the filtered ``y`` per m/s^2
+        of ground acceleration); it sets how fast the controller's estimate of the filtered
+        measurement is, so its fastest pole
+    static_control_weight : replace ``W_u(s)`` by its peak gain in the later stages
+        (``||W_u u|| <= ||W_u||_inf ||u||``: a bound with the constant implies the paper's)
+    sampled_loop : put the sensor filter and the hold of the 500 Hz loop into the design model
+    hold : the zero-order hold's model, ``"filter"`` (its half-sample delay folded into the
+        filter), ``"pade"`` (first order) or ``"none"``
+
+    Weights and measurements (what ``studio tune lpv`` tunes)
+    ---------------------------------------------------------
+    ws_gain : gain of the performance weight on ``a_2`` (m/s^2),
+        ``W_s(s) = ws_gain (w^2 / 10) / (s^2 + 2 zeta w s + w^2)`` with ``w = 2 pi ws_freq_hz``,
+        ``zeta = ws_damping``; the defaults are the paper's ``1 / (s^2 + s + 10)``
     ws_freq_hz, ws_damping : corner (Hz) and damping ratio of ``W_s``
     wu_gain : control weight ``W_u(s) = wu_gain s / (s + 2 pi wu_corner_hz)`` (1/V); the paper's
         ``1.2e-4 s / (s + 40)``
     wu_corner_hz : corner (Hz) of ``W_u``
     drift_gain, velocity_gain : which measurements the LPV reads: its measured output is
-        ``y = -(a_2 + drift_gain x_b + velocity_gain v_b)`` with ``a_2`` the absolute 2nd-floor
-        acceleration (m/s^2), ``x_b`` the base drift (laser, m) and ``v_b`` the estimated base
-        velocity (m/s); gains in 1/s^2 and 1/s. 0 and 0: the paper's one accelerometer. The
-        performance channel stays ``W_s a_2``.
-    accept_inaccurate : use the SDP solver's "optimal_inaccurate" answer (Clarabel's, no retry
-        with SCS) and let the a-posteriori verification decide: the design is used only if it is
-        verified. ``false``: such an answer is an error (the default)
+        ``y = -(a_2 + drift_gain x_b + velocity_gain v_b)`` with ``a_2`` the absolute top-floor
+        acceleration (m/s^2), ``x_b`` the damper's (base) displacement (m) and ``v_b`` its
+        velocity, the scheduling parameter (m/s); gains in 1/s^2 and 1/s. 0 and 0: the paper's
+        one accelerometer. The performance channels stay on ``a_2``.
+
+    Back-off and conditioning
+    -------------------------
+    conditioning_backoff : the conditioning stage lets the second objective's bounds rise by
+        this fraction
+    conditioning_level : the conditioning stage keeps ``X, Y <= level I`` with ``level`` this
+        many times the largest eigenvalue of the second stage's ``X`` and ``Y``
+    level_weight : weight of that ``level`` beside the mean modal bound in the second stage
+    variable_bound : safety box ``X, Y <= variable_bound I`` (scaled units); the design reports
+        how far its solution stays from it
+    reconstruction_relax : the controller is rebuilt at bounds ``1 + relax`` times those solved for
+    pole_limit_fraction : limit of the controller's fastest pole, as a fraction of Nyquist
+
+    Numerics
+    --------
+    solver : SDP solver, ``"CLARABEL"`` or ``"SCS"``
+    balancing : state scaling, ``"system"`` (the state rows and columns of ``[A B; C 0]``) or
+        ``"state"`` (``A`` alone, Osborne)
+    exploit_symmetry : use the mirror symmetry ``rho -> -rho`` when the problem has it
+    margin : strictness margin of the LMIs (relative)
+    verify_density : frozen-point checks per design-grid interval
     """
 
+    name: str = "lpv"
     grid_points: int = 21
+    grid_spacing: str = "graded"
     rho_max: float = 0.3
     rate_bound: float = 5.0
     eps: float | None = None
-    backoff: float = 0.2
-    objective: str = "modal"
     basis: str = "abs"
-    modal_band_hz: tuple[float, ...] = (1.5, 10.0)
-    sensor_noise: float = 0.1
+    objective: str = "modal"
+    backoff: float = 0.2
+    modal_band_hz: tuple[float, ...] = ()
+    modal_penalty: float = 0.1
+    sensor_noise: float = 0.5
+    static_control_weight: bool = True
+    sampled_loop: bool = True
+    hold: str = "filter"
+    conditioning_backoff: float = 0.1
+    conditioning_level: float = 8.0
+    level_weight: float = 1e-4
+    variable_bound: float = 1e6
+    reconstruction_relax: float = 0.05
+    pole_limit_fraction: float = 0.2
     solver: str = "CLARABEL"
+    balancing: str = "system"
+    exploit_symmetry: bool = True
+    margin: float = 1e-7
+    verify_density: int = 10
     ws_gain: float = 1.0
     ws_freq_hz: float = 0.5032921210448704      # sqrt(10) / (2 pi)
     ws_damping: float = 0.15811388300841897     # 1 / (2 sqrt(10))
@@ -175,33 +249,83 @@ class LPVSettings:
     wu_corner_hz: float = 6.366197723675814     # 40 / (2 pi)
     drift_gain: float = 0.0
     velocity_gain: float = 0.0
-    accept_inaccurate: bool = False
 
-    def replace(self, **changes) -> "LPVSettings":
-        return dataclasses.replace(self, **changes).validate()
+    def paper(self=None) -> "LPVSettings":
+        """The paper's procedure (``lpv_paper``) on this design's grid size, range and rate bound:
+        its weights on the plant alone, ``Y0 + rho Y1``, ``gamma`` only, a uniform grid. The one
+        addition is measurement noise at the accelerometer's level (0.01 m/s^2 per m/s^2): with
+        ``D21 = 0`` the filter side of the problem is singular and the rebuilt controller does not
+        even stabilise every frozen loop (measured on the identified damper: 106 of 221 points).
+
+        The paper's weights and its one accelerometer are restored whatever this design's
+        (a tuned ``[design.lpv]`` changes them, :data:`LPV_WEIGHT_FIELDS`,
+        :data:`LPV_MEASUREMENT_GAINS`). Called on the class (``LPVSettings.paper()``) it starts
+        from the defaults."""
+        base = self if isinstance(self, LPVSettings) else LPVSettings()
+        own = {f: getattr(LPVSettings, f) for f in LPV_WEIGHT_FIELDS + LPV_MEASUREMENT_GAINS}
+        return dataclasses.replace(base, name="lpv_paper", grid_spacing="uniform", basis="affine", objective="gamma",
+                                   sampled_loop=False, static_control_weight=False, sensor_noise=0.01,
+                                   modal_penalty=0.0, **own).validate()
+
+    def named(self, name: str) -> "LPVSettings":
+        """``"lpv"``: these settings; ``"lpv_paper"``: :meth:`paper`."""
+        if name == "lpv":
+            return self
+        if name == "lpv_paper":
+            return self.paper()
+        raise StudioInputError(f"unknown LPV design {name!r}; known: {', '.join(LPV_NAMES)}")
+
+    def to_dict(self) -> dict:
+        """Every field (a design file's ``settings``); :meth:`from_dict` reads it back."""
+        d = dataclasses.asdict(self)
+        d["modal_band_hz"] = list(self.modal_band_hz)
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "LPVSettings":
+        known = {f.name for f in dataclasses.fields(cls)}
+        kw = {k: v for k, v in d.items() if k in known}
+        if "modal_band_hz" in kw:
+            kw["modal_band_hz"] = tuple(float(x) for x in (kw["modal_band_hz"] or ()))
+        return cls(**kw).validate(where="design file settings")
 
     def validate(self, where: str = "LPV settings") -> "LPVSettings":
-        _check_numbers(self, where, positive=("rho_max", "rate_bound", "eps", "ws_gain", "ws_freq_hz", "ws_damping",
-                                              "wu_gain", "wu_corner_hz"), nonneg=("backoff", "sensor_noise"),
-                       positive_int=("grid_points",))
-        for name in ("drift_gain", "velocity_gain"):
-            value = getattr(self, name)
+        _check_numbers(self, where, positive=("rho_max", "rate_bound", "eps", "conditioning_level", "variable_bound",
+                                               "pole_limit_fraction", *LPV_WEIGHT_FIELDS),
+                       nonneg=("backoff", "sensor_noise", "modal_penalty", "conditioning_backoff", "level_weight",
+                               "margin"),
+                       optional=("eps",), positive_int=("grid_points", "verify_density"))
+        for name_ in LPV_MEASUREMENT_GAINS:
+            value = getattr(self, name_)
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-                raise StudioInputError(f"{where}: field '{name}' must be a finite number, got {value!r}")
+                raise StudioInputError(f"{where}: field '{name_}' must be a finite number, got {value!r}")
         if self.grid_points < 3:
             raise StudioInputError(f"{where}: field 'grid_points' must be at least 3, got {self.grid_points}")
-        _check_choice(self, "objective", LPV_OBJECTIVES, where)
-        _check_choice(self, "basis", LPV_BASES, where)
-        _check_choice(self, "solver", LPV_SOLVERS, where)
+        if self.verify_density < 2:
+            raise StudioInputError(f"{where}: field 'verify_density' must be at least 2, got {self.verify_density}")
+        if not isinstance(self.reconstruction_relax, (int, float)) or not 0 < self.reconstruction_relax < 1:
+            raise StudioInputError(f"{where}: field 'reconstruction_relax' must be in (0, 1), "
+                                   f"got {self.reconstruction_relax!r}")
+        if self.conditioning_level <= 1 or self.pole_limit_fraction > 1 or self.margin >= 1:
+            raise StudioInputError(f"{where}: fields 'conditioning_level' (> 1), 'pole_limit_fraction' (<= 1) and "
+                                   f"'margin' (< 1) out of range: {self.conditioning_level}, "
+                                   f"{self.pole_limit_fraction}, {self.margin}")
+        for name_, choices in (("objective", LPV_OBJECTIVES), ("basis", LPV_BASES), ("solver", LPV_SOLVERS),
+                               ("grid_spacing", LPV_GRID_SPACINGS), ("hold", LPV_HOLDS),
+                               ("balancing", LPV_BALANCINGS), ("name", LPV_NAMES)):
+            _check_choice(self, name_, choices, where)
+        for name_ in ("static_control_weight", "sampled_loop", "exploit_symmetry"):
+            if not isinstance(getattr(self, name_), bool):
+                raise StudioInputError(f"{where}: field '{name_}' must be true or false, got {getattr(self, name_)!r}")
         band = self.modal_band_hz
-        if len(band) != 2 or not 0 < band[0] < band[1]:
-            raise StudioInputError(f"{where}: field 'modal_band_hz' must be [low, high] Hz with 0 < low < high, "
-                                   f"got {list(band)}")
+        if len(band) not in (0, 2) or (len(band) == 2 and not 0 < band[0] < band[1]):
+            raise StudioInputError(f"{where}: field 'modal_band_hz' must be [low, high] Hz with 0 < low < high, or "
+                                   f"[] for the transmissibility itself, got {list(band)}")
         return self
 
 
 @dataclass(frozen=True)
-class IdentificationSettings:
+class IdentificationSettings(_Settings):
     """The damper identification experiment (simulated, :func:`studio.identification.simulate_experiment`)
     and its fit (:func:`studio.identification.identify`).
 
@@ -222,9 +346,6 @@ class IdentificationSettings:
     voltage_noise_v: float = 0.01
     starts: int = 20
 
-    def replace(self, **changes) -> "IdentificationSettings":
-        return dataclasses.replace(self, **changes).validate()
-
     def validate(self, where: str = "identification settings") -> "IdentificationSettings":
         _check_numbers(self, where, positive=("chirp_f0_hz", "chirp_f1_hz", "duration_s", "peak_table_acc_m_s2",
                                               "voltage_freq_hz"),
@@ -240,7 +361,7 @@ CLIPPED_FORCE_ESTIMATES = ("model", "corrected")
 
 
 @dataclass(frozen=True)
-class ClippedOptimalSettings:
+class ClippedOptimalSettings(_Settings):
     """The clipped-optimal (LQG) design (:func:`studio.controllers.clipped_optimal.design_clipped_optimal`).
 
     acc_weight, drift_weight, force_weight : dimensionless factors on Bryson's-rule weights of
@@ -260,11 +381,9 @@ class ClippedOptimalSettings:
     velocity_source: str = "measured"
     force_estimate: str = "model"
 
-    def replace(self, **changes) -> "ClippedOptimalSettings":
-        return dataclasses.replace(self, **changes).validate()
-
     def validate(self, where: str = "clipped-optimal settings") -> "ClippedOptimalSettings":
         _check_numbers(self, where, positive=("acc_weight", "force_weight", "ground_band_hz", "design_pga_g"),
+                       optional=("design_pga_g",),
                        nonneg=("drift_weight",))
         _check_choice(self, "velocity_source", CLIPPED_VELOCITY_SOURCES, where)
         _check_choice(self, "force_estimate", CLIPPED_FORCE_ESTIMATES, where)
@@ -275,7 +394,7 @@ GROUND_PREDICTIONS = ("decay", "zero", "hold")
 
 
 @dataclass(frozen=True)
-class NMPCSettings:
+class NMPCSettings(_Settings):
     """One NMPC design.
 
     Prediction model
@@ -313,7 +432,8 @@ class NMPCSettings:
     qp_tolerance : projected-gradient norm of the scaled QP (voltages in units of ``v_max``)
         below which the QP counts as solved;
         above it the RTI falls back to the shifted previous plan (status 1)
-    passive_voltage_v : fallback voltage when no valid plan exists (status 2)
+    passive_voltage_v : fallback voltage when no valid plan exists (status 2); ``None``: half the
+        (smallest) damper ``v_max`` (4 V on the paper's testbed)
     ipopt_max_iter, ipopt_budget_s : IPOPT iteration and CPU-time limits per sample; beyond them
         the IPOPT controller falls back like the RTI
     """
@@ -337,37 +457,29 @@ class NMPCSettings:
     force_error_time_s: float = 0.01
     qp_iterations: int = 6
     qp_tolerance: float = 1.0e-6
-    passive_voltage_v: float = 4.0
+    passive_voltage_v: float | None = None
     ipopt_max_iter: int = 100
     ipopt_budget_s: float = 1.0
 
-    def replace(self, **changes) -> NMPCSettings:
-        out = dataclasses.replace(self, **changes)
-        out.validate()
-        return out
+    def passive_voltage(self, v_max: float) -> float:
+        """The fallback voltage: ``passive_voltage_v``, or half of ``v_max`` when it is ``None``."""
+        return 0.5 * float(v_max) if self.passive_voltage_v is None else float(self.passive_voltage_v)
 
     def validate(self, v_max: float | None = None, where: str = "NMPC settings") -> NMPCSettings:
         """Check every field; raise :class:`StudioInputError` naming the first bad one."""
-        for name in ("horizon", "interval_samples", "rk4_substeps", "qp_iterations", "ipopt_max_iter"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise StudioInputError(f"{where}: field '{name}' must be a positive integer, got {value!r}")
+        _check_numbers(self, where, positive_int=("horizon", "interval_samples", "rk4_substeps", "qp_iterations",
+                                                  "ipopt_max_iter"))
         if self.horizon < 2:
             raise StudioInputError(f"{where}: field 'horizon' must be at least 2, got {self.horizon}")
-        positive = ("smooth_delta_m_s", "acc_scale_m_s2", "drift_scale_m", "energy_scale_j", "design_pga_g",
-                    "ground_band_hz", "peak_factor", "force_error_time_s", "qp_tolerance", "ipopt_budget_s",
-                    "rate_weight")
-        nonneg = ("drift_weight", "stroke_weight", "terminal_weight", "passive_voltage_v")
-        for name in positive + nonneg:
-            value = getattr(self, name)
-            ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
-            if not ok or (value <= 0 if name in positive else value < 0):
-                kind = "positive" if name in positive else "non-negative"
-                raise StudioInputError(f"{where}: field '{name}' must be a {kind} number, got {value!r}")
+        _check_numbers(self, where, positive=("smooth_delta_m_s", "acc_scale_m_s2", "drift_scale_m", "energy_scale_j",
+                                              "design_pga_g", "ground_band_hz", "peak_factor", "force_error_time_s",
+                                              "qp_tolerance", "ipopt_budget_s", "rate_weight"),
+                       nonneg=("drift_weight", "stroke_weight", "terminal_weight", "passive_voltage_v"),
+                       optional=("passive_voltage_v",))
         if self.ground_prediction not in GROUND_PREDICTIONS:
             raise StudioInputError(f"{where}: field 'ground_prediction' is {self.ground_prediction!r}; "
                                    f"known: {', '.join(GROUND_PREDICTIONS)}")
-        if v_max is not None and self.passive_voltage_v > v_max:
+        if v_max is not None and self.passive_voltage_v is not None and self.passive_voltage_v > v_max:
             raise StudioInputError(f"{where}: field 'passive_voltage_v' is {self.passive_voltage_v} V, "
                                    f"above the damper's v_max = {v_max} V")
         return self

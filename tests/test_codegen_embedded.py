@@ -79,7 +79,7 @@ def test_sources_are_warning_free_in_both_precisions_with_gcc_and_clang(generate
 
 def test_exports_only_the_entry_points(generated):
     d = generated["lpv"]
-    for src, expected in (("lpv_casadi.c", {"lpv_sensors", "lpv_update"}), ("lpv_kernels.c", {"lpv_tables"}),
+    for src, expected in (("lpv_casadi.c", {"lpv_sensors", "lpv_inputs", "lpv_update"}), ("lpv_kernels.c", {"lpv_tables"}),
                           ("lpv.c", {"lpv_init", "lpv_step", "lpv_state_size", "lpv_get_state", "lpv_design_hash",
                                     "lpv_real_bytes"})):
         obj = d / (src + ".o")

@@ -10,7 +10,7 @@ import scipy.integrate
 import scipy.linalg
 
 from studio.controllers import registry
-from studio.controllers.clipped_optimal import (ClippedOptimal, ClippedOptimalDesign, _sampled_cost,
+from studio.controllers.clipped_optimal import (FORMAT, FORMAT_VERSION, ClippedOptimal, ClippedOptimalDesign, _sampled_cost,
                                                 _van_loan_noise, design_clipped_optimal)
 from studio.controllers.passive import Passive
 from studio.errors import StudioInputError
@@ -126,9 +126,9 @@ def test_estimator_error_shrinks_with_the_design_noise(problem, el_centro_06):
 def test_switching_law_gives_only_zero_or_vmax(design, el_centro_06):
     result, rep = el_centro_06
     v = result.voltage
-    assert set(np.unique(v)) == {0.0, design.v_max}
+    assert set(np.unique(v)) == {0.0, design.v_max[0]}
     on = (rep["f_c"] - rep["f"]) * rep["f"] > 0
-    assert np.array_equal(v == design.v_max, on)
+    assert np.array_equal(v == design.v_max[0], on)
     assert 0.02 < on.mean() < 0.9
 
 
@@ -180,7 +180,7 @@ def test_bad_design_file_names_the_field(problem, design, tmp_path):
 
     data = design.to_dict()
     data["M"] = data["M"][:-1]
-    bad = write_artifact(tmp_path / "bad.json", "studio.clipped-optimal-design", 2, data)
+    bad = write_artifact(tmp_path / "bad.json", FORMAT, FORMAT_VERSION, data)
     with pytest.raises(StudioInputError, match="'M'"):
         ClippedOptimalDesign.load(bad)
     # a file edited after it was written is refused: its content hash no longer matches
@@ -207,5 +207,8 @@ def test_bad_design_input(problem):
         design_clipped_optimal(problem, force_weight=-1.0)
     with pytest.raises(StudioInputError, match="velocity_source"):
         design_clipped_optimal(problem, velocity_source="guessed")
-    with pytest.raises(StudioInputError, match="bouc-wen"):
-        design_clipped_optimal(problem.with_damper("bouc-wen"))
+    # no velocity channel for a model-based force: refused with a message naming the damper and the way out
+    no_velocity = dataclasses.replace(problem, sensors=dataclasses.replace(problem.sensors, velocities=()))
+    with pytest.raises(StudioInputError, match="velocity of damper 'damper'.*velocity_source"):
+        design_clipped_optimal(no_velocity)
+    assert design_clipped_optimal(no_velocity, velocity_source="estimated").velocity_inputs == ("",)

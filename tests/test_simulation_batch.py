@@ -7,7 +7,7 @@ import pytest
 from studio.controllers.clipped_optimal import ClippedOptimal, design_clipped_optimal
 from studio.controllers.parametric import ParametricController, parametric
 from studio.controllers.passive import Passive, Without
-from studio.metrics import METRICS, case_metrics, case_metrics_from_stats
+from studio.metrics import METRICS, SUMMARY_SERIES, case_metrics, case_metrics_from_summaries, floor_metrics
 from studio.simulation import build_plant, prepare_motion, simulate
 from studio.simulation.batch import BatchCase, simulate_batch
 from studio.simulation.variants import PlantVariant, variant_plant
@@ -15,10 +15,9 @@ from studio.simulation.variants import PlantVariant, variant_plant
 
 @pytest.fixture(scope="module")
 def lpv(problem):
-    from studio.api import lpv_controller
-    from studio.synthesis import design_lpv
+    from studio.controllers.lpv import controller_for
 
-    return lpv_controller(problem, design_lpv(problem, grid_points=7))
+    return controller_for(problem)  # the problem's (cached, certified) design
 
 
 @pytest.fixture(scope="module")
@@ -31,17 +30,37 @@ def motions(problem):
 
 def _close(a: dict, b: dict, rtol=1e-10):
     for k in METRICS:
-        assert a[k] == pytest.approx(b[k], rel=rtol, abs=1e-12), k
+        if np.isnan(b[k]):
+            assert np.isnan(a[k]), k
+        else:
+            assert a[k] == pytest.approx(b[k], rel=rtol, abs=1e-12), k
+
+
+def _metrics(problem, result):
+    """What run_case reports of a simulation: every metric (with the mass) and the per-floor arrays."""
+    return case_metrics(result, problem.structure.mass, [d.between for d in problem.dampers]) | floor_metrics(result)
+
+
+def _close_floors(a: dict, b: dict, rtol=1e-10):
+    for part in ("per_floor", "per_damper"):
+        for k, v in b[part].items():
+            if isinstance(v[0], str):
+                assert a[part][k] == v, k
+            else:
+                np.testing.assert_allclose(a[part][k], v, rtol=rtol, atol=1e-12, err_msg=k)
 
 
 def test_batch_equals_one_case_at_a_time_for_every_family(problem, motions, lpv):
     co = ClippedOptimal(design_clipped_optimal(problem))
     controllers = [Passive(0.0), Passive(4.0), Passive(8.0), Without(), lpv, co]
     cases = [BatchCase(m, c) for c in controllers for m in motions]
-    batched = simulate_batch(problem, cases)
+    batched = simulate_batch(problem, cases, per_floor=True)
     for case, got in zip(cases, batched):
         plant = build_plant(problem, damper=case.controller.damper)
-        _close(got, case_metrics(simulate(problem, case.motion, case.controller, plant=plant)))
+        ref = _metrics(problem, simulate(problem, case.motion, case.controller, plant=plant))
+        _close(got, ref)
+        _close_floors(got, ref)
+        assert (got["damper_energy_ratio"] > 0) == case.controller.damper  # J9: a damper dissipates
     # physics, not just agreement: more voltage, less drift; no damper drifts most
     drift = {c.name: [r["peak_drift_cm"] for r in batched[i * 3:(i + 1) * 3]] for i, c in enumerate(controllers)}
     assert all(a > b > c for a, b, c in zip(drift["passive:0"], drift["passive:4"], drift["passive:8"]))
@@ -54,8 +73,8 @@ def test_batch_carries_plant_variants_and_noise_per_case(problem, motions):
     ctl = Passive(2.0)
     cases = [BatchCase(motions[1], ctl, plant=plant, noise_seed=11), BatchCase(motions[1], ctl, noise_seed=None)]
     got = simulate_batch(problem, cases)
-    _close(got[0], case_metrics(simulate(problem, motions[1], ctl, plant=plant, noise_seed=11)))
-    _close(got[1], case_metrics(simulate(problem, motions[1], ctl)))
+    _close(got[0], _metrics(problem, simulate(problem, motions[1], ctl, plant=plant, noise_seed=11)))
+    _close(got[1], _metrics(problem, simulate(problem, motions[1], ctl)))
     assert got[0]["peak_drift_cm"] != got[1]["peak_drift_cm"]
 
 
@@ -72,16 +91,29 @@ def test_parametric_twins_are_the_same_controller(problem, motions, lpv):
     from studio.api import lpv_controller
     from studio.synthesis import design_lpv
 
-    other = parametric(lpv_controller(problem, design_lpv(problem, grid_points=7, backoff=0.5)))
+    other = parametric(lpv_controller(problem, design_lpv(problem, backoff=0.4)))
+    assert other.family == parametric(lpv).family
     assert other.step_function is parametric(lpv).step_function
     assert not np.array_equal(other.parameters, parametric(lpv).parameters)
 
 
-def test_metrics_from_statistics_are_the_metrics_of_the_time_histories(problem, motions):
+def test_metrics_from_summaries_are_the_metrics_of_the_time_histories(problem, motions):
+    from studio.metrics import ground_damper_force, shears
+
     r = simulate(problem, motions[0], Passive(1.0))
-    chans = np.vstack([r.outputs[n] for n in r.outputs] + [r.voltage[None, :]])
-    stats = np.stack([np.max(np.abs(chans), axis=1), chans.sum(axis=1), np.square(chans).sum(axis=1)])
-    _close(case_metrics_from_stats(list(r.outputs), stats, r.time.size, r.ground_acc), case_metrics(r), rtol=1e-12)
+    base, story = shears(r, problem.structure.mass)
+    ag = r.ground_acc
+    vg = np.concatenate([[0.0], np.cumsum(0.5 * (ag[1:] + ag[:-1]) * r.dt)])
+    series = dict(r.outputs) | {"voltage[damper]": r.voltage, "base_shear": base, "structural_shear": story,
+                                "ground_damper_force": ground_damper_force(r, [(0, 1)]),
+                                "damper_power": r["damper_force"] * r["damper_velocity"], "input_power": base * vg}
+    series |= {f"disp_{x}": r.states[i] for i, x in enumerate(r.levels)}
+    assert set(SUMMARY_SERIES) <= set(series)
+    summ = {k: np.array([np.max(np.abs(v)), np.sum(v), np.sum(np.square(v))]) for k, v in series.items()}
+    got, per = case_metrics_from_summaries(summ, r.time.size, r.dt, ag, r.levels, r.stories, r.damper_names)
+    ref = _metrics(problem, r)
+    _close(got, ref, rtol=1e-12)
+    _close_floors(per, ref, rtol=1e-12)
 
 
 def test_a_study_batch_gives_the_rows_of_one_case_at_a_time(problem):
@@ -102,5 +134,29 @@ def test_a_study_batch_gives_the_rows_of_one_case_at_a_time(problem):
         ref = run_study_case(problem, plan.records[case.record], case, plan.setups[case.controller])
         assert row["status"] == ref["status"] == "ok"
         assert row["duration_s"] == pytest.approx(ref["duration_s"])
+        assert set(row) - {"worker", "run_token"} == set(ref)  # the same columns: metrics, per-floor, checks
         for k in METRICS:
+            assert row[k] == pytest.approx(ref[k], rel=1e-9, abs=1e-12, nan_ok=True), (case.key, k)
+        for k in (k for k in ref if "[" in k):
             assert row[k] == pytest.approx(ref[k], rel=1e-9, abs=1e-12), (case.key, k)
+        assert row["stroke_exceeded"] == ref["stroke_exceeded"]
+
+
+def test_two_dampers_batch_as_one_case_at_a_time():
+    """Several dampers (one voltage each, one between two floors): the batched loop is simulate()."""
+    import copy
+
+    from studio.excitation import load_record
+    from studio.problem import problem_from_dict
+    from test_multi_damper import TWO_DAMPERS
+
+    two = problem_from_dict(copy.deepcopy(TWO_DAMPERS), "two.toml")
+    m = prepare_motion(two, load_record("el-centro"), 0.3)
+    m = type(m)(m.name, m.dt, m.acc[: int(6.0 / m.dt)], m.source)
+    controllers = [Passive([1.0, 5.0]), Passive(0.0, n_dampers=2), ClippedOptimal(design_clipped_optimal(two))]
+    got = simulate_batch(two, [BatchCase(m, c) for c in controllers], per_floor=True)
+    for c, g in zip(controllers, got):
+        ref = _metrics(two, simulate(two, m, c))
+        _close(g, ref, rtol=1e-9)
+        _close_floors(g, ref, rtol=1e-9)
+    assert got[0]["per_damper"]["peak_voltage_v"] == [1.0, 5.0]

@@ -145,10 +145,10 @@ def test_structures_the_loop_cannot_resolve_are_refused(problem, tmp_path, capsy
     with pytest.raises(StudioInputError, match=r"stiff.toml \[structure\]: the highest natural frequency, 9007 Hz, "
                                                r"is above the Nyquist frequency 250 Hz"):
         run_case(_stiff(problem, 1e6), "el-centro", 0.6, "passive:4")
-    # below Nyquist but too fast for one RK4 step per sample
-    with pytest.raises(StudioInputError, match=r"substeps >= 2"):
+    # below Nyquist but too fast for one RK4 step per sample (|lambda| h <= 0.8 resolves it)
+    with pytest.raises(StudioInputError, match=r"substeps >= 4"):
         run_case(_stiff(problem, 600.0, substeps=1), "el-centro", 0.2, "passive:4")
-    ok = run_case(_stiff(problem, 600.0, substeps=2), "el-centro", 0.2, "passive:4")
+    ok = run_case(_stiff(problem, 600.0, substeps=4), "el-centro", 0.2, "passive:4")
     assert np.isfinite(ok.row["peak_acc2_cm_s2"])
 
 

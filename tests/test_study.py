@@ -277,3 +277,51 @@ pga_g = [0.3]
                                   metrics_by_key(pd.read_parquet(out / "cases.parquet")), check_exact=True)
     assert main(["sweep", str(spec), "--out", str(tmp_path / "x"), "--scheduler", address, "--workers", "2"]) == 2
     assert "--workers applies to the local cluster only" in capsys.readouterr().err
+
+
+def test_a_study_of_a_three_storey_frame_has_per_floor_columns_and_the_benchmark_indices(client, tmp_path):
+    from studio.problem import load_problem
+
+    problem = load_problem(Path(__file__).resolve().parent.parent / "problems" / "dyke1996_three_story.toml")
+    spec = spec_from_dict({"study": {"name": "dyke", "controllers": ["without", "passive:0", "passive:2.25"],
+                                     "figures": False, "metrics": ["peak_acc2_cm_s2"]},
+                           "records": {"names": ["el-centro"]}, "intensity": {"pga_g": [0.2, 0.348]}},
+                          source="dyke-study.toml")
+    res = run_study(spec, tmp_path, problem=problem, client=client, progress=False)
+    rows = res.rows
+    assert (rows["status"] == "ok").all()
+    for level in ("floor1", "floor2", "floor3"):
+        assert rows[f"peak_abs_acc_cm_s2[{level}]"].notna().all()
+    assert rows["damper_peak_force_n[damper]"].notna().all()
+    on = rows[rows["controller"] == "passive:2.25"]
+    without = rows[rows["controller"] == "without"]
+    assert (without["J1"] == 1.0).all() and (on["J3"] < 0.3).all()
+    # paired: the ratio of the per-case metrics to the same case without damper
+    for _, r in on.iterrows():
+        w = without[without["pga_g"] == r["pga_g"]].iloc[0]
+        assert r["J5"] == pytest.approx(r["peak_superstructure_acc_cm_s2"] / w["peak_superstructure_acc_cm_s2"])
+    assert "J9" in pd.read_csv(tmp_path / "cases.csv").columns
+
+
+def test_a_study_with_two_dampers_and_plant_uncertainty(client, tmp_path):
+    import copy
+    import sys
+
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from test_multi_damper import TWO_DAMPERS
+
+    from studio.problem import problem_from_dict
+
+    two = problem_from_dict(copy.deepcopy(TWO_DAMPERS), "two.toml")
+    spec = spec_from_dict({"study": {"name": "two", "controllers": ["without", "passive:4,6"], "figures": False,
+                                     "metrics": ["peak_acc2_cm_s2"]},
+                           "records": {"stochastic": {"n": 1, "seed": 2, "duration_s": 6.0}},
+                           "intensity": {"pga_g": [0.3]}, "uncertainty": {"samples": 2, "damper_pct": 20.0}},
+                          source="two-study.toml")
+    rows = run_study(spec, tmp_path, problem=two, client=client, progress=False).rows
+    assert (rows["status"] == "ok").all() and len(rows) == 4
+    on = rows[rows["controller"] == "passive:4,6"]
+    assert on["damper_peak_force_n[low]"].gt(0).all() and on["damper_peak_force_n[mid]"].gt(0).all()
+    assert on["damper_peak_voltage_v[mid]"].eq(6.0).all()
+    # the two uncertainty samples drew different damper parameters: different forces
+    assert on["damper_peak_force_n[low]"].nunique() == 2

@@ -85,11 +85,13 @@ def test_the_design_verification_names_its_solvers():
     from studio.controllers.lpv import default_design
     from studio.problem import default_problem
 
+    from studio.synthesis.lpv import STAGE_TOL
+
     design = default_design(default_problem())
     v = design.verification
-    assert set(v.solvers) == {"phase1", "phase2"} and v.solver_notes == []
-    assert all(s["solver"] == "CLARABEL" and s["tol"] == 1e-8 and s["fallback_from"] is None
-               for s in v.solvers.values())
+    assert set(v.solvers) == {"stage1", "stage2", "stage3"} and v.solver_notes == []
+    assert all(s["solver"] == "CLARABEL" and s["tol"] == STAGE_TOL[k] and s["fallback_from"] is None
+               for k, s in v.solvers.items())
     summary = design.summary()
     assert summary["solvers"] == v.solvers and summary["solver_notes"] == []
     # and the status travels with the design file

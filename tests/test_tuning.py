@@ -72,8 +72,20 @@ def test_search_space_decodes_inside_its_box_and_encodes_back(u):
 def test_the_lpv_start_point_is_the_problem_settings(problem):
     values = lpv_values(problem.design.lpv)
     s = tunable("lpv").settings(problem, values)
-    # the tuner's designs take the solver's answer as the verification judges it
-    assert s == problem.design.lpv.replace(eps=values["eps"], accept_inaccurate=True)
+    eps = problem.design.lpv.eps
+    assert s == problem.design.lpv.replace(eps=values["eps"]) and (eps is None or eps == values["eps"])
+    # the modal channel: the transmissibility itself (no band) or a band-pass
+    assert tunable("lpv").settings(problem, {**values, "modal_channel": "transmissibility"}).modal_band_hz == ()
+    band = tunable("lpv").settings(problem, {**values, "modal_channel": "band", "modal_low_hz": 1.0,
+                                             "modal_high_hz": 12.0})
+    assert band.modal_band_hz == (1.0, 12.0)
+    # the tuned table holds the searched fields only, and it parses as a [design.lpv] table
+    from studio.settings import LPVSettings, settings_from_table
+    from studio.tuning.tunables import tuned_table
+
+    table = tuned_table(tunable("lpv"), problem, {**values, "modal_channel": "band"})
+    assert "modal_channel" not in table and "grid_points" not in table and table["rate_bound"] == s.rate_bound
+    assert settings_from_table(LPVSettings, table, "tuned").modal_band_hz == tuple(table["modal_band_hz"])
     space = SearchSpace((Parameter("n", 1, 9, integer=True), Parameter("c", choices=("a", "b", "c"))))
     assert space.decode([0.5, 0.99]) == {"n": 5, "c": "c"}
 
@@ -135,15 +147,16 @@ def test_a_failed_or_uncertified_design_is_an_infeasible_candidate(problem, toy_
     from studio.tuning.engine import suite_payload
 
     payload = suite_payload(toy_suite, problem)
-    p5 = dataclasses.replace(problem, design=dataclasses.replace(problem.design,
-                                                                 lpv=problem.design.lpv.replace(grid_points=5)))
-    values = lpv_values(p5.design.lpv)
-    # a back-off below the reconstruction slack cannot be certified: phase 2 is infeasible by construction
-    res = evaluate_candidate("lpv", p5, {**values, "backoff": 0.04}, payload, "median+q80")
+    values = lpv_values(problem.design.lpv)
+    # a back-off below the reconstruction slack cannot be certified: stage 2 is infeasible by construction
+    res = evaluate_candidate("lpv", problem, {**values, "backoff": 0.04}, payload, "median+q80")
     assert res["status"] == "design_failed" and not res["feasible"] and res["objective"] > INFEASIBLE
     assert res["closed_loops"] == 0
-    ok = evaluate_candidate("lpv", p5, values, payload, "median+q80")
+    ok = evaluate_candidate("lpv", problem, values, payload, "median+q80")
     assert ok["status"] == "ok" and ok["certificate"]["verified"]
+    cert = ok["certificate"]
+    assert cert["certified_rate_bound"] >= cert["requested_rate_bound"]
+    assert cert["controller_max_pole_rad_s"] <= 0.2 * np.pi / problem.sensors.dt
     assert ok["closed_loops"] == toy_suite.n_cases and len(ok["ratios"]) == toy_suite.n_cases
     assert all(math.isfinite(r) and 0.5 < r < 2.0 for r in ok["ratios"])
     # a certified design is scored by its statistic unless it breaks the drift constraints
@@ -152,9 +165,9 @@ def test_a_failed_or_uncertified_design_is_an_infeasible_candidate(problem, toy_
     # an unverified design is refused before any closed loop runs
     from studio.synthesis import design_lpv
 
-    design = design_lpv(p5, grid_points=5, verify=False)
+    design = design_lpv(problem, grid_points=5, verify=False)
     assert not design.verified
-    ctl, cert, status, message = build_candidate(_Unverified(design), p5, values)
+    ctl, cert, status, message = build_candidate(_Unverified(design), problem, values)
     assert ctl is None and status == "uncertified" and "not certified" in message
 
 
@@ -170,6 +183,42 @@ class _Unverified:
         from studio.tuning.tunables import certificate_of
 
         return certificate_of(problem, self.design)
+
+
+def test_a_design_that_reads_drift_and_velocity_is_certified_and_runs_batched(problem, toy_suite):
+    """The tuner's measurement choice: y = -(a2 + kd x_b + kv v_b). The design is certified on that
+    measured output, its controller reads the base drift as a third input, and the batched loop
+    (its parametric twin) is the simulated one."""
+    from studio.controllers.lpv import controller_for
+    from studio.metrics import case_metrics
+    from studio.simulation import simulate
+    from studio.simulation.batch import BatchCase, simulate_batch
+    from studio.synthesis import design_lpv
+
+    design = design_lpv(problem, drift_gain=-25.0, velocity_gain=-8.0)
+    assert design.verified and design.measurement == (-25.0, -8.0)
+    gp = design.plant_at(0.05)
+    own = design_lpv(problem, verify=False).plant_at(0.05)
+    assert not np.allclose(gp.y_true[0], own.y_true[0])   # the measurement blends drift and velocity in
+    ws = [i for i, n in enumerate(gp.state_names) if n.startswith("ws")]
+    assert ws and [own.state_names[i] for i in ws] == [gp.state_names[i] for i in ws]
+    np.testing.assert_allclose(gp.A[ws], own.A[ws], atol=1e-12)  # W_s still weighs the acceleration
+    ctl = controller_for(problem, design)
+    assert ctl.inputs == ("floor2_acc_m_s2", "base_vel_m_s", "base_disp_m")
+    m = toy_suite.motions[1]
+    batched = simulate_batch(problem, [BatchCase(m, ctl)])[0]
+    ref = case_metrics(simulate(problem, m, ctl), problem.structure.mass, [d.between for d in problem.dampers])
+    assert batched["peak_acc2_cm_s2"] == pytest.approx(ref["peak_acc2_cm_s2"], rel=1e-9)
+    assert batched["peak_drift_cm"] == pytest.approx(ref["peak_drift_cm"], rel=1e-9)
+
+
+def test_the_paper_design_keeps_the_papers_weights_under_a_tuned_table():
+    from studio.settings import LPV_MEASUREMENT_GAINS, LPV_WEIGHT_FIELDS, LPVSettings
+
+    tuned = LPVSettings(ws_gain=0.5, wu_gain=1e-3, drift_gain=-20.0, rate_bound=7.0)
+    paper = tuned.named("lpv_paper")
+    assert all(getattr(paper, f) == getattr(LPVSettings, f) for f in LPV_WEIGHT_FIELDS + LPV_MEASUREMENT_GAINS)
+    assert paper.rate_bound == 7.0 and paper.objective == "gamma"
 
 
 def test_cli_tune_writes_the_tuned_table_and_the_validation(problem, tmp_path, capsys):

@@ -64,11 +64,11 @@ def figure_voltage(problem: Problem, result: BoundResult, path: Path, passive: s
     ax1.set_ylabel("voltage [V]")
     ax1.set_title(f"{result.record} {result.pga_g:g} g: clairvoyant optimal voltage, drift <= "
                   f"{result.drift_limit_cm:.3f} cm ({reference or result.drift_reference})")
-    ax2.plot(t, rep["drift_base"] * CM, color="tab:blue", lw=0.8, label="base drift [cm]")
+    ax2.plot(t, rep[f"drift_{rep.stories[0]}"] * CM, color="tab:blue", lw=0.8, label="base drift [cm]")
     for s in (-1, 1):
         ax2.axhline(s * result.drift_limit_cm, color="tab:red", lw=0.6, ls="--")
     ax2b = ax2.twinx()
-    ax2b.plot(t, rep["damper_velocity"] * CM, color="tab:orange", lw=0.5, alpha=0.7)
+    ax2b.plot(t, rep[f"{rep.damper_names[0]}_velocity"] * CM, color="tab:orange", lw=0.5, alpha=0.7)
     ax2b.set_ylabel("base velocity [cm/s]", color="tab:orange")
     ax2.set_ylabel("base drift [cm]", color="tab:blue")
     ax3.plot(ref.time, ref[top] * CM, color="0.5", lw=0.7, label=passive)

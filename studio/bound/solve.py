@@ -176,7 +176,7 @@ class BoundResult:
         if self.objective != "peak":
             return float(self.time[-1])
         acc = np.abs(self.replay.outputs[_top_output(self.replay)]) * CM
-        drift = np.abs(self.replay.outputs["drift_base"]) * CM
+        drift = np.abs(self.replay.outputs[_first_drift(self.replay)]) * CM
         binding = (acc >= 0.99 * acc.max()) | (drift >= 0.99 * self.drift_limit_cm)
         return float(self.time[np.flatnonzero(binding)[-1]])
 
@@ -188,7 +188,7 @@ class BoundResult:
         median base speed (cm/s) at switches on (to ``v_max``) and off."""
         v, v_max, t = self.voltage, self.v_max, self.time
         low, high = v <= 0.01 * v_max, v >= 0.99 * v_max
-        speed = np.abs(self.replay.outputs["damper_velocity"]) * CM
+        speed = np.abs(self.replay.outputs[f"{self.replay.damper_names[0]}_velocity"]) * CM
         slides = speed > 0.1
         start = t[np.flatnonzero(slides)[0]] if slides.any() else t[-1]
         window = (t >= start) & (t <= self.decisive_until_s)
@@ -274,6 +274,12 @@ def _top_output(result: SimulationResult) -> str:
     return [k for k in result.outputs if k.startswith("acc_")][-1]
 
 
+def _first_drift(result: SimulationResult) -> str:
+    """The output of the lowest drift (the base drift of a base-isolated building), the one the
+    transcription limits."""
+    return f"drift_{result.stories[0]}"
+
+
 def _motion(problem: Problem, record: str | GroundMotion, pga_g: float, time_scale: float | None) -> GroundMotion:
     m = prepare_motion(problem, record, pga_g, time_scale)
     dt = problem.sensors.dt
@@ -336,6 +342,7 @@ def semi_active_bound(problem: Problem, record: str | GroundMotion, pga_g: float
     if objective is not None:
         settings = replace(settings, transcription=replace(settings.transcription, objective=objective))
     metric = OBJECTIVE_METRIC[settings.objective]
+    problem.single_damper("the performance bound")
     if problem.damper.model not in ("modified-bingham", "bingham"):
         raise StudioInputError(f"the bound needs a Bingham-type damper (smoothed Coulomb term); "
                                f"the problem's is {problem.damper.model!r}")

@@ -11,10 +11,10 @@ import argparse
 import sys
 
 from studio import __version__
-from studio.cli import bound, codegen, core, design, identify, sweep, tune
+from studio.cli import bound, check, codegen, core, design, identify, sweep, tune
 from studio.errors import StudioError
 
-COMMAND_MODULES = (core, identify, design, codegen, sweep, bound, tune)
+COMMAND_MODULES = (core, check, identify, design, codegen, sweep, bound, tune)
 
 
 class OneLineErrors(argparse.ArgumentParser):

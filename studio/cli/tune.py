@@ -79,9 +79,7 @@ def toml_table(name: str, table: dict) -> str:
             return '"' + v.replace('"', '\\"') + '"'
         if isinstance(v, (list, tuple)):
             return "[" + ", ".join(fmt(x) for x in v) + "]"
-        if isinstance(v, float):
-            return repr(float(f"{v:.6g}"))
-        return repr(v)
+        return repr(float(v)) if isinstance(v, float) else repr(v)  # every digit: the design the tuner scored
     return f"[design.{name}]\n" + "".join(f"{k} = {fmt(v)}\n" for k, v in table.items())
 
 

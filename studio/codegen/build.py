@@ -172,7 +172,8 @@ class GeneratedController:
     """Generated C loaded through ctypes, as a studio controller.
 
     It ``reads`` :data:`~studio.controllers.base.RAW`: :meth:`step` takes the raw channels in the order of the manifest's
-    inputs (:data:`studio.models.sensors.RAW_NAMES`), SI units, and returns the voltage (V). After each
+    inputs (the problem's raw channels; the paper's :data:`studio.models.sensors.RAW_NAMES`), SI units, and returns
+    the voltage (V). After each
     step ``fault_code`` holds the sample's fault bits; ``fault`` is True once any sample since
     :meth:`reset` was faulty (``fault_latched`` its bits, ``fault_count`` how many).
     """
@@ -195,8 +196,11 @@ class GeneratedController:
         class Measurements(ctypes.Structure):
             _fields_ = [(ch["name"], creal) for ch in self.manifest["inputs"]]
 
+        self.n_outputs = int(self.manifest.get("n_outputs", 1))
+        extra = [("voltages_v", creal * self.n_outputs)] if self.n_outputs > 1 else []
+
         class Outputs(ctypes.Structure):
-            _fields_ = [("voltage_v", creal), ("fault", ctypes.c_uint)]
+            _fields_ = [("voltage_v", creal), *extra, ("fault", ctypes.c_uint)]
 
         dll = ctypes.CDLL(str(self.library))
         self._dll = dll
@@ -251,12 +255,16 @@ class GeneratedController:
         if code:
             self.fault_latched |= code
             self.fault_count += 1
+        if self.n_outputs > 1:
+            return np.array(self._out.voltages_v[:self.n_outputs], dtype=float)
         return float(self._out.voltage_v)
 
     def run(self, raw: np.ndarray) -> np.ndarray:
-        """Voltages (V) for raw channels (n_inputs x N), from the current state."""
+        """Voltages (V) for raw channels (n_inputs x N), from the current state (outputs x N for
+        several dampers)."""
         raw = np.asarray(raw, dtype=float)
-        return np.array([self.step(raw[:, k]) for k in range(raw.shape[1])])
+        v = np.array([self.step(raw[:, k]) for k in range(raw.shape[1])])
+        return v.T if v.ndim == 2 else v
 
 
 

@@ -7,7 +7,9 @@ A :class:`Program` is the description of one controller step:
 * ``states``: named state blocks with initial values (fields of ``<name>_state``);
 * ``calls``: CasADi Functions evaluated in order, their inputs and outputs named buffers: ``raw``,
   a state block (its current value) or any earlier call's output (a temporary);
-* ``output``: the buffer holding the scalar command, saturated to ``output_range``.
+* ``output``: the buffer holding the command (one entry per damper), saturated to ``output_range``
+  (its upper end one number, or one per entry); several entries also fill ``voltages_v[]`` of the
+  outputs struct (``voltage_v`` is the first).
 
 A state block ``s`` is committed from the buffer ``s_next`` once every call returned 0 and every
 ``*_next`` buffer and the output are finite; otherwise the step outputs 0, sets fault bits and
@@ -111,7 +113,7 @@ class Program:
     states: tuple[StateBlock, ...]
     calls: tuple[Call, ...]
     output: str = "v"
-    output_range: tuple[float, float] = (0.0, 8.0)
+    output_range: tuple = (0.0, 8.0)
     title: str = "generated controller"
     description: tuple[str, ...] = ()
     sample_rate_hz: float = 500.0
@@ -425,12 +427,37 @@ def _check_program(p: Program) -> dict[str, int]:
         if b.size and sizes[f"{b.name}_next"] != b.size:
             raise StudioInputError(f"{where}: {b.name}_next has {sizes[f'{b.name}_next']} entries, state block "
                                    f"{b.name!r} has {b.size}")
-    if sizes.get(p.output) != 1:
-        raise StudioInputError(f"{where}: output buffer {p.output!r} must be written by a call and have 1 entry")
+    k = sizes.get(p.output, 0)
+    if k < 1:
+        raise StudioInputError(f"{where}: output buffer {p.output!r} must be written by a call and have an entry")
     lo, hi = p.output_range
-    if not (np.isfinite(lo) and np.isfinite(hi) and lo <= 0.0 <= hi):
+    his = np.atleast_1d(np.asarray(hi, dtype=float))
+    if his.size not in (1, k):
+        raise StudioInputError(f"{where}: output_range has {his.size} upper ends, the output {k} entries")
+    if not (np.isfinite(lo) and np.all(np.isfinite(his)) and lo <= 0.0 and np.all(his >= 0.0)):
         raise StudioInputError(f"{where}: output_range {p.output_range} must be finite and contain 0 (the safe value)")
     return sizes
+
+
+def _output_code(p: Program, sizes: dict, name: str, NAME: str) -> dict[str, str]:
+    """The C of a command with several entries: the ``voltages_v`` field and its saturated store
+    (empty for one entry: the template's ``voltage_v`` alone)."""
+    k = sizes[p.output]
+    if k == 1:
+        return {"extra_output_fields": "", "extra_output_store": "", "output_constants": ""}
+    his = np.broadcast_to(np.atleast_1d(np.asarray(p.output_range[1], dtype=float)), (k,))
+    field = (f"  {name}_real voltages_v[{k}]; /* every damper's command (V), each within [{NAME}_V_MIN, its "
+             f"{name}_v_max]; 0 on a fault */")
+    store = "\n".join([
+        f"  for (i = 0; i < {k}; ++i) {{",
+        f"    {name}_real vi = fault == 0u ? st->work.{p.output}[i] : {NAME}_LIT(0.0);",
+        f"    if (vi < {NAME}_V_MIN) vi = {NAME}_V_MIN;",
+        f"    if (vi > {name}_v_max[i]) vi = {name}_v_max[i];",
+        "    out->voltages_v[i] = vi;",
+        "  }",
+        "  out->voltage_v = out->voltages_v[0];"])
+    const = f"static const {name}_real {name}_v_max[{k}] = {_c_array(his, NAME)};"
+    return {"extra_output_fields": "\n" + field, "extra_output_store": "\n" + store, "output_constants": "\n" + const}
 
 
 def emit_program(program: Program, out_dir: str | Path, real: str = "double", strict: bool = True) -> GeneratedCode:
@@ -564,7 +591,10 @@ def emit_program(program: Program, out_dir: str | Path, real: str = "double", st
 
     from studio import __version__
 
-    lo, hi = (float(x) for x in p.output_range)
+    lo = float(p.output_range[0])
+    his = np.atleast_1d(np.asarray(p.output_range[1], dtype=float))
+    hi = float(np.max(his))
+    outputs = _output_code(p, sizes, name, NAME)
     common = {"name": name, "NAME": NAME, "real": real, "studio_version": __version__,
               "casadi_version": ca.__version__, "design_hash": "@design_hash@",
               "sample_rate_hz": repr(float(p.sample_rate_hz)), "v_lo": _c_number(lo, NAME), "v_hi": _c_number(hi, NAME),
@@ -575,8 +605,11 @@ def emit_program(program: Program, out_dir: str | Path, real: str = "double", st
     desc = "\n".join(f" * {line}".rstrip() for line in p.description) or " *"
     header = _render(_template("header.h"), {**common, "description": desc, "measurement_fields": meas_fields,
                                              "state_fields": state_fields or f"  char {name}_no_state; /* no state */",
-                                             "work_fields": "\n".join(work_fields)})
-    source = _render(_template("source.c"), {**common, "constants": "\n".join(constants), "init_body": "\n".join(init)
+                                             "work_fields": "\n".join(work_fields),
+                                             "extra_output_fields": outputs["extra_output_fields"]})
+    source = _render(_template("source.c"), {**common, "constants": "\n".join(constants) + outputs["output_constants"],
+                                             "extra_output_store": outputs["extra_output_store"],
+                                             "init_body": "\n".join(init)
                                              or "  (void)st;", "read_inputs": read_inputs, "calls": "\n".join(calls),
                                              "finite_checks": finite, "commit": commit or "    /* no state */",
                                              "output": p.output, "get_state": "\n".join(get_state)})
@@ -622,7 +655,8 @@ def emit_program(program: Program, out_dir: str | Path, real: str = "double", st
         "inputs": [{"name": ch.name, "limit": ch.limit if math.isfinite(ch.limit) else None, "doc": ch.doc}
                    for ch in p.inputs],
         "states": [{"name": b.name, "size": b.size, "slice": offsets[b.name], "doc": b.doc} for b in p.states],
-        "n_states": p.n_states, "output": p.output, "output_range": [lo, hi], "sample_rate_hz": float(p.sample_rate_hz),
+        "n_states": p.n_states, "output": p.output, "n_outputs": int(sizes[p.output]),
+        "output_range": [lo, hi if his.size == 1 else his.tolist()], "sample_rate_hz": float(p.sample_rate_hz),
         "functions": [{"name": entry[id(c)], "label": lb, "class": "kernel" if c.kernel else f.class_name(),
                        "sz_arg": f.sz_arg(), "sz_res": f.sz_res(), "sz_iw": f.sz_iw(), "sz_w": f.sz_w(),
                        "n_nodes": int(f.n_nodes())}

@@ -4,8 +4,11 @@ From a synthesised design (:class:`studio.synthesis.LPVDesign`, continuous-time 
 matrices ``A_K(rho), B_K(rho), C_K(rho), D_K(rho)`` from ``y = -(absolute 2nd-floor
 acceleration)`` in m/s^2 to the voltage in V) to a discrete controller:
 
-* **Scheduling.** ``rho`` is the measured base velocity (filtered differentiation of the laser
-  base displacement, :mod:`studio.models.sensors`), clipped to the design range.
+* **Scheduling.** ``rho`` is the measured damper velocity (the paper's: filtered differentiation
+  of the laser base displacement, :mod:`studio.models.sensors`), clipped to the design range.
+  The controller reads two measurements (``inputs``): the top-floor acceleration and ``rho``;
+  it is for one damper (several would need one scheduling velocity and one voltage each: a
+  multi-parameter, multi-input LPV synthesis, see ``docs/synthesis.md``).
 * **Discretisation.** Each grid point's controller is discretised with the bilinear (Tustin)
   transform at the sampling period, which maps stable to stable and keeps the frequency
   response within ``(omega T)^2 / 12`` below the Nyquist frequency (1.3 % at the third mode,
@@ -38,26 +41,22 @@ import scipy.linalg
 
 from studio.controllers.base import CasadiController
 from studio.errors import StudioInputError
-from studio.models.sensors import MEASUREMENT_NAMES, N_MEAS
+from studio.models.sensors import MEASUREMENT_NAMES
+from studio.synthesis.sampled import tustin  # the runtime's discretisation, as the verification's sampled loop
 
 ZERO_VELOCITY_THRESHOLD = 2.0e-3  # m/s
 #: Points a side of the former fixed table grid (:func:`scheduling_grid`), for ``grid_points``
 RUNTIME_GRID_POINTS = 41
-ACC2 = MEASUREMENT_NAMES.index("floor2_acc_m_s2")
-RHO = MEASUREMENT_NAMES.index("base_vel_m_s")
-BASE_DISP = MEASUREMENT_NAMES.index("base_disp_m")
-
-
-def tustin(A, B, C, D, dt):
-    """Bilinear discretisation of ``(A, B, C, D)`` with period ``dt`` (s)."""
-    n = A.shape[0]
-    I = np.eye(n)
-    Minv = np.linalg.inv(I - dt / 2 * A)
-    Ad = Minv @ (I + dt / 2 * A)
-    Bd = Minv @ B * dt
-    Cd = C @ Minv
-    Dd = D + C @ Minv @ B * dt / 2
-    return Ad, Bd, Cd, Dd
+#: the step's inputs, in order: the measured output (absolute top-floor acceleration) and the
+#: scheduling parameter (the damper velocity)
+ACC2, RHO = 0, 1
+N_INPUTS = 2
+#: the paper's names of those two measurements
+PAPER_INPUTS = ("floor2_acc_m_s2", "base_vel_m_s")
+#: a design that blends the damper's displacement into its measured output (``drift_gain``,
+#: :class:`studio.settings.LPVSettings`) reads it as a third input; the paper's name of it
+DISP = 2
+PAPER_DISP = "base_disp_m"
 
 
 def antiwindup_gain(Ad, Cd, weight: float = 1.0) -> np.ndarray:
@@ -94,6 +93,11 @@ class LPVRuntime:
     rate_bound: float = float("inf")     # m/s^2, the design's bound on |d rho/dt|
     #: (drift_gain, velocity_gain): the controller's input is ``y = -(a2 + kd x_b + kv v_b)``
     measurement: tuple = (0.0, 0.0)
+
+    @property
+    def n_inputs(self) -> int:
+        """The step's inputs: ``[a_top, rho]``, and ``x_b`` if the design reads the displacement."""
+        return N_INPUTS + (1 if self.measurement[0] != 0.0 else 0)
 
     @property
     def n_states(self) -> int:
@@ -362,22 +366,35 @@ def interpolated(runtime: LPVRuntime, rho):
 
 
 def table_function(runtime: LPVRuntime, name: str = "lpv_tables_at") -> ca.Function:
-    """``meas -> tables``: the packed ``[vec Ad, vec Bd, vec Cd, vec Dd, vec L]`` at the measured rho."""
-    meas = ca.SX.sym("meas", N_MEAS)
+    """``meas -> tables``: the packed ``[vec Ad, vec Bd, vec Cd, vec Dd, vec L]`` at the measured
+    rho (``meas = [a_top, rho]``, the controller's two inputs)."""
+    meas = ca.SX.sym("meas", runtime.n_inputs)
     return ca.Function(name, [meas], [_lookup(runtime, meas[RHO])], ["meas"], ["tables"])
+
+
+def measured_output(meas, drift_gain, velocity_gain):
+    """The design's measured output from the step's inputs ``[a_top, rho, (x_b)]``:
+    ``-(a_top + drift_gain x_b + velocity_gain rho)`` (numbers or CasADi symbols; the gains'
+    terms are left out where they are the number 0, so the paper's design is ``-a_top`` itself)."""
+    y = -meas[ACC2]
+    if not (isinstance(drift_gain, (int, float)) and drift_gain == 0.0):
+        y = y - drift_gain * meas[DISP]
+    if not (isinstance(velocity_gain, (int, float)) and velocity_gain == 0.0):
+        y = y - velocity_gain * meas[RHO]
+    return y
 
 
 def update_function(runtime: LPVRuntime, name: str = "lpv_update") -> ca.Function:
     """``(xc, meas, tables) -> (xc_next, v)``: output, saturation, zero-velocity rule, anti-windup."""
     n = runtime.n_states
     xc = ca.SX.sym("xc", n)
-    meas = ca.SX.sym("meas", N_MEAS)
+    meas = ca.SX.sym("meas", runtime.n_inputs)
     flat = ca.SX.sym("tables", n * n + 3 * n + 1)
     rho = meas[RHO]
     kd, kv = runtime.measurement
     # the design's measured output: minus the absolute 2nd-floor acceleration (plus, if the design
     # reads them, the base drift and velocity)
-    y = -meas[ACC2] - kd * meas[BASE_DISP] - kv * meas[RHO]
+    y = measured_output(meas, kd, kv)
     Ad, Bd, Cd, Dd, L = _unpack(runtime, flat)
     u = ca.mtimes(Cd, xc) + Dd * y
     v = ca.if_else(ca.fabs(rho) < runtime.zero_velocity_threshold, 0.0, ca.fmin(ca.fmax(u, 0.0), runtime.v_max))
@@ -470,20 +487,31 @@ def _float_literal(v: float) -> str:
 
 
 def step_function(runtime: LPVRuntime, name: str = "lpv_step") -> ca.Function:
-    """``(xc, meas) -> (xc_next, v)``: schedule, output, saturation, zero-velocity rule, anti-windup
-    (:func:`update_function` of :func:`table_function`, inlined)."""
+    """``(xc, [a_top, rho]) -> (xc_next, v)``: schedule, output, saturation, zero-velocity rule,
+    anti-windup (:func:`update_function` of :func:`table_function`, inlined); its inputs are the
+    absolute top-floor acceleration (m/s^2) and the measured damper velocity (m/s)."""
     xc = ca.SX.sym("xc", runtime.n_states)
-    meas = ca.SX.sym("meas", N_MEAS)
+    meas = ca.SX.sym("meas", runtime.n_inputs)
     x_next, v = update_function(runtime)(xc, meas, table_function(runtime)(meas))
     return ca.Function(name, [xc, meas], [x_next, v], ["xc", "meas"], ["xc_next", "v"])
 
 
 class LPVController(CasadiController):
-    """The gain-scheduled LPV controller as a compiled-simulator controller."""
+    """The gain-scheduled LPV controller as a compiled-simulator controller.
 
-    def __init__(self, runtime: LPVRuntime, name: str = "lpv"):
+    ``inputs``: the names of its two measurements, the absolute top-floor acceleration and the
+    damper velocity (default: the paper's); ``measurements``: the problem's measurement names;
+    ``design_verified``: whether its design earned the rate-bounded certificate (``lpv_paper``
+    runs without it, for comparison; the case rows say so)."""
+
+    def __init__(self, runtime: LPVRuntime, name: str = "lpv", inputs=None, measurements=None,
+                 design_verified: bool = True):
+        if inputs is None:
+            inputs = PAPER_INPUTS + ((PAPER_DISP,) if runtime.n_inputs > N_INPUTS else ())
         self.runtime = runtime
-        super().__init__(name, step_function(runtime, f"{name}_step"), np.zeros(runtime.n_states))
+        self.design_verified = bool(design_verified)
+        super().__init__(name, step_function(runtime, f"{name}_step"), np.zeros(runtime.n_states), inputs=inputs,
+                         measurements=measurements if measurements is not None else MEASUREMENT_NAMES)
         values = _packed(runtime)
         kernel = table_kernel(runtime) if np.array_equal(values.astype(TABLE_DTYPE).astype(float), values) else None
         #: the step for studio.codegen: the table look-up (loop C with float tables), then the update
@@ -494,10 +522,12 @@ class LPVController(CasadiController):
     @property
     def scheduling(self) -> dict:
         """What the design assumed of its scheduling parameter: the measurement it is
-        (``channel``, an index into :data:`MEASUREMENT_NAMES`), its range ``rho_max`` (m/s) and
-        ``rate_bound`` (m/s^2); the case runner checks a run against them."""
-        return {"channel": RHO, "rho_max": float(np.max(np.abs(self.runtime.rho_grid))),
-                "rate_bound": self.runtime.rate_bound}
+        (``channel``, an index into the problem's measurements ``self.measurements``, and its
+        name ``channel_name``), its range ``rho_max`` (m/s) and ``rate_bound`` (m/s^2); the case
+        runner checks a run against them."""
+        name = self.inputs[RHO] if self.inputs is not None else MEASUREMENT_NAMES[-1]
+        return {"channel": list(self.measurements).index(name), "channel_name": name,
+                "rho_max": float(np.max(np.abs(self.runtime.rho_grid))), "rate_bound": self.runtime.rate_bound}
 
 
 def interpolation_error(design, runtime: LPVRuntime, factor: int = 10) -> dict:
@@ -533,29 +563,79 @@ def load_design(path: str | Path):
     return LPVDesign.load(Path(path))  # a missing or malformed file raises StudioInputError
 
 
-def default_design(problem):
-    """The problem's LPV design with the documented default procedure (cached per problem in
-    memory and on disk, :mod:`studio.controllers.design_cache`)."""
+def default_design(problem, name: str = "lpv"):
+    """The problem's named LPV design (``lpv``: its ``[design.lpv]``, the studio's procedure;
+    ``lpv_paper``: the paper's literal procedure, :meth:`studio.settings.LPVSettings.paper`),
+    cached per problem in memory and on disk (:mod:`studio.controllers.design_cache`; only
+    verified designs are stored on disk)."""
     from studio.controllers.design_cache import lpv_design
 
-    key = problem.fingerprint()
+    key = (name, problem.fingerprint())
     if key not in _DESIGNS:
-        _DESIGNS[key] = lpv_design(problem)[0]
+        own = problem.design.lpv
+        named = own.named(name)
+        changed = {f: getattr(named, f) for f in own.__dataclass_fields__ if getattr(named, f) != getattr(own, f)}
+        _DESIGNS[key] = lpv_design(problem, **changed)[0]
     return _DESIGNS[key]
+
+
+def required_inputs(problem, who: str = "lpv", displacement: bool = False) -> tuple[str, ...]:
+    """The names of the LPV controller's measurements in ``problem``: the absolute acceleration
+    of the top level and the velocity of the (one) damper, and with ``displacement`` (a design
+    that reads it, ``drift_gain``) the damper's displacement; a clear error when the problem has
+    several dampers or lacks a channel."""
+    damper = problem.single_damper(f"the LPV controller {who!r}")
+    top = problem.structure.n_dof - 1
+    acc = problem.sensors.channel("acceleration", top)
+    vel = problem.sensors.velocity_of(0)
+    missing = []
+    if acc is None:
+        missing.append(f"the absolute acceleration of the top level {problem.structure.levels[top]!r} (a channel "
+                       f"measure = \"acceleration\", at = \"{problem.structure.levels[top]}\")")
+    if vel is None:
+        missing.append(f"the velocity of damper {damper.name!r} (a displacement channel at each end it does not share "
+                       "with the ground, or a damper-displacement channel)")
+    disp = None
+    if displacement:
+        i, j = damper.between if damper.between is not None else (None, None)
+        disp = problem.sensors.channel("damper-displacement", 0) or (
+            problem.sensors.channel("displacement", j - 1) if i == 0 else None)
+        if disp is None:
+            missing.append(f"the displacement of damper {damper.name!r} (its design reads it: drift_gain; a "
+                           "damper-displacement channel, or a displacement channel where it meets the ground)")
+    if missing:
+        raise StudioInputError(f"{problem.source or 'problem'} [sensors]: controller {who!r} needs "
+                               + " and ".join(missing))
+    return (acc, vel) + ((disp,) if displacement else ())
 
 
 _RUNTIMES: dict[tuple, tuple] = {}
 
 
-def controller_for(problem, design=None, antiwindup: bool = True, name: str = "lpv") -> LPVController:
-    design = design if design is not None else default_design(problem)
-    if not getattr(design.verification, "verified", False):
-        raise StudioInputError("the LPV design is not verified: refusing to run it")
+def controller_for(problem, design=None, antiwindup: bool = True, name: str = "lpv", design_name: str = "lpv",
+                   allow_uncertified: bool = False) -> LPVController:
+    """The runtime controller of ``design`` (default: the problem's named design ``design_name``).
+
+    A design must be verified; ``allow_uncertified`` (the paper's literal design, run for
+    comparison) accepts one whose rate-bounded certificate fails as long as every frozen loop
+    (continuous and sampled) is stable within ``gamma``, and says so on stderr.
+    """
+    import sys
+
+    design = design if design is not None else default_design(problem, design_name)
+    inputs = required_inputs(problem, name, displacement=getattr(design, "measurement", (0.0, 0.0))[0] != 0.0)
+    v = design.verification
+    verified = bool(getattr(v, "verified", False))
+    if not verified:
+        if not (allow_uncertified and getattr(v, "frozen_ok", False)):
+            raise StudioInputError("the LPV design is not verified: refusing to run it")
+        print(f"{name}: running an uncertified design for comparison ({'; '.join(v.messages)})", file=sys.stderr)
     key = (id(design), problem.sensors.dt, problem.damper.v_max, antiwindup)
     if key not in _RUNTIMES or _RUNTIMES[key][0] is not design:  # building the error-bounded grid takes seconds
         _RUNTIMES[key] = (design, runtime_from_design(design, problem.sensors.dt, problem.damper.v_max,
                                                       antiwindup=antiwindup))
-    return LPVController(_RUNTIMES[key][1], name)
+    return LPVController(_RUNTIMES[key][1], name, inputs=inputs, measurements=problem.sensors.measurement_names,
+                         design_verified=verified)
 
 
 def from_spec(problem, arg: str | None) -> LPVController:
@@ -566,3 +646,11 @@ def from_spec(problem, arg: str | None) -> LPVController:
 def from_spec_no_aw(problem, arg: str | None) -> LPVController:
     """``lpv_no_aw[:FILE]``: the same without anti-windup."""
     return controller_for(problem, load_design(arg) if arg else None, antiwindup=False, name="lpv_no_aw")
+
+
+def from_spec_paper(problem, arg: str | None) -> LPVController:
+    """``lpv_paper``: the paper's literal procedure (uncertified: run for comparison only)."""
+    if arg:
+        raise StudioInputError(f"controller 'lpv_paper' takes no argument, got {arg!r} (its designs cannot be saved: "
+                               "they do not earn the certificate)")
+    return controller_for(problem, name="lpv_paper", design_name="lpv_paper", allow_uncertified=True)

@@ -6,7 +6,6 @@ import casadi as ca
 import numpy as np
 
 from studio.controllers.base import CasadiController, PythonController
-from studio.models.sensors import N_MEAS
 
 
 class SineVoltage(CasadiController):
@@ -19,10 +18,10 @@ class SineVoltage(CasadiController):
     def __init__(self, frequency_hz: float, offset_v: float, amplitude_v: float, dt: float):
         self.frequency_hz, self.offset_v, self.amplitude_v = float(frequency_hz), float(offset_v), float(amplitude_v)
         t = ca.SX.sym("t")
-        meas = ca.SX.sym("meas", N_MEAS)
+        meas = ca.SX.sym("meas", 0)
         v = offset_v + amplitude_v * ca.sin(2 * np.pi * frequency_hz * t)
         f = ca.Function("sine_voltage_step", [t, meas], [t + dt, v], ["xc", "meas"], ["xc_next", "v"])
-        super().__init__(f"sine:{frequency_hz:g}Hz", f, [0.0])
+        super().__init__(f"sine:{frequency_hz:g}Hz", f, [0.0], inputs=())
 
 
 class VoltageSchedule(PythonController):

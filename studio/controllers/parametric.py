@@ -14,11 +14,10 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from studio.controllers.base import CasadiController
-from studio.controllers.clipped_optimal import ClippedOptimal
-from studio.controllers.lpv import ACC2, BASE_DISP, RHO, LPVController, _mirror_pattern, _packed
+from studio.controllers.base import CasadiController, voltages
+from studio.controllers.clipped_optimal import STEP_MATRICES, ClippedOptimal, step_expressions
+from studio.controllers.lpv import DISP, N_INPUTS, RHO, LPVController, _mirror_pattern, _packed, measured_output
 from studio.controllers.passive import Passive
-from studio.models.sensors import N_MEAS
 
 
 class ParametricController(CasadiController):
@@ -26,18 +25,19 @@ class ParametricController(CasadiController):
     ``parameters`` as an input; ``family`` names the step function shared by its family."""
 
     def __init__(self, name: str, step_function: ca.Function, x0, parameters, kind: str | None = None,
-                 family: tuple = (), damper: bool = True):
+                 family: tuple = (), damper: bool = True, inputs=None, measurements=None):
         self.parameters = np.asarray(parameters, dtype=float).reshape(-1)
         if step_function.n_in() != 3 or step_function.size1_in(2) != self.parameters.size:
             raise ValueError(f"controller {name}: a parametric step function takes (xc, meas, p[{self.parameters.size}])")
         self.family = family
         self.damper = damper
-        super().__init__(name, step_function, x0, kind=kind)
+        super().__init__(name, step_function, x0, kind=kind, inputs=inputs, measurements=measurements)
 
-    def step(self, measurements) -> float:
-        x_next, v = self.step_function(self._x, np.asarray(measurements, dtype=float), self.parameters)
+    def step(self, measurements) -> float | np.ndarray:
+        x_next, v = self.step_function(self._x, self.select(np.asarray(measurements, dtype=float).ravel()),
+                                       self.parameters)
         self._x = np.asarray(x_next).reshape(-1)
-        return float(v)
+        return voltages(v)
 
 
 _FAMILIES: dict[tuple, ca.Function] = {}
@@ -48,19 +48,19 @@ _FAMILIES: dict[tuple, ca.Function] = {}
 GRID_BUCKET = 16
 
 
-def lpv_family_step(n_states: int, n_grid: int) -> ca.Function:
-    """The step function of every LPV runtime with ``n_states`` states and at most ``n_grid``
-    table points (the same sample as :func:`studio.controllers.lpv.step_function`, mirrored or
-    not), ``p = [grid (n_grid), packed tables (n_grid x m, row-major), signs (m), mirrored,
-    r_lo, r_hi, v_max, zero-velocity threshold, drift gain, velocity gain]``: ``signs`` are the
-    factors (+-1) of the mirror pattern, ``r_lo``/``r_hi`` the ends of the real grid (the table
-    is padded beyond ``r_hi``)."""
-    key = ("lpv", n_states, n_grid)
+def lpv_family_step(n_states: int, n_grid: int, n_inputs: int = N_INPUTS) -> ca.Function:
+    """The step function of every LPV runtime with ``n_states`` states, at most ``n_grid``
+    table points and ``n_inputs`` inputs (the same sample as
+    :func:`studio.controllers.lpv.step_function`, mirrored or not), ``p = [grid (n_grid), packed
+    tables (n_grid x m, row-major), signs (m), mirrored, r_lo, r_hi, v_max, zero-velocity
+    threshold, drift gain, velocity gain]``: ``signs`` are the factors (+-1) of the mirror
+    pattern, ``r_lo``/``r_hi`` the ends of the real grid (the table is padded beyond ``r_hi``)."""
+    key = ("lpv", n_states, n_grid, n_inputs)
     if key not in _FAMILIES:
         n = n_states
         m = n * n + 3 * n + 1
         xc = ca.SX.sym("xc", n)
-        meas = ca.SX.sym("meas", N_MEAS)
+        meas = ca.SX.sym("meas", n_inputs)
         p = ca.SX.sym("p", n_grid + n_grid * m + m + 7)
         grid, table = p[:n_grid], p[n_grid:n_grid + n_grid * m]
         signs = p[n_grid + n_grid * m:n_grid + n_grid * m + m]
@@ -77,23 +77,25 @@ def lpv_family_step(n_states: int, n_grid: int) -> ca.Function:
             parts.append(ca.reshape(flat[k:k + rows * cols], rows, cols))
             k += rows * cols
         Ad, Bd, Cd, Dd, L = parts
-        y = -meas[ACC2] - kd * meas[BASE_DISP] - kv * meas[RHO]
+        y = measured_output(meas, kd if n_inputs > DISP else 0.0, kv)
         u = ca.mtimes(Cd, xc) + Dd * y
         v = ca.if_else(ca.fabs(rho) < threshold, 0.0, ca.fmin(ca.fmax(u, 0.0), v_max))
         x_next = ca.mtimes(Ad, xc) + Bd * y + L * (v - u)
-        _FAMILIES[key] = ca.Function(f"lpv_p{n}_{n_grid}_step", [xc, meas, p], [x_next, v], ["xc", "meas", "p"],
-                                     ["xc_next", "v"])
+        _FAMILIES[key] = ca.Function(f"lpv_p{n}_{n_grid}_{n_inputs}_step", [xc, meas, p], [x_next, v],
+                                     ["xc", "meas", "p"], ["xc_next", "v"])
     return _FAMILIES[key]
 
 
-def passive_family_step() -> ca.Function:
-    """``(xc[0], meas, p[1]) -> (xc, p)``: the constant voltage ``p`` (V)."""
-    key = ("passive",)
+def passive_family_step(n_dampers: int = 1) -> ca.Function:
+    """``(xc[0], [], p[n_dampers]) -> (xc, p)``: the constant voltages ``p`` (V); it reads no
+    measurement."""
+    key = ("passive", n_dampers)
     if key not in _FAMILIES:
         xc = ca.SX.sym("xc", 0)
-        meas = ca.SX.sym("meas", N_MEAS)
-        p = ca.SX.sym("p", 1)
-        _FAMILIES[key] = ca.Function("passive_p_step", [xc, meas, p], [xc, p], ["xc", "meas", "p"], ["xc_next", "v"])
+        meas = ca.SX.sym("meas", 0)
+        p = ca.SX.sym("p", n_dampers)
+        _FAMILIES[key] = ca.Function(f"passive_p{n_dampers}_step", [xc, meas, p], [xc, p], ["xc", "meas", "p"],
+                                     ["xc_next", "v"])
     return _FAMILIES[key]
 
 
@@ -117,69 +119,55 @@ def padded_size(n: int) -> int:
 
 
 def parametric(controller):
-    """The parametric twin of an LPV, passive or clipped-optimal controller (same name, kind and damper); any
-    other controller is returned as it is."""
+    """The parametric twin of an LPV, passive or clipped-optimal controller (same name, kind,
+    inputs and damper); any other controller is returned as it is."""
     if isinstance(controller, ParametricController):
         return controller
     if isinstance(controller, LPVController):
         rt = controller.runtime
         g = padded_size(rt.rho_grid.size)
-        return ParametricController(controller.name, lpv_family_step(rt.n_states, g), np.zeros(rt.n_states),
-                                    lpv_parameters(rt, g), kind=controller.kind, family=("lpv", rt.n_states, g))
+        return ParametricController(controller.name, lpv_family_step(rt.n_states, g, rt.n_inputs),
+                                    np.zeros(rt.n_states), lpv_parameters(rt, g), kind=controller.kind,
+                                    family=("lpv", rt.n_states, g, rt.n_inputs), inputs=controller.inputs,
+                                    measurements=controller.measurements)
     if isinstance(controller, Passive):
-        return ParametricController(controller.name, passive_family_step(), [], [controller.voltage_v],
-                                    kind=controller.kind, family=("passive",), damper=controller.damper)
+        v = np.asarray(controller.voltages_v, dtype=float)
+        return ParametricController(controller.name, passive_family_step(v.size), [], v, kind=controller.kind,
+                                    family=("passive", v.size), damper=controller.damper, inputs=controller.inputs,
+                                    measurements=controller.measurements)
     if isinstance(controller, ClippedOptimal):
         f, key = clipped_optimal_family_step(controller.design)
         return ParametricController(controller.name, f, controller.x0, clipped_optimal_parameters(controller.design),
-                                    kind=controller.kind, family=key)
+                                    kind=controller.kind, family=key, inputs=controller.inputs,
+                                    measurements=controller.measurements)
     return controller
 
 
-def clipped_optimal_family_step(design) -> ca.Function:
-    """The step function of every clipped-optimal design with the same sizes, damper model,
-    velocity source and force estimate as ``design``; ``p = [vec H, vec M, vec K, vec A,
-    B_interval, B_measured, D_measured, v_max]`` (column-major, the same sample as
+def clipped_optimal_family_step(design):
+    """The step function of every clipped-optimal design with the same sizes, inputs, damper
+    models, velocity source and force estimate as ``design``, and its family key; ``p`` holds the
+    matrices :data:`~studio.controllers.clipped_optimal.STEP_MATRICES` (column-major) and the
+    dampers' ``v_max`` (the same sample as
     :func:`studio.controllers.clipped_optimal.step_expressions`)."""
-    from studio.models.sensors import N_RAW
-
-    damper = design.damper()
-    nz, ns = design.n_estimator, design.n_structure
-    key = ("clipped_optimal", nz, ns, design.velocity_source, design.force_estimate, type(damper).__name__,
-           tuple(sorted(damper.params.items())))
+    key = ("clipped_optimal", design.n_estimator, design.n_structure, design.inputs, design.estimator_inputs,
+           design.velocity_inputs, design.force_inputs, design.displacement_inputs, design.velocity_source,
+           design.force_estimate, design.damper_models, repr(design.damper_params), design.damper_between,
+           tuple(np.asarray(design.damper_selector, dtype=float).ravel()), float(design.dt))
     if key not in _FAMILIES:
-        i_vel, i_df = ns // 2, design.force_error_index
-        sizes = [("H", N_RAW, nz), ("M", nz, N_RAW), ("K", 1, ns), ("A", nz, nz), ("B_interval", nz, 1),
-                 ("B_measured", nz, 1), ("D_measured", N_RAW, 1)]
-        p = ca.SX.sym("p", sum(r * c for _, r, c in sizes) + 1)
-        mats, k = {}, 0
-        for name, r, c in sizes:
-            mats[name] = ca.reshape(p[k:k + r * c], r, c)
+        shapes = [(name, np.shape(np.atleast_2d(getattr(design, name)))) for name in STEP_MATRICES]
+        p = ca.SX.sym("p", sum(r * c for _, (r, c) in shapes) + design.n_dampers)
+        numbers, k = {}, 0
+        for name, (r, c) in shapes:
+            numbers[name] = ca.reshape(p[k:k + r * c], r, c)
             k += r * c
-        v_max = p[k]
-        xc = ca.SX.sym("xc", nz + 1)
-        meas = ca.SX.sym("meas", N_MEAS)
-        z_pred, v_prev = xc[:nz], xc[nz]
-
-        def force(xd, v):
-            return damper.force_expr(xd, 0.0, v, ca.SX(0, 1), smooth=False)
-
-        measured = design.velocity_source == "measured"
-        f_model = force(meas[N_MEAS - 1] if measured else z_pred[i_vel], v_prev)
-        e = meas[:N_RAW] - ca.mtimes(mats["H"], z_pred) - mats["D_measured"] * f_model
-        z_filt = z_pred + ca.mtimes(mats["M"], e)
-        f = f_model + z_filt[i_df] if design.force_estimate == "corrected" else f_model
-        f_c = -ca.mtimes(mats["K"], z_filt[:ns])
-        v = ca.if_else((f_c - f) * f > 0, v_max, 0.0)
-        f_int = force(meas[N_MEAS - 1] if measured else z_filt[i_vel], v)
-        z_next = ca.mtimes(mats["A"], z_filt) + mats["B_interval"] * f_int + mats["B_measured"] * f_model
-        _FAMILIES[key] = ca.Function(f"clipped_optimal_p{len(_FAMILIES)}_step", [xc, meas, p],
-                                     [ca.vertcat(z_next, v), v], ["xc", "meas", "p"], ["xc_next", "v"])
+        numbers["v_max"] = [p[k + j] for j in range(design.n_dampers)]
+        ex = step_expressions(design, numbers)
+        _FAMILIES[key] = ca.Function(f"clipped_optimal_p{len(_FAMILIES)}_step", [ex["xc"], ex["meas"], p],
+                                     [ex["xc_next"], ex["v"]], ["xc", "meas", "p"], ["xc_next", "v"])
     return _FAMILIES[key], key
 
 
 def clipped_optimal_parameters(design) -> np.ndarray:
     """The ``p`` of :func:`clipped_optimal_family_step` for a design."""
-    parts = [np.asarray(getattr(design, n), dtype=float).reshape(-1, order="F")
-             for n in ("H", "M", "K", "A", "B_interval", "B_measured", "D_measured")]
-    return np.concatenate(parts + [[float(design.v_max)]])
+    parts = [np.atleast_2d(np.asarray(getattr(design, n), dtype=float)).reshape(-1, order="F") for n in STEP_MATRICES]
+    return np.concatenate(parts + [np.asarray(design.v_max, dtype=float)])

@@ -47,7 +47,7 @@ def frontier_section(problem, cases: list[dict], out: Path) -> dict:
             row["frontier_acc2_cm_s2"] = fa
             row["acc2_vs_frontier"] = row["peak_acc2_cm_s2"] / fa if np.isfinite(fa) else float("nan")
             row["acc2_vs_passive4"] = row["peak_acc2_cm_s2"] / p4
-            name = report.CONTROLLER_LABELS.get(row["controller"], row["controller"])
+            name = row.get("label") or report.CONTROLLER_LABELS.get(row["controller"], row["controller"])
             lines.append([report.case_label(rec, g), name, row["peak_acc2_cm_s2"], row["peak_drift_cm"], p4, fa,
                           row["acc2_vs_passive4"], row["acc2_vs_frontier"]])
     report.write_csv(lines, out / "table_frontier.csv")

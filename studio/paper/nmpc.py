@@ -278,7 +278,8 @@ def figures(out_dir: Path, runs: dict, robustness: dict, nominal_rows: list[dict
 
 def settings_summary(rti) -> dict:
     settings = rti.settings
-    return {**dataclasses.asdict(settings), "interval_s": rti.model.h, "horizon_s": rti.model.h * rti.model.N,
+    return {**dataclasses.asdict(settings), "passive_voltage_v": rti.passive_voltage_v, "interval_s": rti.model.h,
+            "horizon_s": rti.model.h * rti.model.N,
             "v_max": rti.model.v_max, "stroke_m": rti.model.stroke}
 
 

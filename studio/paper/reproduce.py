@@ -10,8 +10,14 @@ stderr shows the section, its bar and ETA (``quiet`` for none).
 
 Writes into the output folder: ``index.html`` (the report: tables, figures with captions, what
 to take from each section), ``results.json``, ``table1.csv``, ``table2.csv`` (and ``.txt``),
-``records.csv``, ``robustness.csv``/``.txt``, the PNG figures, ``lpv_design.json`` and the
-generated C in ``c/``.
+the per-floor tables ``table_floors.csv`` (and ``.txt``), ``records.csv``,
+``robustness.csv``/``.txt``, the PNG figures, ``lpv_design.json`` and the generated C in ``c/``.
+
+A problem's ``[reproduce]`` table chooses the controllers (with labels), the sections and the
+published numbers to compare with: ``problems/dyke1996_three_story.toml`` runs Dyke et al.
+(1996)'s four rows (uncontrolled, passive-off, passive-on, clipped-optimal) on its cases only,
+and sets the per-floor peaks beside the paper's Table 2 (:mod:`studio.paper.floors`); its
+``index.html`` is the per-floor report of :func:`studio.paper.floors.write_page`.
 """
 
 from __future__ import annotations
@@ -28,12 +34,12 @@ import numpy as np
 from studio import __version__
 from studio.errors import StudioInputError
 from studio.fileio import check_output_dir, json_default, staged_dir
-from studio.metrics import j_indices
-from studio.paper import baselines, codegen, frontier, identification, lpv, nmpc, report, robustness
+from studio.metrics import benchmark_indices, j_indices
+from studio.paper import baselines, codegen, floors, frontier, identification, lpv, nmpc, report, robustness
 from studio.paper import published as paper
 from studio.paper.controllers import SLOW_CONTROLLERS, table_controllers
 from studio.paper.runs import RunCache
-from studio.problem import Problem, load_problem
+from studio.problem import REPRODUCE_SECTIONS, Problem, load_problem
 from studio.report.labels import case_name, controller_name
 from studio.report.progress import Progress
 from studio.simulation.case import prepare_motion
@@ -120,19 +126,26 @@ def _python_loops(problem: Problem, design_problem: Problem, cache: RunCache, sp
 
 
 def reproduce(problem: Problem | str | Path | None = None, out: str | Path = "results", quick: bool = False,
-              design_damper: str = "identified", quiet: bool = False) -> dict:
+              design_damper: str | None = None, quiet: bool = False) -> dict:
     """Run the paper's pipeline on ``problem`` (default: the paper's testbed) and write the
     results into ``out``: ``index.html``, ``results.json``, ``table1.csv``/``table2.csv`` (and
-    ``.txt``), figures.
+    ``.txt``), the per-floor tables ``table_floors.csv``/``.txt``, figures.
+
+    What runs comes from the problem's ``[reproduce]`` table (:class:`~studio.problem.ReproduceSpec`):
+    its controllers (default: the paper's Tables I-II), its sections (default: all of
+    :data:`~studio.problem.REPRODUCE_SECTIONS`) and the published numbers the per-floor tables
+    are set beside.
 
     Parameters
     ----------
     problem : a :class:`~studio.problem.Problem`, a problem file, or ``None`` for the paper's testbed
     out : output folder
     quick : coarser grids, fewer starts and samples, no IPOPT-in-the-loop NMPC (a fast check)
-    design_damper : ``"identified"`` (default): the controllers are designed on the damper the
+    design_damper : ``"identified"``: the controllers are designed on the damper the
         identification section identifies (the problem with ``fit.into(problem)``), while every
-        closed loop runs on the problem's own damper; ``"nominal"``: designed on the problem's damper
+        closed loop runs on the problem's own damper; ``"nominal"``: designed on the problem's
+        damper; ``None`` (default): the problem's ``[reproduce] design_damper``, else
+        ``"identified"`` when the identification section runs
     quiet : no progress display
 
     Returns
@@ -145,8 +158,14 @@ def reproduce(problem: Problem | str | Path | None = None, out: str | Path = "re
     interrupted run leaves ``out`` as it was and a ``<out>.incomplete-*`` folder that says so.
     """
     problem = problem if isinstance(problem, Problem) else load_problem(problem)
+    spec = problem.reproduce
+    sections = spec.sections or REPRODUCE_SECTIONS
+    design_damper = design_damper or spec.design_damper or ("identified" if "identification" in sections
+                                                            else "nominal")
     if design_damper not in DESIGN_DAMPERS:
         raise StudioInputError(f"design_damper must be one of {', '.join(DESIGN_DAMPERS)}, got {design_damper!r}")
+    if design_damper == "identified" and "identification" not in sections:
+        raise StudioInputError(f"{problem.source}: design_damper = 'identified' needs the 'identification' section")
     if not problem.cases:
         raise StudioInputError(f"{problem.source}: the problem has no [[cases]] to reproduce")
     target = check_output_dir(out)
@@ -158,22 +177,56 @@ def reproduce(problem: Problem | str | Path | None = None, out: str | Path = "re
     return results
 
 
+def _progress_sections(sections, fit_time_scale: bool, quick: bool, slow: bool) -> list[str]:
+    """The progress display's sections of a run of the :data:`~studio.problem.REPRODUCE_SECTIONS`
+    ``sections``."""
+    out = []
+    for name in SECTIONS:
+        keys = [k for k, names in TIMING_KEYS.items() if name in names]
+        key = keys[0] if keys else name
+        if key in REPRODUCE_SECTIONS and key not in sections:
+            continue
+        if name == "time-scale fit" and not fit_time_scale:
+            continue
+        if name == "NMPC (IPOPT) closed loops" and (quick or not slow):
+            continue
+        out.append(name)
+    return out
+
+
+def _label(row: dict) -> str:
+    return row.get("label", row["controller"])
+
+
 def _reproduce_into(problem: Problem, out: Path, quick: bool, design_damper: str, quiet: bool) -> dict:
     t_start = time.perf_counter()
     cpu_start = time.process_time()
     r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     cpu_children0 = r0.ru_utime + r0.ru_stime  # compilers, the C timing harness
+    spec = problem.reproduce
+    wanted = spec.sections or REPRODUCE_SECTIONS
+    #: the paper's own pipeline: its Tables I-II, every section, the paper's report page
+    paper_run = not spec.controllers and set(REPRODUCE_SECTIONS) <= set(wanted)
     results: dict = {"studio_version": __version__, "problem": problem.name, "problem_source": problem.source,
-                     "quick": quick, "time_scale": problem.simulation.time_scale, "skipped": []}
+                     "quick": quick, "time_scale": problem.simulation.time_scale, "skipped": [],
+                     "sections": [sec for sec in REPRODUCE_SECTIONS if sec in wanted]}
     pairs = [(c.record, c.pga_g) for c in problem.cases]
-    fit_time_scale = set(paper.CASES) <= set(pairs)  # the fit is to the paper's without-damper rows
-    specs = table_controllers(out, quick)
-    sections = [s for s in SECTIONS if (fit_time_scale or s != "time-scale fit")
-                and not (quick and s == "NMPC (IPOPT) closed loops")]
+    fit_time_scale = "time_scale_fit" in wanted and set(paper.CASES) <= set(pairs)  # fit to the paper's rows
+
+    def table_specs() -> list[tuple[str | None, str]]:
+        return list(spec.controllers) or [(None, s) for s in table_controllers(out, quick)]
+
+    labelled = table_specs()
+    slow_any = any(s.split(":")[0] in SLOW_CONTROLLERS for _, s in labelled) or not spec.controllers
+    sections = _progress_sections(wanted, fit_time_scale, quick, slow_any)
     prog = Progress("reproduce --quick" if quick else "reproduce", sections, quiet=quiet)
     with prog.captured():
-        prog.start("identification", 2, "experiments")
-        results["identification"], fit = identification.identify_testbed(problem, out, quick, progress=prog)
+        fit = None
+        if "identification" in wanted:
+            prog.start("identification", 2, "experiments")
+            results["identification"], fit = identification.identify_testbed(problem, out, quick, progress=prog)
+        else:
+            results["skipped"].append("identification")
         design_problem = fit.into(problem) if design_damper == "identified" else problem
         results["design_damper"] = {"source": design_damper, "model": design_problem.damper.model,
                                     "params": dict(design_problem.damper.params)}
@@ -182,9 +235,13 @@ def _reproduce_into(problem: Problem, out: Path, quick: bool, design_damper: str
                   + "); every closed loop runs on the problem's own damper")
         cache = RunCache(problem, design_problem)
 
-        prog.start("LPV design", 1, "designs")
-        results["lpv"] = lpv.reproduce_section(problem, out, quick, design_problem, progress=prog)
-        specs = table_controllers(out, quick)  # with the LPV design file now written
+        if "lpv" in wanted:
+            prog.start("LPV design", 1, "designs")
+            results["lpv"] = lpv.reproduce_section(problem, out, quick, design_problem, progress=prog)
+            labelled = table_specs()  # with the LPV design file now written
+        else:
+            results["skipped"].append("lpv")
+        specs = [s for _, s in labelled]
 
         if fit_time_scale:
             candidates = np.arange(3.0, 7.01, 0.5 if quick else 0.25)
@@ -197,77 +254,114 @@ def _reproduce_into(problem: Problem, out: Path, quick: bool, design_damper: str
         else:
             results["skipped"].append("time_scale_fit")
 
-        plan = problem.sweep_plan()
-        voltages = (0, 2, 4, 6, 8) if quick else None
-        n_sweep = len(plan.pga_g) * len(voltages or plan.voltages_v)
-        whole_volts = int(problem.damper.v_max) + 1
-        prog.start("passive sweeps", n_sweep + len(pairs) * whole_volts, "closed loops")
-        sweep = baselines.passive_sweep(problem, voltages=voltages, progress=prog,
-                                        runner=lambda rec, g, s: cache.case(rec, g, s))
-        results["passive_sweep"] = sweep.as_dict()
-        report.figure_passive_sweep(sweep, out / "fig3_passive_sweep.png")
-        case_sweeps = {}
-        for record, g in pairs:
-            case_sweeps[(record, g)] = nmpc.best_passive(problem, cache, record, g, progress=prog)
-        results["passive_by_case"] = report.passive_by_case(problem, cache, pairs)
+        if "passive_sweep" in wanted:
+            plan = problem.sweep_plan()
+            voltages = (0, 2, 4, 6, 8) if quick and not spec.controllers else None
+            n_sweep = len(plan.pga_g) * len(voltages or plan.voltages_v)
+            whole_volts = int(problem.damper.v_max) + 1
+            prog.start("passive sweeps", n_sweep + len(pairs) * whole_volts, "closed loops")
+            sweep = baselines.passive_sweep(problem, voltages=voltages, progress=prog,
+                                            runner=lambda rec, g, s: cache.case(rec, g, s))
+            results["passive_sweep"] = sweep.as_dict()
+            report.figure_passive_sweep(sweep, out / "fig3_passive_sweep.png")
+            for record, g in pairs:
+                nmpc.best_passive(problem, cache, record, g, progress=prog)
+            results["passive_by_case"] = report.passive_by_case(problem, cache, pairs)
+        else:
+            results["skipped"].append("passive_sweep")
 
-        fast = [s for s in specs if s.split(":")[0] not in SLOW_CONTROLLERS]
-        slow = [s for s in specs if s.split(":")[0] in SLOW_CONTROLLERS]
-        prog.start("closed loops", len(pairs) * len(fast), "closed loops")
-        for record, g in pairs:
-            for spec in fast:
-                cache.case(record, g, spec)
-                prog.advance()
         ipopt_logs: dict = {}
-        if slow:
-            prog.start("NMPC (IPOPT) closed loops", sum(_samples(problem, r, g) for r, g in pairs) * len(slow), "samples")
-            for spec in slow:
-                ipopt_logs.update(_python_loops(problem, design_problem, cache, spec, pairs, prog))
         cases, runs = [], {}
-        for record, g in pairs:
-            for spec in specs:
-                run = cache.case(record, g, spec)
-                run.require_finite()
-                for w in run.warnings:
-                    prog.note(f"  warning: {case_name(record, g)} {controller_name(spec)}: {w}")
-                cases.append(dict(run.row))
-                runs[(record, g, run.row["controller"])] = run.result
-        mass = problem.structure.mass
-        for row in cases:
-            ref = runs.get((row["record"], row["pga_g"], "without"))
-            if ref is not None and row["controller"] != "without":
-                row["j_indices"] = j_indices(runs[(row["record"], row["pga_g"], row["controller"])], ref, mass)
-        results["frontier"] = frontier.frontier_section(problem, cases, out)
+        if "cases" in wanted:
+            fast = [s for s in specs if s.split(":")[0] not in SLOW_CONTROLLERS]
+            slow = [s for s in specs if s.split(":")[0] in SLOW_CONTROLLERS]
+            prog.start("closed loops", len(pairs) * len(fast), "closed loops")
+            if spec.controllers:
+                prog.note(f"earthquake cases: {len(pairs)} cases x {len(labelled)} controllers "
+                          f"({', '.join(label or controller_name(s) for label, s in labelled)})")
+            for record, g in pairs:
+                for sp in fast:
+                    cache.case(record, g, sp)
+                    prog.advance()
+            if slow:
+                prog.start("NMPC (IPOPT) closed loops", sum(_samples(problem, r, g) for r, g in pairs) * len(slow),
+                           "samples")
+                for sp in slow:
+                    ipopt_logs.update(_python_loops(problem, design_problem, cache, sp, pairs, prog))
+            for record, g in pairs:
+                for label, sp in labelled:
+                    run = cache.case(record, g, sp)
+                    run.require_finite()
+                    for w in run.warnings:
+                        prog.note(f"  warning: {case_name(record, g)} {label or controller_name(sp)}: {w}")
+                    row = dict(run.row)
+                    if label is not None:
+                        row["label"] = label
+                    cases.append(row)
+                    runs[(record, g, _label(row))] = run.result
+            mass = problem.structure.mass
+            without = {(r["record"], r["pga_g"]): r for r in cases if r["controller"] == "without"}
+            for row in cases:
+                ref = without.get((row["record"], row["pga_g"]))
+                if ref is not None and row["controller"] != "without":
+                    row["j_indices"] = {**j_indices(runs[(row["record"], row["pga_g"], _label(row))],
+                                                    runs[(ref["record"], ref["pga_g"], _label(ref))], mass),
+                                        **benchmark_indices(row, ref)}
+            if problem.n_dampers == 1:
+                results["frontier"] = frontier.frontier_section(problem, cases, out)
+        else:
+            results["skipped"].append("cases")
         results["cases"] = cases
-        results["paper"] = paper.as_dict()
+        if not spec.controllers:
+            results["paper"] = paper.as_dict()
+        if spec.published:
+            results["published"] = {"source": spec.source, "comparison": floors.comparison(cases, spec.published)}
 
-        prog.start("robustness", robustness.n_loops(problem, out, quick), "closed loops")
-        results["robustness"] = robustness.reproduce_section(problem, out, quick, design_problem, cache=cache,
-                                                             progress=prog)
+        if "robustness" in wanted:
+            prog.start("robustness", robustness.n_loops(problem, out, quick), "closed loops")
+            results["robustness"] = robustness.reproduce_section(problem, out, quick, design_problem, cache=cache,
+                                                                 progress=prog)
+        else:
+            results["skipped"].append("robustness")
 
-        prog.start("code generation", len(codegen.section_specs(out)) + 1, "controllers")
-        results["codegen"] = codegen.reproduce_section(problem, out, quick, design_problem, cache=cache, progress=prog)
-        rti = cache.controller("nmpc_rti")
-        rti_codegen = codegen.codegen_report(
-            problem, rti, out / "c" / "nmpc_rti", name="nmpc_rti", quick=quick,
-            log=lambda msg: prog.note(f"codegen: {msg}"),
-            python_run=cache.case("el-centro", 0.6, "nmpc_rti", noise_seed=1).result,
-            python_seconds=cache.seconds("el-centro", 0.6, "nmpc_rti", noise_seed=1))
-        prog.advance()
+        rti_codegen = None
+        if "codegen" in wanted:
+            prog.start("code generation", len(codegen.section_specs(out)) + ("nmpc" in wanted), "controllers")
+            results["codegen"] = codegen.reproduce_section(problem, out, quick, design_problem, cache=cache,
+                                                           progress=prog)
+            if "nmpc" in wanted:
+                rti = cache.controller("nmpc_rti")
+                rti_codegen = codegen.codegen_report(
+                    problem, rti, out / "c" / "nmpc_rti", name="nmpc_rti", quick=quick,
+                    log=lambda msg: prog.note(f"codegen: {msg}"),
+                    python_run=cache.case("el-centro", 0.6, "nmpc_rti", noise_seed=1).result,
+                    python_seconds=cache.seconds("el-centro", 0.6, "nmpc_rti", noise_seed=1))
+                prog.advance()
+        else:
+            results["skipped"].append("codegen")
 
-        prog.start("NMPC comparison", 0, "solves and loops")
-        results["nmpc"] = nmpc.reproduce_section(problem, out, quick, design_problem, cache=cache, progress=prog,
-                                                 codegen=rti_codegen, ipopt_log=ipopt_logs.get(("el-centro", 0.6)))
+        if "nmpc" in wanted:
+            prog.start("NMPC comparison", 0, "solves and loops")
+            results["nmpc"] = nmpc.reproduce_section(problem, out, quick, design_problem, cache=cache, progress=prog,
+                                                     codegen=rti_codegen, ipopt_log=ipopt_logs.get(("el-centro", 0.6)))
+        else:
+            results["skipped"].append("nmpc")
 
         prog.start("report", 1, "pages")
-        report.write_tables(cases, out)
+        if cases:
+            if not spec.controllers:
+                report.write_tables(cases, out)
+            floors.write_tables(problem, cases, out)
         results["records"] = report.record_table(problem, pairs, out)
         results["controllers"] = report.design_summaries(specs, cache, results)
         results["closed_loops"] = cache.stats()
         results["summary"] = report.summary(results)
         results["timings_s"] = timings(prog.times)
         results["timings_s"]["sections_cpu"] = {k: round(v, 3) for k, v in prog.cpu_times.items()}
-        figures = report.figures(problem, cache, cases, results, out)
+        if paper_run:
+            figures = report.figures(problem, cache, cases, results, out)
+        else:
+            figures = floors.figures(problem, runs, cases, out) if cases else {}
         results["figures"] = figures
         results["timings_s"]["total"] = round(time.perf_counter() - t_start, 3)
         results["timings_s"]["cpu_total"] = round(time.process_time() - cpu_start, 3)
@@ -277,9 +371,12 @@ def _reproduce_into(problem: Problem, out: Path, quick: bool, design_damper: str
         head = ("studio_version", "problem", "problem_source", "quick", "time_scale", "summary", "report")
         results = {**{k: results[k] for k in head}, **{k: v for k, v in results.items() if k not in head}}
         (out / "results.json").write_text(json.dumps(results, indent=2, default=json_default))
-        from studio.paper.page import write_page
+        if paper_run:
+            from studio.paper.page import write_page
 
-        write_page(results, out)
+            write_page(results, out)
+        else:
+            floors.write_page(problem, results, out)
         prog.advance()
     prog.close()
     s = results["closed_loops"]

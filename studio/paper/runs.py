@@ -48,7 +48,10 @@ class RunCache:
     def _spec_key(spec: str) -> str:
         kind, _, arg = spec.partition(":")
         if kind == "passive" and arg:
-            return f"passive:{float(arg):g}"
+            try:
+                return "passive:" + ",".join(f"{float(v):g}" for v in arg.split(","))
+            except ValueError:
+                return spec  # the registry says what is wrong with it
         return spec
 
     def controller(self, spec: str) -> Controller:

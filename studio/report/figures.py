@@ -86,6 +86,20 @@ def time_scale_note(time_scale: float | None) -> str:
     return f"record played {time_scale:g}x faster (time axis: table time)"
 
 
+def response_keys(result) -> dict[str, str]:
+    """The output names a figure draws of a result: the top level's absolute acceleration, the
+    lowest storey's drift, the first damper's force, velocity and displacement (``stroke``), and
+    the names of that storey and damper (for the paper's testbed: ``acc_floor2``, ``drift_base``,
+    ``damper_force``, ``damper_velocity``)."""
+    levels = list(getattr(result, "levels", None) or ("base", "floor1", "floor2"))
+    stories = list(getattr(result, "stories", None) or ("base", "story1", "story2"))
+    dampers = list(getattr(result, "damper_names", None) or ("damper",))
+    d = dampers[0]
+    return {"acc": f"acc_{levels[-1]}", "drift": f"drift_{stories[0]}", "force": f"{d}_force",
+            "velocity": f"{d}_velocity", "stroke": f"drift_{stories[0]}", "story": stories[0], "damper": d,
+            "of_damper": f", {d}" if len(dampers) > 1 else ""}
+
+
 def time_histories(results: dict, path: str | Path | None = None, title: str = "", time_scale: float | None = None,
                    styles: dict | None = None) -> Figure:
     """The table (ground) acceleration above the responses of each controller: top-floor absolute
@@ -109,13 +123,15 @@ def time_histories(results: dict, path: str | Path | None = None, title: str = "
     handles = []
     for label, r in results.items():
         kw = {"lw": 0.8, "color": colors[label]["color"], **(styles or {}).get(label, {})}
-        (h,) = axes[1].plot(r.time, r["acc_floor2"] * CM, **kw)
-        axes[2].plot(r.time, r["drift_base"] * CM, **kw)
-        axes[3].plot(r.time, r["damper_force"], **kw)
-        axes[4].plot(r.time, r.voltage, **kw)
+        keys = response_keys(r)
+        (h,) = axes[1].plot(r.time, r[keys["acc"]] * CM, **kw)
+        axes[2].plot(r.time, r[keys["drift"]] * CM, **kw)
+        axes[3].plot(r.time, r[keys["force"]], **kw)
+        axes[4].plot(r.time, np.atleast_2d(r.voltage)[0], **kw)
         handles.append(h)
-    for ax, lab in zip(axes[1:], ("top-floor abs. acc.\n(cm/s²)", "base drift\n(cm)", "damper force\n(N)",
-                                  "voltage\n(V)")):
+    keys = response_keys(first)
+    for ax, lab in zip(axes[1:], ("top-floor abs. acc.\n(cm/s²)", f"{keys['story']} drift\n(cm)",
+                                  f"{keys['damper']} force\n(N)", "voltage\n(V)" + keys["of_damper"])):
         ax.set_ylabel(lab)
     for ax in axes:
         ax.grid(alpha=0.3)
@@ -136,21 +152,23 @@ def hysteresis(results: dict, path: str | Path | None = None, title: str = "") -
     ``results``: label -> :class:`~studio.simulation.SimulationResult`; controllers without a
     damper are left out.
     """
-    items = [(k, r) for k, r in results.items() if np.any(np.abs(r["damper_force"]) > 0)]
+    items = [(k, r) for k, r in results.items() if np.any(np.abs(r[response_keys(r)["force"]]) > 0)]
     n = max(1, len(items))
     fig = new_figure(8.0, 1.9 * n + 0.9)
     axes = np.atleast_2d(fig.subplots(n, 2, sharex="col", sharey=True, squeeze=False))
     colors = palette([k for k, _ in items])
     for row, (label, r) in zip(axes, items):
         c = colors[label]["color"]
-        row[0].plot(r["drift_base"] * CM, r["damper_force"], color=c, lw=0.5)
-        row[1].plot(r["damper_velocity"] * CM, r["damper_force"], color=c, lw=0.5)
+        keys = response_keys(r)
+        row[0].plot(r[keys["stroke"]] * CM, r[keys["force"]], color=c, lw=0.5)
+        row[1].plot(r[keys["velocity"]] * CM, r[keys["force"]], color=c, lw=0.5)
         row[0].set_ylabel(f"{controller_name(label)}\nforce (N)", fontsize=8.5)
         for ax in row:
             ax.grid(alpha=0.3)
             ax.axhline(0, color="0.6", lw=0.5)
             ax.axvline(0, color="0.6", lw=0.5)
-    axes[-1][0].set_xlabel("base drift = damper displacement (cm)")
+    story = response_keys(items[0][1])["story"] if items else "base"
+    axes[-1][0].set_xlabel("base drift = damper displacement (cm)" if story == "base" else f"{story} drift (cm)")
     axes[-1][1].set_xlabel("damper velocity (cm/s)")
     axes[0][0].set_title("force vs displacement", fontsize=9)
     axes[0][1].set_title("force vs velocity", fontsize=9)

@@ -17,6 +17,7 @@ CONTROLLER_NAMES = {
     "passive": "Passive",
     "lpv": "LPV",
     "lpv_no_aw": "LPV without anti-windup",
+    "lpv_paper": "LPV (paper's procedure)",
     "clipped_optimal": "Clipped-optimal",
     "nmpc_rti": "NMPC (RTI)",
     "nmpc_ipopt": "NMPC (IPOPT)",

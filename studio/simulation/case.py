@@ -16,7 +16,7 @@ from studio.controllers.registry import resolve
 from studio.errors import SolverError, StudioInputError
 from studio.excitation import GroundMotion, ShakerLimits, check_shaker, load_record
 from studio.excitation.motion import G_ACC
-from studio.metrics import METRICS, case_metrics
+from studio.metrics import METRICS, OPTIONAL_METRICS, case_metrics, floor_metrics
 from studio.problem import Problem
 from studio.simulation.simulate import SimulationResult, build_plant, simulate
 
@@ -30,7 +30,8 @@ PGA_SHORTFALL = 0.05
 CHECKS: dict[str, str] = {
     "controller_faults": "samples whose controller command was NaN or infinite (or that generated C "
                          "flagged as a fault); the loop applied the safe voltage 0 V there",
-    "stroke_exceeded": "the peak base drift exceeded the damper's stroke ([damper] stroke_m)",
+    "stroke_exceeded": "the peak displacement of a damper (the base drift of the paper's) exceeded its stroke "
+                       "(the damper's stroke_m)",
     "shaker_exceeded": "the table motion exceeded these shaker limits (disp, vel, acc; [shaker])",
     "pga_played_ratio": "peak table acceleration as the loop sampled it over the requested PGA",
     "pga_shortfall": f"pga_played_ratio below {1 - PGA_SHORTFALL:g}: the record is too coarse for the "
@@ -38,6 +39,12 @@ CHECKS: dict[str, str] = {
     "rate_bound_exceeded": "the LPV scheduling parameter moved faster than the design's rate bound (or "
                            "left its range); None for controllers without a rate bound",
     "warnings": "one message per flag raised",
+}
+#: keys of the rows of LPV controllers only, with what they mean (:func:`case_checks`)
+LPV_CHECKS: dict[str, str] = {
+    "max_rho_dot": "the largest |d rho/dt| of the damper velocity itself (m/s^2)",
+    "rho_dot_beyond_bound_fraction": "the fraction of samples with |d rho/dt| above the design's rate bound",
+    "design_verified": "whether the design earned its rate-bounded certificate",
 }
 
 
@@ -80,13 +87,23 @@ class CaseRun:
         return {k: self.row[k] for k in METRICS}
 
     @property
+    def per_floor(self) -> dict:
+        """Per-level arrays (:data:`studio.metrics.FLOOR_METRICS`) with the ``levels`` and ``stories`` names."""
+        return self.row["per_floor"]
+
+    @property
+    def per_damper(self) -> dict:
+        """Per-damper arrays (:data:`studio.metrics.DAMPER_METRICS`) with the ``dampers`` names."""
+        return self.row["per_damper"]
+
+    @property
     def warnings(self) -> list[str]:
         """One message per flag of :data:`CHECKS` that the case raised."""
         return list(self.row.get("warnings", []))
 
     def require_finite(self) -> None:
         """Raise :class:`SolverError` if any metric is NaN or infinite (the simulation diverged)."""
-        bad = [k for k in METRICS if not np.isfinite(self.row[k])]
+        bad = [k for k in METRICS if k not in OPTIONAL_METRICS and not np.isfinite(self.row[k])]
         if bad:
             r = self.row
             raise SolverError(f"the simulation of {r['record']} at {r['pga_g']:g} g with {r['controller_spec']} "
@@ -120,7 +137,9 @@ def run_case(problem: Problem, record: str | GroundMotion, pga_g: float, control
     Returns
     -------
     CaseRun
-        ``result`` (the simulation) and ``row`` (the results.json case keys and more metrics).
+        ``result`` (the simulation) and ``row`` (the results.json case keys: identification,
+        :data:`studio.metrics.METRICS`, and the per-level and per-damper arrays under
+        ``per_floor`` and ``per_damper``).
 
     Examples
     --------
@@ -141,7 +160,8 @@ def run_case(problem: Problem, record: str | GroundMotion, pga_g: float, control
            "controller_spec": controller if isinstance(controller, str) else ctl.name,
            "time_scale": float(problem.simulation.time_scale if time_scale is None else time_scale)}
     with np.errstate(over="ignore", invalid="ignore"):  # a diverged run is reported, not warned about
-        row.update(case_metrics(result))
+        row.update(case_metrics(result, problem.structure.mass, [d.between for d in problem.dampers]))
+        row.update(floor_metrics(result))
     shaker = check_shaker(motion, ShakerLimits(**problem.shaker) if problem.shaker else ShakerLimits())
     row["shaker_exceeded"] = list(shaker.exceeded)
     if not shaker.ok:
@@ -151,18 +171,30 @@ def run_case(problem: Problem, record: str | GroundMotion, pga_g: float, control
 
 
 def case_checks(problem: Problem, controller: Controller, motion: GroundMotion, result: SimulationResult,
-                row: dict, shaker) -> dict:
-    """The :data:`CHECKS` flags of a run, and a warning message for each one raised."""
+                row: dict, shaker, damper_peaks=None) -> dict:
+    """The :data:`CHECKS` flags of a run, and a warning message for each one raised; for LPV
+    controllers also the :data:`LPV_CHECKS`. ``damper_peaks``: each damper's peak displacement
+    (m) when ``result`` has no state history (a batched run, :mod:`studio.simulation.batch`)."""
     warnings = []
     faults = int(result.info.get("controller_faults", 0))
     if faults:
         warnings.append(f"the controller's command was NaN or infinite (or a fault) at {faults} of "
                         f"{result.time.size} samples; 0 V was applied there")
-    stroke = problem.damper.stroke_m
-    stroke_exceeded = bool(controller.damper and row["peak_drift_cm"] / 100.0 > stroke)
-    if stroke_exceeded:
-        warnings.append(f"peak base drift {row['peak_drift_cm']:.3g} cm exceeds the damper's stroke "
-                        f"+-{100 * stroke:.3g} cm")
+    stroke_exceeded = False
+    if controller.damper:
+        q = np.asarray(result.states)[:problem.structure.n_dof]
+        for k, d in enumerate(problem.dampers):
+            i, j = d.between
+            if damper_peaks is not None:
+                peak = float(damper_peaks[k])
+            else:
+                peak = float(np.max(np.abs(q[j - 1] - (q[i - 1] if i > 0 else 0.0)))) if q.size else 0.0
+            if peak > d.stroke_m:
+                stroke_exceeded = True
+                what = ("base drift" if problem.n_dampers == 1 and d.between == (0, 1)
+                        else f"displacement of damper {d.name!r}")
+                warnings.append(f"peak {what} {100 * peak:.3g} cm exceeds the damper's stroke "
+                                f"+-{100 * d.stroke_m:.3g} cm")
     if not shaker.ok:
         warnings.append(shaker.message())
     requested = row["pga_g"] * G_ACC * 100.0
@@ -189,5 +221,13 @@ def case_checks(problem: Problem, controller: Controller, motion: GroundMotion, 
         if over_range:
             warnings.append(f"the scheduling parameter reached {peak_rho:.3g} m/s, beyond the design range "
                             f"+-{scheduling['rho_max']:g} m/s (clipped there)")
-    return {"controller_faults": faults, "stroke_exceeded": stroke_exceeded, "pga_played_ratio": ratio,
-            "pga_shortfall": shortfall, "rate_bound_exceeded": rate_exceeded, "warnings": warnings}
+    out = {"controller_faults": faults, "stroke_exceeded": stroke_exceeded, "pga_played_ratio": ratio,
+           "pga_shortfall": shortfall, "rate_bound_exceeded": rate_exceeded, "warnings": warnings}
+    if scheduling is not None and "damper_velocity" in result.outputs:
+        # the design's rate assumption on the true base velocity (the scheduling check above uses
+        # the measured one): was it true in this run?
+        from studio.synthesis.rate import rate_assumption
+
+        out.update(rate_assumption(result, scheduling["rate_bound"]).row())
+        out["design_verified"] = bool(getattr(controller, "design_verified", True))
+    return out

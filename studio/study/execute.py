@@ -41,7 +41,7 @@ from studio.study.runner import case_row, check_columns, run_batch
 from studio.study import workers as workers_module
 from studio.study.spec import StudySpec
 from studio.study.store import CaseStore
-from studio.study.summary import format_summary, summarise, with_efficiency
+from studio.study.summary import format_summary, summarise, with_benchmark_indices, with_efficiency
 
 #: cases per task never exceed this (so progress, load balance and lost work stay fine-grained)
 MAX_BATCH = 32
@@ -260,7 +260,9 @@ def run_study(spec: StudySpec | StudyPlan, out_dir: str | Path, *, problem=None,
     -------
     StudyResult
 
-    Files in ``out_dir``: ``cases.csv``, ``cases.parquet`` (one row per case), ``summary.csv``
+    Files in ``out_dir``: ``cases.csv``, ``cases.parquet`` (one row per case: the metrics, the
+    per-level and per-damper columns ``<metric>[<level>]`` and the benchmark indices J1-J9
+    against the study's "without" controller), ``summary.csv``
     (per controller), ``summary_by_pga.csv``, ``summary.txt``, ``figures/*.png``,
     ``study.json`` (what was run), and ``cases/<case_id>.json`` (one per finished case).
     """
@@ -331,7 +333,7 @@ def write_outputs(plan: StudyPlan, out: Path, computed: int = 0, reused: int = 0
     """Tables, text summary and figures from the stored cases of ``plan``."""
     spec = plan.spec
     store = CaseStore(out)
-    rows = collect_rows(plan, store)
+    rows = with_benchmark_indices(collect_rows(plan, store), plan.without_reference)
     metrics, controllers = list(spec.metrics), plan.labels
     if plan.bound_tasks:
         objective = next(iter(plan.bound_tasks.values())).objective

@@ -20,10 +20,9 @@ from studio.bound import BoundSettings, TranscriptionSettings, semi_active_bound
 from studio.controllers.base import CasadiController, Controller
 from studio.controllers.registry import resolve
 from studio.errors import StudioError
-from studio.excitation import GroundMotion
-from studio.metrics import METRICS
+from studio.excitation import GroundMotion, ShakerLimits, check_shaker
+from studio.metrics import METRICS, OPTIONAL_METRICS, flat_floor_columns, floor_metrics
 from studio.problem import Problem
-from studio.excitation import ShakerLimits, check_shaker
 from studio.simulation.batch import BatchCase, simulate_batch
 from studio.simulation.case import case_checks, prepare_motion, run_case
 from studio.simulation.simulate import SimulationResult
@@ -73,7 +72,8 @@ def check_columns(case_row_: dict) -> dict:
 
 
 def run_study_case(problem: Problem, motion: GroundMotion, case: StudyCase, controller: Controller) -> dict:
-    """Simulate one case of a study and return its row (identifying columns, metrics, status, timing).
+    """Simulate one case of a study and return its row (identifying columns, metrics, the
+    per-level and per-damper columns ``<metric>[<level>]``, status, timing).
 
     ``motion`` is the raw record; :func:`studio.simulation.run_case` scales it to the case's PGA
     (g), plays it ``time_scale`` times faster and runs ``controller`` on the case's plant variant.
@@ -87,9 +87,10 @@ def run_study_case(problem: Problem, motion: GroundMotion, case: StudyCase, cont
         run = run_case(problem, motion, case.pga_g, controller, time_scale=case.time_scale,
                        noise_seed=case.noise_seed, plant=plant)
         metrics = run.metrics
-        finite = all(np.isfinite(v) for v in metrics.values())
+        finite = all(np.isfinite(v) for k, v in metrics.items() if k not in OPTIONAL_METRICS)
         row.update(metrics)
         row.update(check_columns(run.row))
+        row.update(flat_floor_columns(run.row))
         t = run.result.time
         row.update(status="ok" if finite else "diverged", error="" if finite else "non-finite response",
                    controller_name=controller.kind, duration_s=float(t[-1]) if t.size else 0.0)
@@ -121,6 +122,7 @@ def run_bound_case(problem: Problem, motion: GroundMotion, case: StudyCase, task
                                    time_scale=case.time_scale, settings=settings)
         row.update(result.metrics)
         row.update(check_columns(result.checks))
+        row.update(flat_floor_columns(floor_metrics(result.replay)))
         row.update(status="ok", error="", controller_name="bound",
                    duration_s=float(result.time[-1]) if result.time.size else 0.0,
                    bound_drift_limit_cm=result.drift_limit_cm, bound_solver_cm_s2=result.solver_cm_s2,
@@ -191,7 +193,7 @@ def _run_compiled_cases(problem: Problem, motions: dict[str, GroundMotion], case
             prepared[mkey] = prepare_motion(problem, motions[case.record], case.pga_g, case.time_scale)
         batch.append(BatchCase(prepared[mkey], ctl, plant=_PLANTS[pkey], noise_seed=case.noise_seed))
     try:
-        metrics = simulate_batch(problem, batch)
+        metrics = simulate_batch(problem, batch, per_floor=True)
         error = ""
     except StudioError as exc:
         metrics, error = [{k: float("nan") for k in METRICS} for _ in cases], f"{type(exc).__name__}: {exc}"
@@ -214,9 +216,11 @@ def _run_compiled_cases(problem: Problem, motions: dict[str, GroundMotion], case
         shaker = check_shaker(b.motion, limits)
         case_row_ = {"pga_g": case.pga_g, "time_scale": case.time_scale, **row,
                      "shaker_exceeded": list(shaker.exceeded)}
-        case_row_.update(case_checks(problem, ctl, b.motion, summary, case_row_, shaker))
+        case_row_.update(case_checks(problem, ctl, b.motion, summary, case_row_, shaker,
+                                     damper_peaks=m["damper_peak_disp_m"]))
         row.update(check_columns(case_row_))
-        finite = all(np.isfinite(row[k]) for k in METRICS)
+        row.update(flat_floor_columns(m))
+        finite = all(np.isfinite(row[k]) for k in METRICS if k not in OPTIONAL_METRICS)
         row.update(status="ok" if finite else "diverged", error="" if finite else "non-finite response",
                    controller_name=ctl.kind, duration_s=(n - 1) * dt, wall_s=wall)
         rows.append(row)

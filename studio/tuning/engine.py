@@ -37,7 +37,7 @@ from studio.study.progress import ProgressBar
 from studio.tuning.evaluate import evaluate_candidate
 from studio.tuning.objective import STATISTICS
 from studio.tuning.suite import Suite, build_suite, plant_fingerprint
-from studio.tuning.tunables import Tunable, as_settings_table, start_values, tunable
+from studio.tuning.tunables import Tunable, as_settings_table, start_values, tunable, tuned_table
 
 #: initial step of CMA-ES in the unit cube
 SIGMA0 = 0.25
@@ -233,7 +233,7 @@ def tune(kind: str, problem: Problem | None = None, train: Suite | str | None = 
     seconds = time.perf_counter() - t0
     cpu = time.process_time() - c0 + (cpu_workers if client is not None else 0.0)
     result = TuningResult(t.kind, history, best, history[0], evaluated, reused, seconds, cpu, train,
-                          as_settings_table(t, problem, best["values"]))
+                          tuned_table(t, problem, best["values"]))
     result.files = write_outputs(result, out, statistic)
     return result
 

@@ -10,6 +10,11 @@ every constant-voltage damper that drifts as much. Outside the passive range:
   acceleration and multiplied by the drift excess ``drift / drift(0 V)`` (a controller that
   drifts more than the softest damper and is not much better has lost).
 
+The drift constraint of the tuner (:func:`studio.tuning.evaluate.score_metrics`) counts a case
+as compared at equal drift only when its drift lies inside the passive range, away from its ends
+(:data:`EDGE_FRACTION`): a controller that behaves as the softest (or the stiffest) damper is on
+the frontier by construction and would otherwise score 1 on every case.
+
 The statistic over the cases is one of :data:`STATISTICS`: ``median``, ``q80`` (the 80th
 percentile: below 1 means better than the frontier on at least 80 % of the cases), ``cvar20``
 (mean of the worst 20 %), or ``median+q80`` (their mean, the default: the goal is on both).
@@ -24,13 +29,23 @@ from studio.frontier import PassiveFrontier
 STATISTICS = ("median", "q80", "cvar20", "median+q80")
 
 
+#: the ends of the passive range: a drift within this fraction of the range from the softest or
+#: the stiffest damper's is "at the edge" (there a controller that copies that damper is on the
+#: frontier by construction, so the comparison says nothing)
+EDGE_FRACTION = 0.02
+
+
 def ratio_at_equal_drift(acc: float, drift: float, frontier: PassiveFrontier) -> tuple[float, str]:
-    """``(ratio, where)`` with ``where`` one of ``"inside"``, ``"stiffer"``, ``"softer"``, ``"failed"``."""
+    """``(ratio, where)`` with ``where`` one of ``"inside"``, ``"edge"`` (inside, within
+    :data:`EDGE_FRACTION` of an end of the passive range), ``"stiffer"``, ``"softer"``,
+    ``"failed"``."""
     if not (np.isfinite(acc) and np.isfinite(drift)):
         return float("nan"), "failed"
     value = frontier.at(drift)
     if np.isfinite(value):
-        return acc / value, "inside"
+        lo, hi = float(np.min(frontier.drifts)), float(np.max(frontier.drifts))
+        edge = EDGE_FRACTION * (hi - lo)
+        return acc / value, "inside" if lo + edge <= drift <= hi - edge else "edge"
     d, y = frontier.drifts, frontier.values
     if drift < d.min():
         return acc / float(y[int(np.argmin(d))]), "stiffer"

@@ -3,14 +3,24 @@ controller (designed, and certified where the design has a certificate).
 
 =====================  =====================================================================
 ``lpv``                the ``[design.lpv]`` weights (W_s gain, corner and damping; W_u gain
-                       and corner), modal channel (on/off, band), noise weight, eps,
-                       scheduling range and rate bound, back-off; the LPV design must be
-                       verified (certified), else the candidate is infeasible
+                       and corner), the second objective and its modal channel (the
+                       transmissibility itself or a band, and its voltage price), noise
+                       weight, eps, scheduling range and rate bound, back-off, and which
+                       measurements the LPV reads (drift and velocity blended into its input);
+                       the LPV design must earn its certificate (``design.verified``: the
+                       rate-bounded inequality on dense sub-grids, frozen and sampled-loop
+                       norms within gamma) and its fastest controller pole must stay below
+                       ``pole_limit_fraction`` of Nyquist (a fifth), else the candidate is
+                       infeasible
 ``clipped_optimal``    the ``[design.clipped_optimal]`` LQR weight factors, design PGA, ground
                        band, velocity source and force estimate
 ``nmpc``               the ``[design.nmpc]`` cost weights, design PGA, ground prediction and
                        horizon (RTI, compiled per candidate: small budgets)
 =====================  =====================================================================
+
+The LPV scheduling range and rate bound are searched from the paper's 0.3 m/s and 5 m/s^2 up:
+a smaller range is clipped on the shipped records (the base velocity reaches 0.17 m/s on
+Northridge at 0.7 g), and below 5 m/s^2 the certificate would hold for a rate the records exceed.
 """
 
 from __future__ import annotations
@@ -32,16 +42,21 @@ LPV_SPACE = SearchSpace((
     Parameter("wu_gain", 1e-6, 1e-2, log=True, doc="gain of W_u (1/V)"),
     Parameter("wu_corner_hz", 1.0, 60.0, log=True, doc="corner of W_u (Hz)"),
     Parameter("objective", choices=("modal", "gamma"), doc="second objective: modal channel or none"),
+    Parameter("modal_channel", choices=("transmissibility", "band"),
+              doc="the modal channel: the transmissibility itself (W_m = 1) or a band-pass"),
     Parameter("modal_low_hz", 0.5, 3.0, log=True, doc="lower corner of the modal band (Hz)"),
     Parameter("modal_high_hz", 5.0, 30.0, log=True, doc="upper corner of the modal band (Hz)"),
-    Parameter("sensor_noise", 0.01, 1.0, log=True, doc="measurement-noise weight"),
+    Parameter("modal_penalty", 0.01, 1.0, log=True, doc="price of the voltage in the modal group"),
+    Parameter("sensor_noise", 0.05, 3.0, log=True, doc="measurement-noise weight"),
     Parameter("eps", 2e-3, 5e-2, log=True, doc="quasi-LPV eps (m/s)"),
-    Parameter("rho_max", 0.1, 0.6, doc="scheduling range (m/s)"),
-    Parameter("rate_bound", 1.0, 20.0, log=True, doc="rate bound (m/s^2)"),
+    Parameter("rho_max", 0.3, 0.6, doc="scheduling range (m/s)"),
+    Parameter("rate_bound", 5.0, 20.0, log=True, doc="rate bound (m/s^2)"),
     Parameter("backoff", 0.08, 1.5, log=True, doc="back-off of gamma"),
     Parameter("drift_gain", -150.0, 150.0, doc="base drift in the measured output (1/s^2)"),
     Parameter("velocity_gain", -15.0, 15.0, doc="base velocity in the measured output (1/s)"),
 ))
+#: the LPV search-space entries that are not settings fields: they set ``modal_band_hz``
+LPV_DERIVED = ("modal_channel", "modal_low_hz", "modal_high_hz")
 
 CLIPPED_SPACE = SearchSpace((
     Parameter("acc_weight", 0.01, 100.0, log=True, doc="top-floor acceleration weight factor"),
@@ -66,20 +81,24 @@ NMPC_SPACE = SearchSpace((
 def lpv_settings(problem: Problem, values: dict):
     """The problem's ``[design.lpv]`` with a candidate's values."""
     v = dict(values)
+    channel = v.pop("modal_channel", None)
     lo, hi = v.pop("modal_low_hz", None), v.pop("modal_high_hz", None)
-    if lo is not None and hi is not None:
+    if channel == "transmissibility":
+        v["modal_band_hz"] = ()
+    elif channel == "band" or (channel is None and lo is not None and hi is not None):
         v["modal_band_hz"] = (float(lo), float(hi))
-    # the tuner's designs use the solver's answer as the verification judges it; the tuned
-    # table carries that, so that the problem's design is the one the tuner scored
-    return problem.design.lpv.replace(**v, accept_inaccurate=True)
+    return problem.design.lpv.replace(**v)
 
 
 def lpv_values(settings) -> dict:
     """The search-space values of LPV settings (the start point of a tuning)."""
     from studio.models.plant import LPV_EPS
+    from studio.synthesis.weights import MODAL_BAND_HZ
 
     out = {p.name: getattr(settings, p.name) for p in LPV_SPACE.parameters if hasattr(settings, p.name)}
-    out["modal_low_hz"], out["modal_high_hz"] = settings.modal_band_hz
+    band = tuple(settings.modal_band_hz)
+    out["modal_channel"] = "band" if len(band) == 2 else "transmissibility"
+    out["modal_low_hz"], out["modal_high_hz"] = band if len(band) == 2 else MODAL_BAND_HZ
     if out.get("eps") is None:
         out["eps"] = LPV_EPS
     return out
@@ -90,8 +109,8 @@ def build_lpv(problem: Problem, values: dict):
     from studio.synthesis import design_lpv
 
     settings = lpv_settings(problem, values)
-    # a failed solve is a failed candidate (no slow retry with the fallback solver); an inaccurate
-    # one stands or falls by the verification, which is what certifies a candidate
+    # the staged synthesis takes the solver's "almost solved" answers and never retries with the
+    # slow fallback solver: a candidate stands or falls by its verification, the certificate
     return certificate_of(problem, design_lpv(problem, settings))
 
 
@@ -103,11 +122,18 @@ def certificate_of(problem: Problem, design):
     v = design.verification
     cert = {"verified": bool(design.verified), "gamma": float(design.gamma), "gamma_opt": float(design.gamma_opt),
             "worst_frozen_norm": getattr(v, "worst_frozen_norm", None),
-            "certified_rate_bound": getattr(v, "certified_rate_bound", getattr(design, "certified_rate_bound", None)),
-            "requested_rate_bound": float(design.rate_bound), "controller_states": int(design.n_states)}
+            "sampled_worst_norm": getattr(v, "sampled_worst_norm", None),
+            "certified_rate_bound": getattr(v, "certified_rate_bound", None),
+            "requested_rate_bound": float(design.rate_bound),
+            "controller_max_pole_rad_s": getattr(v, "controller_max_pole_rad_s", None),
+            "controller_states": int(design.n_states)}
     if not design.verified:
         messages = "; ".join(getattr(v, "messages", None) or ["not verified"])
         return None, cert, f"not certified: {messages}"
+    if not v.meets_pole_limit:
+        # the design becomes the problem's lpv: it must also be slow enough for the sampled loop
+        return None, cert, (f"not certified: the controller's fastest pole {v.controller_max_pole_rad_s:.4g} rad/s is "
+                            f"above the limit {v.pole_limit_rad_s:.4g} rad/s (pole_limit_fraction of Nyquist)")
     return controller_for(problem, design), cert, ""
 
 
@@ -198,7 +224,7 @@ def start_values(t: Tunable, problem: Problem) -> dict:
 
 
 def as_settings_table(t: Tunable, problem: Problem, values: dict) -> dict:
-    """The candidate's settings as a ``[design.<table>]`` TOML table (every tuned field)."""
+    """The candidate's settings as a ``[design.<table>]`` TOML table (every field)."""
     s = t.settings(problem, values)
     out = {}
     for f in dataclasses.fields(s):
@@ -207,3 +233,12 @@ def as_settings_table(t: Tunable, problem: Problem, values: dict) -> dict:
             continue
         out[f.name] = list(v) if isinstance(v, tuple) else v
     return out
+
+
+def tuned_table(t: Tunable, problem: Problem, values: dict) -> dict:
+    """The tuned fields of a candidate's settings (those its search space sets), as a TOML table."""
+    full = as_settings_table(t, problem, values)
+    names = [p.name for p in t.space.parameters if p.name not in LPV_DERIVED]
+    if t.kind == "lpv":
+        names.append("modal_band_hz")
+    return {k: full[k] for k in names if k in full}

@@ -84,7 +84,7 @@ typedef struct {
 } @name@_measurements;
 
 typedef struct {
-  @name@_real voltage_v; /* damper command (V), within [@NAME@_V_MIN, @NAME@_V_MAX]; 0 on a fault */
+  @name@_real voltage_v; /* damper command (V), within [@NAME@_V_MIN, @NAME@_V_MAX]; 0 on a fault */@extra_output_fields@
   unsigned int fault;    /* @NAME@_FAULT_* bits of this sample; 0: no fault */
 } @name@_outputs;
 

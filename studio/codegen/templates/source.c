@@ -59,7 +59,7 @@ unsigned int @name@_step(@name@_state* st, const @name@_measurements* m, @name@_
     st->fault_count++;
   }
   st->samples++;
-  out->voltage_v = v;
+  out->voltage_v = v;@extra_output_store@
   out->fault = fault;
   return fault;
 }

@@ -45,7 +45,6 @@ from studio.controllers.nmpc.model import N_RESIDUALS, PredictionModel
 from studio.controllers.nmpc.qp import BoxQP
 from studio.settings import NMPCSettings
 from studio.errors import StudioInputError
-from studio.models.sensors import N_MEAS
 
 STATUS_OK, STATUS_SHIFTED, STATUS_PASSIVE = 0, 1, 2
 
@@ -67,11 +66,12 @@ class RTIFunctions:
     def __init__(self, model: PredictionModel, estimator: Estimator, inline: bool = False):
         self.model, self.estimator = model, estimator
         s = model.settings
-        N, nx, nr = model.N, model.nx, N_RESIDUALS
+        nd = model.nd
+        N, nx, nr, nu = model.N, model.nx, model.n_residuals, model.n_u
         opts = {} if inline else {"never_inline": True}
 
         # one interval: propagate and linearise (residual and its Jacobians at the node it ends at)
-        x, u, ag0, ag1, dF = (ca.SX.sym(n, k) for n, k in (("x", nx), ("u", 1), ("ag0", 1), ("ag1", 1), ("dF", 1)))
+        x, u, ag0, ag1, dF = (ca.SX.sym(n, k) for n, k in (("x", nx), ("u", nd), ("ag0", 1), ("ag1", 1), ("dF", nd)))
         x_next = model.step(x, u, ag0, ag1, dF)
         A, B = ca.jacobian(x_next, x), ca.jacobian(x_next, u)
         xn = ca.SX.sym("xn", nx)
@@ -85,11 +85,11 @@ class RTIFunctions:
         # one condensing step: sensitivities G_j = dx_j/du and the Gauss-Newton sums; the C of
         # studio.codegen computes the same numbers in a loop that skips the structural zeros
         # (columns of inputs that come later), in the same order of operations
-        As, Bs, rs = ca.SX.sym("A", nx, nx), ca.SX.sym("B", nx), ca.SX.sym("r", nr)
-        Rxs, Rus = ca.SX.sym("Rx", nr, nx), ca.SX.sym("Ru", nr)
-        Gam = ca.SX.sym("G", nx, N)
-        e = ca.SX.sym("e", N)
-        Hacc, gacc = ca.SX.sym("H", N, N), ca.SX.sym("g", N)
+        As, Bs, rs = ca.SX.sym("A", nx, nx), ca.SX.sym("B", nx, nd), ca.SX.sym("r", nr)
+        Rxs, Rus = ca.SX.sym("Rx", nr, nx), ca.SX.sym("Ru", nr, nd)
+        Gam = ca.SX.sym("G", nx, nu)
+        e = ca.SX.sym("e", nu, nd)
+        Hacc, gacc = ca.SX.sym("H", nu, nu), ca.SX.sym("g", nu)
         Gam_next = ca.mtimes(As, Gam) + ca.mtimes(Bs, e.T)
         J = ca.mtimes(Rxs, Gam_next) + ca.mtimes(Rus, e.T)
         self.condense_step = ca.Function(
@@ -97,31 +97,38 @@ class RTIFunctions:
             [Gam_next, Hacc + _sym_outer(J), gacc + ca.mtimes(J.T, rs)],
             ["A", "B", "r", "Rx", "Ru", "G", "e", "H", "g"], ["G_next", "H_next", "g_next"], opts)
         # all N steps, on the stacked linearisation (vectors, column-major per interval)
-        A_all, B_all, r_all = ca.MX.sym("A_all", nx * nx * N), ca.MX.sym("B_all", nx * N), ca.MX.sym("r_all", nr * N)
-        Rx_all, Ru_all = ca.MX.sym("Rx_all", nr * nx * N), ca.MX.sym("Ru_all", nr * N)
-        Gk, Hk, gk = ca.MX.zeros(nx, N), ca.MX.zeros(N, N), ca.MX.zeros(N, 1)
-        eye = np.eye(N)
+        nb, nru = nx * nd, nr * nd
+        A_all, B_all, r_all = ca.MX.sym("A_all", nx * nx * N), ca.MX.sym("B_all", nb * N), ca.MX.sym("r_all", nr * N)
+        Rx_all, Ru_all = ca.MX.sym("Rx_all", nr * nx * N), ca.MX.sym("Ru_all", nru * N)
+        Gk, Hk, gk = ca.MX.zeros(nx, nu), ca.MX.zeros(nu, nu), ca.MX.zeros(nu, 1)
         for j in range(N):
             Gk, Hk, gk = self.condense_step(
-                ca.reshape(A_all[j * nx * nx:(j + 1) * nx * nx], nx, nx), B_all[j * nx:(j + 1) * nx],
+                ca.reshape(A_all[j * nx * nx:(j + 1) * nx * nx], nx, nx),
+                ca.reshape(B_all[j * nb:(j + 1) * nb], nx, nd),
                 r_all[j * nr:(j + 1) * nr], ca.reshape(Rx_all[j * nr * nx:(j + 1) * nr * nx], nr, nx),
-                Ru_all[j * nr:(j + 1) * nr], Gk, eye[:, j], Hk, gk)
+                ca.reshape(Ru_all[j * nru:(j + 1) * nru], nr, nd), Gk, self.unit(j), Hk, gk)
         #: ``(A_all, B_all, r_all, Rx_all, Ru_all) -> (H, g, G_N)``, all column vectors
         self.condense_all = ca.Function("nmpc_rti_condense", [A_all, B_all, r_all, Rx_all, Ru_all],
                                     [ca.vec(Hk), gk, ca.vec(Gk)],
                                     ["A_all", "B_all", "r_all", "Rx_all", "Ru_all"], ["H", "g", "G_N"])
-        self.qp = BoxQP(N, s.qp_iterations, inline=inline)
+        self.qp = BoxQP(nu, s.qp_iterations, inline=inline)
         self.nr = nr
+
+    def unit(self, j: int) -> np.ndarray:
+        """The columns of the identity that pick interval ``j``'s voltages from the decision vector."""
+        m = self.model
+        eye = np.eye(m.n_u)
+        return eye[:, j] if m.nd == 1 else eye[:, j * m.nd:(j + 1) * m.nd]
 
     def trajectory(self, x0, ag0, dF, u_bar):
         """Simulate and linearise along ``u_bar`` (numeric, SX or MX; with MX every interval is a
         call): ``(x_N, A_all, B_all, r_all, Rx_all, Ru_all, cost)``, the stacks as column vectors."""
         m = self.model
         fac = m.ground_factors()
-        dFp = dF if m.settings.hold_force_error else 0.0
+        dFp = dF if m.settings.hold_force_error else (0.0 if m.nd == 1 else np.zeros(m.nd))
         xk, pieces, cost = x0, [[] for _ in range(5)], 0.0
         for j in range(m.N):
-            xk, A, B, r, Rx, Ru, c = self.linearise(xk, u_bar[j], fac[j] * ag0, fac[j + 1] * ag0, dFp)
+            xk, A, B, r, Rx, Ru, c = self.linearise(xk, m.voltages_at(u_bar, j), fac[j] * ag0, fac[j + 1] * ag0, dFp)
             for store, value in zip(pieces, (A, B, r, Rx, Ru)):
                 store.append(ca.vec(value))
             cost = cost + c
@@ -130,10 +137,10 @@ class RTIFunctions:
     def condense(self, x0, ag0, dF, u_bar, v_prev):
         """Condensed Gauss-Newton QP data in volts: ``(H, g, cost)`` at ``u_bar``: the QP in
         ``d = u - u_bar`` is ``min 0.5 d' H d + g' d``, ``cost`` the NMPC cost at ``u_bar``."""
-        N, nx = self.model.N, self.model.nx
+        nu, nx = self.model.n_u, self.model.nx
         xN, A, B, r, Rx, Ru, cost = self.trajectory(x0, ag0, dF, u_bar)
         H, g, Gam = self.condense_all(A, B, r, Rx, Ru)
-        return self.add_quadratic_terms(ca.reshape(H, N, N), g, cost, ca.reshape(Gam, nx, N), xN, u_bar, v_prev)
+        return self.add_quadratic_terms(ca.reshape(H, nu, nu), g, cost, ca.reshape(Gam, nx, nu), xN, u_bar, v_prev)
 
     def add_quadratic_terms(self, H, g, cost, Gam, xN, u_bar, v_prev):
         """Add the terms that are exactly quadratic: the terminal energy and the rate penalty."""
@@ -145,10 +152,14 @@ class RTIFunctions:
         R, e0 = (ca.DM(a) for a in m.rate_matrices())
         ub = u_bar if isinstance(u_bar, (ca.SX, ca.MX)) else ca.DM(np.asarray(u_bar, float))
         H = H + R
-        g = g + ca.mtimes(R, ub) - v_prev * e0
-        cost = cost + 0.5 * ca.dot(ub, ca.mtimes(R, ub)) - v_prev * ca.dot(e0, ub) \
-            + 0.5 * m.settings.rate_weight * (v_prev / m.v_max) ** 2
-        return H, g, cost
+        if m.nd == 1:
+            g = g + ca.mtimes(R, ub) - v_prev * e0
+            cost = cost + 0.5 * ca.dot(ub, ca.mtimes(R, ub)) - v_prev * ca.dot(e0, ub)
+        else:
+            lin = ca.mtimes(e0, v_prev)
+            g = g + ca.mtimes(R, ub) - lin
+            cost = cost + 0.5 * ca.dot(ub, ca.mtimes(R, ub)) - ca.dot(lin, ub)
+        return H, g, cost + m.rate_constant(v_prev)
 
 
 def _all_finite(*exprs):
@@ -179,33 +190,41 @@ class NMPCRTI(CasadiController):
                  inline: bool = False):
         self.settings = settings if settings is not None else problem.design.nmpc
         self.model = PredictionModel(problem, self.settings)
+        #: the fallback voltage of every damper (V, :meth:`NMPCSettings.passive_voltage`)
+        self.passive_voltage_v = self.settings.passive_voltage(min(self.model.v_maxes))
         self.estimator = Estimator(self.model)
         self.functions = RTIFunctions(self.model, self.estimator, inline=inline)
         m, est, fn = self.model, self.estimator, self.functions
-        N, nz, nx, vm = m.N, est.nz, m.nx, m.v_max
+        N, nz, nx, nd, nu = m.N, est.nz, m.nx, m.nd, m.n_u
+        # voltage scale: one number for one damper, one per decision variable for several
+        vm = m.v_max if nd == 1 else ca.DM(np.tile(m.v_maxes, N))
+        vm_now = m.v_max if nd == 1 else ca.DM(m.v_maxes)
         self.nz = nz
-        nxc = nz + N + 2
+        nxc = nz + nu + nd + 1
+        n_in = len(est.inputs)
 
         # glue as SX Functions (inlined wherever the step is expanded); the intervals and the QP
         # iterations stay calls
-        xc, meas = ca.SX.sym("xc", nxc), ca.SX.sym("meas", N_MEAS)
-        z_pred, plan, v_prev = xc[:nz], xc[nz:nz + N], xc[nz + N]
+        xc, meas = ca.SX.sym("xc", nxc), ca.SX.sym("meas", n_in)
+        z_pred, plan, v_prev = xc[:nz], xc[nz:nz + nu], (xc[nz + nu] if nd == 1 else xc[nz + nu:nz + nu + nd])
         z_filt = est.update(z_pred, meas, v_prev)
         u_bar = ca.fmin(ca.fmax(ca.mtimes(ca.DM(m.warm_start_matrix()), plan), 0.0), vm)
         prepare = ca.Function("nmpc_rti_prepare", [xc, meas], [z_filt, u_bar, v_prev])
-        Hs, gs, cs = ca.SX.sym("H", N, N), ca.SX.sym("g", N), ca.SX.sym("c")
-        G_N, x_N, ub_s, vp_s = ca.SX.sym("G", nx, N), ca.SX.sym("xN", nx), ca.SX.sym("u_bar", N), ca.SX.sym("vp")
+        Hs, gs, cs = ca.SX.sym("H", nu, nu), ca.SX.sym("g", nu), ca.SX.sym("c")
+        G_N, x_N, ub_s = ca.SX.sym("G", nx, nu), ca.SX.sym("xN", nx), ca.SX.sym("u_bar", nu)
+        vp_s = ca.SX.sym("vp", nd)
         H2, g2, c2 = fn.add_quadratic_terms(Hs, gs, cs, G_N, x_N, ub_s, vp_s)
+        H_scale = vm**2 if nd == 1 else ca.mtimes(vm, vm.T)
         qp_setup = ca.Function("nmpc_rti_qp_setup", [Hs, gs, cs, G_N, x_N, ub_s, vp_s],
-                               [H2 * vm**2, g2 * vm, -ub_s / vm, (vm - ub_s) / vm, c2])
-        zf_s, d_s, pg_s = ca.SX.sym("z_filt", nz), ca.SX.sym("d", N), ca.SX.sym("pg")
+                               [H2 * H_scale, g2 * vm, -ub_s / vm, (vm - ub_s) / vm, c2])
+        zf_s, d_s, pg_s = ca.SX.sym("z_filt", nz), ca.SX.sym("d", nu), ca.SX.sym("pg")
         u_new = ca.fmin(ca.fmax(ub_s + vm * d_s, 0.0), vm)
         z_ok = _all_finite(zf_s)
         ok = ca.logic_and(z_ok, _all_finite(u_new, pg_s))
         converged = pg_s <= self.settings.qp_tolerance
         status = ca.if_else(ok, ca.if_else(converged, STATUS_OK, STATUS_SHIFTED), STATUS_PASSIVE)
-        plan_next = ca.if_else(ok, ca.if_else(converged, u_new, ub_s), ca.DM.ones(N) * self.settings.passive_voltage_v)
-        v = ca.fmin(ca.fmax(plan_next[0], 0.0), vm)
+        plan_next = ca.if_else(ok, ca.if_else(converged, u_new, ub_s), ca.DM.ones(nu) * self.passive_voltage_v)
+        v = ca.fmin(ca.fmax(plan_next[0] if nd == 1 else plan_next[:nd], 0.0), vm_now)
         z_next = est.predict(ca.if_else(z_ok, zf_s, ca.DM.zeros(nz)), v, vp_s)
         finish = ca.Function("nmpc_rti_finish", [zf_s, ub_s, d_s, pg_s, vp_s],
                              [ca.vertcat(z_next, plan_next, v, status), v, status])
@@ -213,37 +232,41 @@ class NMPCRTI(CasadiController):
         # the step as an MX graph of column-vector pieces, which studio.codegen emits one by one:
         # front (estimator update, warm start, simulation and linearisation over the horizon),
         # condensing, QP set-up, the QP, finish
-        xc, meas = ca.MX.sym("xc", nxc), ca.MX.sym("meas", N_MEAS)
+        xc, meas = ca.MX.sym("xc", nxc), ca.MX.sym("meas", n_in)
         z_filt, u_bar, v_prev = prepare(xc, meas)
-        ag0, dF = z_filt[est.i_ag], z_filt[est.i_dF]
+        ag0 = z_filt[est.i_ag]
+        dF = z_filt[est.i_dF] if nd == 1 else z_filt[est.i_dF:est.i_dF + nd]
         x_N, A_all, B_all, r_all, Rx_all, Ru_all, cost = fn.trajectory(z_filt[:nx], ag0, dF, u_bar)
         front = ca.Function("nmpc_rti_front", [xc, meas],
                             [z_filt, u_bar, v_prev, A_all, B_all, r_all, Rx_all, Ru_all, cost, x_N],
                             ["xc", "meas"], ["z_filt", "u_bar", "v_prev", "A_all", "B_all", "r_all", "Rx_all",
                                              "Ru_all", "cost", "x_N"])
-        Hv, gv, Gv = ca.SX.sym("H", N * N), ca.SX.sym("g", N), ca.SX.sym("G", nx * N)
+        Hv, gv, Gv = ca.SX.sym("H", nu * nu), ca.SX.sym("g", nu), ca.SX.sym("G", nx * nu)
         x_N_s = ca.SX.sym("xN", nx)
         qp_setup_v = ca.Function("nmpc_rti_qp_setup_v", [Hv, gv, cs, Gv, x_N_s, ub_s, vp_s],
                                  [ca.vec(o) if k == 0 else o for k, o in enumerate(
-                                     qp_setup(ca.reshape(Hv, N, N), gv, cs, ca.reshape(Gv, nx, N), x_N_s, ub_s,
+                                     qp_setup(ca.reshape(Hv, nu, nu), gv, cs, ca.reshape(Gv, nx, nu), x_N_s, ub_s,
                                               vp_s))])
         qp_solve = fn.qp.solve_from_zero
+        # the loop C kernels are written for one damper (one voltage per interval)
+        condense_kernel = kernels.condense_kernel(m.N, nx, N_RESIDUALS) if nd == 1 else None
         self.codegen_pieces = (
             (front, ("controller", "meas"), ("z_filt", "u_bar", "v_prev", "A_all", "B_all", "r_all", "Rx_all",
                                              "Ru_all", "cost", "x_N"), "front", None),
             (fn.condense_all, ("A_all", "B_all", "r_all", "Rx_all", "Ru_all"), ("H", "g", "G_N"), "condense",
-             kernels.condense_kernel(m.N, nx, N_RESIDUALS)),
+             condense_kernel),
             (qp_setup_v, ("H", "g", "cost", "G_N", "x_N", "u_bar", "v_prev"), ("Hq", "gq", "lb", "ub", None),
              "qp_setup", None),
             (qp_solve, ("Hq", "gq", "lb", "ub"), ("d", "pg"), "qp",
-             kernels.box_qp_kernel(N, self.settings.qp_iterations)),
+             kernels.box_qp_kernel(nu, self.settings.qp_iterations)),
             (finish, ("z_filt", "u_bar", "d", "pg", "v_prev"), ("controller_next", "v", None), "finish", None),
         )
         z_filt, u_bar, v_prev, A_all, B_all, r_all, Rx_all, Ru_all, cost, x_N = front(xc, meas)
         H, g, G_N = fn.condense_all(A_all, B_all, r_all, Rx_all, Ru_all)
         Hq, gq, lb, ub, cost = qp_setup_v(H, g, cost, G_N, x_N, u_bar, v_prev)
         #: (xc, meas) -> (H, g, lb, ub, u_bar) of the scaled QP in d = (u - u_bar) / v_max
-        self.qp_data_function = ca.Function("nmpc_rti_qp_data", [xc, meas], [ca.reshape(Hq, N, N), gq, lb, ub, u_bar],
+        self.qp_data_function = ca.Function("nmpc_rti_qp_data", [xc, meas], [ca.reshape(Hq, nu, nu), gq, lb, ub,
+                                                                             u_bar],
                                             ["xc", "meas"], ["H", "g", "lb", "ub", "u_bar"])
         d, pg = qp_solve(Hq, gq, lb, ub)
         xc_next, v, status = finish(z_filt, u_bar, d, pg, v_prev)
@@ -252,13 +275,13 @@ class NMPCRTI(CasadiController):
         # work vector, no element-wise copies of the matrices between calls)
         core = ca.Function("nmpc_rti_core", [xc, meas], [xc_next, v], ["xc", "meas"], ["xc_next", "v"],
                            {"never_inline": True})
-        xs, ms = ca.SX.sym("xc", nxc), ca.SX.sym("meas", N_MEAS)
+        xs, ms = ca.SX.sym("xc", nxc), ca.SX.sym("meas", n_in)
         f = ca.Function("nmpc_rti_step", [xs, ms], core(xs, ms), ["xc", "meas"], ["xc_next", "v"])
         self.diagnostics_function = ca.Function(
             "nmpc_rti_diagnostics", [xc, meas], [xc_next, ca.vertcat(v, status, pg, cost, z_filt)],
             ["xc", "meas"], ["xc_next", "diag"])
-        x0 = np.concatenate([est.initial_state(), np.full(N, self.settings.passive_voltage_v), [0.0, 0.0]])
-        super().__init__(name, f, x0)
+        x0 = np.concatenate([est.initial_state(), np.full(nu, self.passive_voltage_v), np.zeros(nd), [0.0]])
+        super().__init__(name, f, x0, inputs=est.inputs, measurements=problem.sensors.measurement_names)
 
     @property
     def status(self) -> int:
@@ -266,17 +289,20 @@ class NMPCRTI(CasadiController):
         return round(self._x[-1])
 
     def replay(self, measurements: np.ndarray) -> dict[str, np.ndarray]:
-        """Run the controller from rest over recorded measurements (5 x N), e.g. those of a
-        simulation with this controller (which it then reproduces): per sample the voltage
-        ``voltage`` (V), ``status``, the QP's projected-gradient norm ``qp_pg``, the
-        Gauss-Newton cost at the warm start ``cost``, the filtered estimate ``z_filt``, the plan
-        after the step ``plan`` (N x samples, V) and the voltage before it ``v_prev``."""
+        """Run the controller from rest over recorded measurements (the problem's measurement
+        rows x N), e.g. those of a simulation with this controller (which it then reproduces):
+        per sample the voltage ``voltage`` (V; a row per damper when there are several),
+        ``status``, the QP's projected-gradient norm ``qp_pg``, the Gauss-Newton cost at the warm
+        start ``cost``, the filtered estimate ``z_filt``, the plan after the step ``plan``
+        (N n_d x samples, V) and the voltage before it ``v_prev``."""
         meas = np.asarray(measurements, dtype=float)
-        if meas.ndim != 2 or meas.shape[0] != N_MEAS:
-            raise StudioInputError(f"replay: measurements must be ({N_MEAS}, N), got shape {meas.shape}")
+        if meas.ndim != 2:
+            raise StudioInputError(f"replay: measurements must be (measurements, N), got shape {meas.shape}")
+        meas = self.select(meas)
         xs, diag = self.diagnostics_function.mapaccum("replay", meas.shape[1])(self.x0, meas)
         xs, diag = np.asarray(xs), np.asarray(diag)
-        nz, N = self.nz, self.model.N
-        v_prev = np.concatenate([[self.x0[nz + N]], xs[nz + N, :-1]])
-        return {"voltage": diag[0], "status": diag[1].round().astype(int), "qp_pg": diag[2], "cost": diag[3],
-                "z_filt": diag[4:], "plan": xs[nz:nz + N], "v_prev": v_prev}
+        nz, nu, nd = self.nz, self.model.n_u, self.model.nd
+        v_prev = np.hstack([self.x0[nz + nu:nz + nu + nd, None], xs[nz + nu:nz + nu + nd, :-1]])
+        return {"voltage": diag[0] if nd == 1 else diag[:nd], "status": diag[nd].round().astype(int),
+                "qp_pg": diag[nd + 1], "cost": diag[nd + 2], "z_filt": diag[nd + 3:], "plan": xs[nz:nz + nu],
+                "v_prev": v_prev[0] if nd == 1 else v_prev}
