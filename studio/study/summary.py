@@ -18,7 +18,7 @@ import numpy as np
 import pandas as pd
 
 from studio.metrics import BENCHMARK_INDICES, benchmark_indices
-from studio.frontier import efficiency_at_drift, frontier_from_rows
+from studio.frontier import efficiency_at_drift, frontier_from_rows, passive_frontier, passive_voltage
 
 PAIR_COLUMNS = ["record", "pga_g", "time_scale", "sample"]
 
@@ -88,15 +88,25 @@ def _frontier_ratios(ok: pd.DataFrame) -> pd.Series:
     time scale and sample, interpolated in drift; :mod:`studio.frontier`); ``nan`` with fewer than
     two passive voltages or a drift outside their range."""
     out = pd.Series(np.nan, index=ok.index, name="peak_acc2_cm_s2/frontier")
-    if not {"peak_acc2_cm_s2", "peak_drift_cm"} <= set(ok.columns):
+    if ok.empty or not {"peak_acc2_cm_s2", "peak_drift_cm", "controller"} <= set(ok.columns):
         return out
-    for _, group in ok.groupby(PAIR_COLUMNS, sort=False):
-        f = frontier_from_rows(group.to_dict("records"), label="controller")
-        if f is None:
+    acc = ok["peak_acc2_cm_s2"].to_numpy(dtype=float)
+    drift = ok["peak_drift_cm"].to_numpy(dtype=float)
+    volts = np.array([np.nan if (v := passive_voltage(c)) is None else v for c in ok["controller"]])
+    usable = np.isfinite(volts) & np.isfinite(acc) & np.isfinite(drift)
+    codes = ok.groupby(PAIR_COLUMNS, sort=False).ngroup().to_numpy()
+    ratios = np.full(acc.size, np.nan)
+    order = np.argsort(codes, kind="stable")
+    for rows in np.split(order, np.flatnonzero(np.diff(codes[order])) + 1):
+        points = {volts[i]: (drift[i], acc[i]) for i in rows if usable[i]}  # one point per voltage
+        if len(points) < 2:
             continue
-        for i, row in group.iterrows():
-            value = f.at(row["peak_drift_cm"])
-            out[i] = row["peak_acc2_cm_s2"] / value if np.isfinite(value) and value > 0 else np.nan
+        vs = sorted(points)
+        f = passive_frontier(vs, [points[v][0] for v in vs], [points[v][1] for v in vs])
+        for i in rows:
+            value = f.at(drift[i])
+            ratios[i] = acc[i] / value if np.isfinite(value) and value > 0 else np.nan
+    out[:] = ratios
     return out
 
 
