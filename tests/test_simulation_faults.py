@@ -104,7 +104,10 @@ def test_time_scale_beyond_the_record_resolution_is_flagged(capsys):
     assert row["pga_shortfall"] is False and row["pga_played_ratio"] > 0.99
 
 
-def test_lpv_rate_bound_is_checked(problem):
+def test_lpv_rate_bound_is_checked(studio_default_problem):
+    """The studio's default design (rate bound 5 m/s^2; the testbed's tuned one asks for 13.5,
+    which Northridge at 1.5 g does not reach): a calm case stays within it, a hard one does not."""
+    problem = studio_default_problem
     calm = run_case(problem, "el-centro", 0.2, "lpv")
     assert calm.row["rate_bound_exceeded"] is False
     hard = run_case(problem, "northridge", 1.5, "lpv")

@@ -11,7 +11,7 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from studio.errors import SolverError, StudioInputError
-from studio.problem import default_problem as testbed
+from studio.problem import default_problem as _testbed
 from studio.synthesis import LPVSettings, design_lpv
 
 
@@ -21,7 +21,7 @@ def default_problem():
     tuned (docs/tuning.md)."""
     import dataclasses
 
-    p = testbed()
+    p = _testbed()
     return dataclasses.replace(p, design=dataclasses.replace(p.design, lpv=LPVSettings()))
 from studio.synthesis import reconstruct as rc
 from studio.synthesis.lpv import PlantFamily, mirror_signs

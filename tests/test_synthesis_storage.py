@@ -117,9 +117,20 @@ def test_version_1_files_load_only_for_re_verification():
     assert old.settings.grid_spacing == "uniform" and old.loop is None and old.verification is None
 
 
+def _studio_defaults_file(tmp_path) -> str:
+    """The testbed's problem file without its tuned [design.*] tables (the studio's defaults)."""
+    from studio.problem import default_problem
+
+    text = Path(default_problem().source).read_text()
+    path = tmp_path / "testbed_defaults.toml"
+    path.write_text(text[:text.index("[design.")])
+    return str(path)
+
+
 def test_cli_design_lpv_json_is_one_object_with_the_contract_keys(tmp_path, capsys):
     out, fig = tmp_path / "d.json", tmp_path / "d.png"
-    assert main(["design", "lpv", "--out", str(out), "--json", "--figure", str(fig)]) == 0
+    assert main(["design", "lpv", "--problem", _studio_defaults_file(tmp_path), "--out", str(out), "--json",
+                 "--figure", str(fig)]) == 0
     lines = capsys.readouterr().out.strip().splitlines()
     assert len(lines) == 1
     summary = json.loads(lines[0])
@@ -138,7 +149,8 @@ def test_cli_refuses_to_save_what_it_cannot_certify(tmp_path, capsys):
     """Five grid points are too few: the inequality fails between them, the design says what it
     certifies, and nothing is written."""
     out = tmp_path / "coarse.json"
-    assert main(["design", "lpv", "--grid", "5", "--out", str(out), "--json"]) == 1
+    assert main(["design", "lpv", "--problem", _studio_defaults_file(tmp_path), "--grid", "5", "--out", str(out),
+                 "--json"]) == 1
     captured = capsys.readouterr()
     summary = json.loads(captured.out)
     assert summary["verified"] is False and summary["certified_rate_bound"] < 5.0
