@@ -48,3 +48,5 @@ nav:
       - "How good can it get? The bound": bound.md
       - Studies on a Dask cluster: dask-cluster.md
       - "Nothing silently wrong: errors, faults, interrupts": reliability.md
+      - Design by closed-loop optimisation: tuning.md
+      - What each controller reads: controllers-read.md

@@ -40,7 +40,7 @@ from studio.errors import SolverError, StudioError, StudioInputError
 #: the public names and the module that owns each (loaded when the name is first used)
 _OWNERS = {
     "check": "api", "controller": "api", "generate_c": "api", "load_c": "api", "lpv_controller": "api",
-    "reproduce": "api", "run_study": "api",
+    "reproduce": "api", "run_study": "api", "tune_lpv": "api",
     "semi_active_bound": "bound",
     "CasadiController": "controllers.base", "Controller": "controllers.base", "PythonController": "controllers.base",
     "design_clipped_optimal": "controllers.clipped_optimal",
@@ -91,7 +91,7 @@ def __dir__():
 
 
 if TYPE_CHECKING:  # what the lazy names are, for type checkers and the API documentation
-    from studio.api import check, controller, generate_c, load_c, lpv_controller, reproduce, run_study
+    from studio.api import check, controller, generate_c, load_c, lpv_controller, reproduce, run_study, tune_lpv
     from studio.bound import semi_active_bound
     from studio.controllers.base import CasadiController, Controller, PythonController
     from studio.controllers.clipped_optimal import design_clipped_optimal
@@ -106,5 +106,5 @@ __all__ = [
     "CasadiController", "Controller", "GroundMotion", "METRICS", "Problem", "PythonController", "SolverError",
     "StudioError", "StudioInputError", "check", "controller", "design_clipped_optimal", "design_lpv", "generate_c",
     "identify", "load_c", "load_csv", "load_problem", "load_record", "lpv_controller", "reproduce", "run_case",
-    "run_study", "semi_active_bound", "simulate", "simulate_experiment",
+    "run_study", "semi_active_bound", "simulate", "simulate_experiment", "tune_lpv",
 ]

@@ -212,6 +212,89 @@ def floor_metrics(result: "SimulationResult") -> dict:
     return {"per_floor": per_floor, "per_damper": per_damper}
 
 
+#: the derived series a batched roll-out summarises beside the plant's outputs and voltages
+#: (:func:`case_metrics_from_summaries`): the base and structural shears (N), the total force of
+#: the dampers at the ground (N), the power the dampers dissipate (W) and the power the ground
+#: puts in, base shear times ground velocity (W)
+SUMMARY_SERIES = ("base_shear", "structural_shear", "ground_damper_force", "damper_power", "input_power")
+
+
+def case_metrics_from_summaries(summaries: dict, n_samples: int, dt: float, ground_acc: np.ndarray,
+                                levels, stories, damper_names) -> tuple[dict[str, float], dict]:
+    """:func:`case_metrics` and :func:`floor_metrics` from per-series summaries instead of time
+    histories (a batched roll-out keeps no histories).
+
+    Parameters
+    ----------
+    summaries : name -> ``(max |x|, sum x, sum x^2)`` over the samples, for the plant outputs
+        (``acc_<level>``, ``drift_<story>``, ``<damper>_force``, ``<damper>_velocity``), the
+        applied voltages ``voltage[<damper>]``, the displacements ``disp_<level>`` and the
+        :data:`SUMMARY_SERIES` (without them the mass-dependent metrics are NaN)
+    n_samples : number of samples; ``dt`` the sample interval (s)
+    ground_acc : table acceleration as played (m/s^2)
+    levels, stories, damper_names : the names (bottom up; per damper)
+
+    Returns
+    -------
+    (metrics, per) : the keys of :data:`METRICS`, and ``{"per_floor": ..., "per_damper": ...}``
+    """
+    n = max(int(n_samples), 1)
+
+    def peak(name):
+        return float(summaries[name][0])
+
+    def rms(name):
+        sq = float(summaries[name][2])
+        return float(np.sqrt(max(sq, 0.0) / n)) if np.isfinite(sq) else float("nan")
+
+    acc = [f"acc_{x}" for x in levels]
+    drifts = [f"drift_{x}" for x in stories]
+    story_drifts = [k for k in drifts if k.startswith("drift_story")]
+    forces = [f"{d}_force" for d in damper_names]
+    vels = [f"{d}_velocity" for d in damper_names]
+    volts = [f"voltage[{d}]" for d in damper_names]
+    sup = acc[1:] if levels[0] == "base" and len(levels) > 1 else acc
+    nv = len(volts)
+    out = {
+        "peak_acc2_cm_s2": peak(acc[-1]) * CM,
+        "rms_acc2_cm_s2": rms(acc[-1]) * CM,
+        "peak_drift_cm": peak(drifts[0]) * CM,
+        "rms_drift_cm": rms(drifts[0]) * CM,
+        "peak_voltage_v": max(peak(v) for v in volts),
+        "mean_voltage_v": sum(float(summaries[v][1]) for v in volts) / (n * nv),
+        "rms_voltage_v": float(np.sqrt(max(sum(float(summaries[v][2]) for v in volts), 0.0) / (n * nv))),
+        "peak_interstory_drift_cm": max((peak(k) for k in story_drifts), default=0.0) * CM,
+        "peak_floor_acc_cm_s2": max(peak(a) for a in acc) * CM,
+        "rms_floor_acc_cm_s2": max(rms(a) for a in acc) * CM,
+        "peak_force_n": max(peak(f) for f in forces),
+        "rms_force_n": max(rms(f) for f in forces),
+        "peak_ground_acc_cm_s2": _peak(ground_acc) * CM,
+        "rms_ground_acc_cm_s2": _rms(ground_acc) * CM,
+        "peak_damper_velocity_m_s": max(peak(v) for v in vels),
+        "peak_superstructure_acc_cm_s2": max(peak(a) for a in sup) * CM,
+        "rms_superstructure_acc_cm_s2": max(rms(a) for a in sup) * CM,
+    }
+    nan = float("nan")
+    if not set(SUMMARY_SERIES) <= set(summaries):
+        out.update(peak_base_shear_n=nan, peak_structural_shear_n=nan, damper_force_ratio=nan, damper_energy_ratio=nan)
+    else:
+        peak_base = peak("base_shear")
+        put_in = float(summaries["input_power"][1]) * dt
+        out.update(peak_base_shear_n=peak_base, peak_structural_shear_n=peak("structural_shear"),
+                   damper_force_ratio=peak("ground_damper_force") / peak_base if peak_base > 0 else nan,
+                   damper_energy_ratio=float(summaries["damper_power"][1]) * dt / put_in if put_in > 0 else nan)
+    per_floor = {"levels": list(levels), "stories": list(stories),
+                 "peak_disp_cm": [peak(f"disp_{x}") * CM for x in levels],
+                 "rms_disp_cm": [rms(f"disp_{x}") * CM for x in levels],
+                 "peak_interstory_drift_cm": [peak(k) * CM for k in drifts],
+                 "rms_interstory_drift_cm": [rms(k) * CM for k in drifts],
+                 "peak_abs_acc_cm_s2": [peak(a) * CM for a in acc], "rms_abs_acc_cm_s2": [rms(a) * CM for a in acc]}
+    per_damper = {"dampers": list(damper_names), "peak_force_n": [peak(f) for f in forces],
+                  "rms_force_n": [rms(f) for f in forces], "peak_velocity_m_s": [peak(v) for v in vels],
+                  "peak_voltage_v": [peak(v) for v in volts]}
+    return {k: out[k] for k in METRICS}, {"per_floor": per_floor, "per_damper": per_damper}
+
+
 def flat_floor_columns(per: dict) -> dict[str, float]:
     """The per-level and per-damper arrays as flat columns ``<metric>[<level>]`` (study tables)."""
     cols = {}

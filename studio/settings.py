@@ -136,6 +136,10 @@ LPV_SOLVERS = ("CLARABEL", "SCS")
 LPV_GRID_SPACINGS = ("graded", "uniform")
 LPV_HOLDS = ("filter", "pade", "none")
 LPV_BALANCINGS = ("system", "state")
+#: the fields of :class:`LPVSettings` that shape the weights ``W_s``, ``W_u``
+LPV_WEIGHT_FIELDS = ("ws_gain", "ws_freq_hz", "ws_damping", "wu_gain", "wu_corner_hz")
+#: the fields of :class:`LPVSettings` that blend more measurements into the LPV's input
+LPV_MEASUREMENT_GAINS = ("drift_gain", "velocity_gain")
 #: the named LPV designs (``studio design lpv --design NAME``, ``--controller NAME``)
 LPV_NAMES = ("lpv", "lpv_paper")
 
@@ -174,6 +178,21 @@ class LPVSettings(_Settings):
     sampled_loop : put the sensor filter and the hold of the 500 Hz loop into the design model
     hold : the zero-order hold's model, ``"filter"`` (its half-sample delay folded into the
         filter), ``"pade"`` (first order) or ``"none"``
+
+    Weights and measurements (what ``studio tune lpv`` tunes)
+    ---------------------------------------------------------
+    ws_gain : gain of the performance weight on ``a_2`` (m/s^2),
+        ``W_s(s) = ws_gain (w^2 / 10) / (s^2 + 2 zeta w s + w^2)`` with ``w = 2 pi ws_freq_hz``,
+        ``zeta = ws_damping``; the defaults are the paper's ``1 / (s^2 + s + 10)``
+    ws_freq_hz, ws_damping : corner (Hz) and damping ratio of ``W_s``
+    wu_gain : control weight ``W_u(s) = wu_gain s / (s + 2 pi wu_corner_hz)`` (1/V); the paper's
+        ``1.2e-4 s / (s + 40)``
+    wu_corner_hz : corner (Hz) of ``W_u``
+    drift_gain, velocity_gain : which measurements the LPV reads: its measured output is
+        ``y = -(a_2 + drift_gain x_b + velocity_gain v_b)`` with ``a_2`` the absolute top-floor
+        acceleration (m/s^2), ``x_b`` the damper's (base) displacement (m) and ``v_b`` its
+        velocity, the scheduling parameter (m/s); gains in 1/s^2 and 1/s. 0 and 0: the paper's
+        one accelerometer. The performance channels stay on ``a_2``.
 
     Back-off and conditioning
     -------------------------
@@ -223,6 +242,13 @@ class LPVSettings(_Settings):
     exploit_symmetry: bool = True
     margin: float = 1e-7
     verify_density: int = 10
+    ws_gain: float = 1.0
+    ws_freq_hz: float = 0.5032921210448704      # sqrt(10) / (2 pi)
+    ws_damping: float = 0.15811388300841897     # 1 / (2 sqrt(10))
+    wu_gain: float = 1.2e-4
+    wu_corner_hz: float = 6.366197723675814     # 40 / (2 pi)
+    drift_gain: float = 0.0
+    velocity_gain: float = 0.0
 
     def paper(self=None) -> "LPVSettings":
         """The paper's procedure (``lpv_paper``) on this design's grid size, range and rate bound:
@@ -231,11 +257,15 @@ class LPVSettings(_Settings):
         ``D21 = 0`` the filter side of the problem is singular and the rebuilt controller does not
         even stabilise every frozen loop (measured on the identified damper: 106 of 221 points).
 
-        Called on the class (``LPVSettings.paper()``) it starts from the defaults."""
+        The paper's weights and its one accelerometer are restored whatever this design's
+        (a tuned ``[design.lpv]`` changes them, :data:`LPV_WEIGHT_FIELDS`,
+        :data:`LPV_MEASUREMENT_GAINS`). Called on the class (``LPVSettings.paper()``) it starts
+        from the defaults."""
         base = self if isinstance(self, LPVSettings) else LPVSettings()
+        own = {f: getattr(LPVSettings, f) for f in LPV_WEIGHT_FIELDS + LPV_MEASUREMENT_GAINS}
         return dataclasses.replace(base, name="lpv_paper", grid_spacing="uniform", basis="affine", objective="gamma",
                                    sampled_loop=False, static_control_weight=False, sensor_noise=0.01,
-                                   modal_penalty=0.0).validate()
+                                   modal_penalty=0.0, **own).validate()
 
     def named(self, name: str) -> "LPVSettings":
         """``"lpv"``: these settings; ``"lpv_paper"``: :meth:`paper`."""
@@ -261,10 +291,14 @@ class LPVSettings(_Settings):
 
     def validate(self, where: str = "LPV settings") -> "LPVSettings":
         _check_numbers(self, where, positive=("rho_max", "rate_bound", "eps", "conditioning_level", "variable_bound",
-                                               "pole_limit_fraction"),
+                                               "pole_limit_fraction", *LPV_WEIGHT_FIELDS),
                        nonneg=("backoff", "sensor_noise", "modal_penalty", "conditioning_backoff", "level_weight",
                                "margin"),
                        optional=("eps",), positive_int=("grid_points", "verify_density"))
+        for name_ in LPV_MEASUREMENT_GAINS:
+            value = getattr(self, name_)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+                raise StudioInputError(f"{where}: field '{name_}' must be a finite number, got {value!r}")
         if self.grid_points < 3:
             raise StudioInputError(f"{where}: field 'grid_points' must be at least 3, got {self.grid_points}")
         if self.verify_density < 2:

@@ -15,6 +15,17 @@ def problem():
 
 
 @pytest.fixture(scope="session")
+def studio_default_problem(problem):
+    """The testbed with the studio's default ``[design.lpv]`` (:class:`~studio.settings.LPVSettings`
+    defaults: the paper's weights, the accelerometer alone); the testbed's own table is tuned."""
+    import dataclasses
+
+    from studio.settings import LPVSettings
+
+    return dataclasses.replace(problem, design=dataclasses.replace(problem.design, lpv=LPVSettings()))
+
+
+@pytest.fixture(scope="session")
 def el_centro():
     """The packaged El Centro record [m/s^2], read once per session (GroundMotion is immutable)."""
     from studio.excitation import load_record

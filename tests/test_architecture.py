@@ -23,7 +23,7 @@ LAYERS = [
     {"identification"},  # its chirp experiment runs in the simulator
     {"bound"},  # the clairvoyant bound replays its optimum in the simulator
     {"codegen"},
-    {"study"},
+    {"study", "tuning"},
     {"paper"},
     {"api", "cli", "__init__", "__main__"},
 ]

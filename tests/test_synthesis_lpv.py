@@ -11,8 +11,18 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from studio.errors import SolverError, StudioInputError
-from studio.problem import default_problem
+from studio.problem import default_problem as _testbed
 from studio.synthesis import LPVSettings, design_lpv
+
+
+def default_problem():
+    """The testbed with the studio's default [design.lpv] (the paper's weights, the accelerometer
+    alone): the physics below is that of the studio's design problem; the testbed's own table is
+    tuned (docs/tuning.md)."""
+    import dataclasses
+
+    p = _testbed()
+    return dataclasses.replace(p, design=dataclasses.replace(p.design, lpv=LPVSettings()))
 from studio.synthesis import reconstruct as rc
 from studio.synthesis.lpv import PlantFamily, mirror_signs
 from studio.synthesis.figures import frozen_responses, peak_table
@@ -25,8 +35,10 @@ DATA = Path(__file__).resolve().parent / "data"
 
 
 @pytest.fixture(scope="module")
-def design():
-    return design_lpv(default_problem())
+def design(studio_default_problem):
+    from studio.controllers.lpv import default_design
+
+    return default_design(studio_default_problem)  # the session's cached design of the defaults
 
 
 def test_gamma_opt_is_the_open_loop_peak_at_zero_velocity(design):

@@ -18,10 +18,12 @@ DATA = Path(__file__).resolve().parent / "data"
 
 
 @pytest.fixture(scope="module")
-def design(problem):
+def design(studio_default_problem):
     from studio.controllers.lpv import default_design
 
-    return default_design(problem)  # the session's cached default design
+    # the session's cached design of the studio's defaults (the paper's weights; the testbed's own
+    # [design.lpv] is tuned)
+    return default_design(studio_default_problem)
 
 
 def test_round_trip_rebuilds_the_same_controller(design, tmp_path):
@@ -38,6 +40,25 @@ def test_round_trip_rebuilds_the_same_controller(design, tmp_path):
     for r in (-0.3, -0.05, 0.0, 0.123, 0.3):
         for a, b in zip(design.controller_matrices(r), back.controller_matrices(r)):
             assert np.array_equal(a, b)
+
+
+def test_the_testbeds_tuned_design_round_trips_with_its_weights_and_measurement(problem, tmp_path):
+    """The tuned [design.lpv] (its own weights, drift and velocity blended into the measured
+    output): the file carries them in its settings and the loaded design rebuilds the same
+    controller, which reads the base drift as a third input."""
+    from studio.controllers.lpv import controller_for, default_design
+    from studio.synthesis.lpv import settings_weights
+
+    tuned = default_design(problem)
+    assert tuned.measurement == (problem.design.lpv.drift_gain, problem.design.lpv.velocity_gain) != (0.0, 0.0)
+    assert tuned.base_weights == settings_weights(problem.design.lpv)
+    tuned.save(tmp_path / "tuned.json")
+    back = LPVDesign.load(tmp_path / "tuned.json")
+    assert back.measurement == tuned.measurement and back.base_weights == tuned.base_weights
+    for r in (-0.1, 0.0, 0.05):
+        for a, b in zip(tuned.controller_matrices(r), back.controller_matrices(r)):
+            assert np.array_equal(a, b)
+    assert controller_for(problem, back).inputs[-1] == "base_disp_m"
 
 
 def test_unverified_designs_cannot_be_exported(design, tmp_path):
@@ -96,9 +117,20 @@ def test_version_1_files_load_only_for_re_verification():
     assert old.settings.grid_spacing == "uniform" and old.loop is None and old.verification is None
 
 
+def _studio_defaults_file(tmp_path) -> str:
+    """The testbed's problem file without its tuned [design.*] tables (the studio's defaults)."""
+    from studio.problem import default_problem
+
+    text = Path(default_problem().source).read_text()
+    path = tmp_path / "testbed_defaults.toml"
+    path.write_text(text[:text.index("[design.")])
+    return str(path)
+
+
 def test_cli_design_lpv_json_is_one_object_with_the_contract_keys(tmp_path, capsys):
     out, fig = tmp_path / "d.json", tmp_path / "d.png"
-    assert main(["design", "lpv", "--out", str(out), "--json", "--figure", str(fig)]) == 0
+    assert main(["design", "lpv", "--problem", _studio_defaults_file(tmp_path), "--out", str(out), "--json",
+                 "--figure", str(fig)]) == 0
     lines = capsys.readouterr().out.strip().splitlines()
     assert len(lines) == 1
     summary = json.loads(lines[0])
@@ -117,7 +149,8 @@ def test_cli_refuses_to_save_what_it_cannot_certify(tmp_path, capsys):
     """Five grid points are too few: the inequality fails between them, the design says what it
     certifies, and nothing is written."""
     out = tmp_path / "coarse.json"
-    assert main(["design", "lpv", "--grid", "5", "--out", str(out), "--json"]) == 1
+    assert main(["design", "lpv", "--problem", _studio_defaults_file(tmp_path), "--grid", "5", "--out", str(out),
+                 "--json"]) == 1
     captured = capsys.readouterr()
     summary = json.loads(captured.out)
     assert summary["verified"] is False and summary["certified_rate_bound"] < 5.0

@@ -33,9 +33,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"studio {__version__}",
                         help="print the studio version and exit")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND", title="commands")
-    from studio.cli import bound, check, codegen, core, design, identify, sweep
+    from studio.cli import bound, check, codegen, core, design, identify, sweep, tune
 
-    for module in (core, check, identify, design, codegen, sweep, bound):
+    for module in (core, check, identify, design, codegen, sweep, bound, tune):
         module.register(sub)
     return parser
 

@@ -612,11 +612,19 @@ def _advance_damper(damper: DamperModel, s, xd, x, v, dt: float):
     return s
 
 
-def step_expressions(design: ClippedOptimalDesign) -> dict:
+#: the design's numbers the step uses (:func:`step_expressions`' ``numbers``)
+STEP_MATRICES = ("H", "D_measured", "M", "K", "A", "B_interval", "B_measured")
+
+
+def step_expressions(design: ClippedOptimalDesign, numbers: dict | None = None) -> dict:
     """The step as SX expressions of ``xc = [z_pred, v_prev (n_d), damper model states]`` and its
     inputs (:attr:`ClippedOptimalDesign.inputs`): ``xc_next``, ``v`` (V), ``f_c`` (N), ``f`` (the
     force in the switching law, N), ``f_model`` (N), ``f_corrected`` (model plus estimated
-    error, N), ``z_filt`` (filtered estimate); one entry per damper where it says force."""
+    error, N), ``z_filt`` (filtered estimate); one entry per damper where it says force.
+
+    ``numbers``: SX symbols standing for the matrices :data:`STEP_MATRICES` and ``v_max`` (the
+    step of a whole family of designs, :mod:`studio.controllers.parametric`); default the
+    design's own values."""
     dampers = design.dampers()
     nd, nz, ns = design.n_dampers, design.n_estimator, design.n_structure
     n = ns // 2
@@ -627,7 +635,12 @@ def step_expressions(design: ClippedOptimalDesign) -> dict:
     z_pred, v_prev = xc[:nz], xc[nz:nz + nd]
     offsets = np.cumsum([nz + nd] + ms)
     s_model = [xc[offsets[j]:offsets[j + 1]] for j in range(nd)]
-    DM = ca.DM
+    numbers = numbers or {}
+
+    def mat(key):  # the design's matrix, or the symbol standing for it
+        return numbers[key] if key in numbers else ca.DM(getattr(design, key))
+
+    v_max = numbers.get("v_max", design.v_max)
     y = meas[:len(design.estimator_inputs)]
     E = np.asarray(design.damper_selector)
 
@@ -651,17 +664,17 @@ def step_expressions(design: ClippedOptimalDesign) -> dict:
     f_model = [channel(design.force_inputs[j]) if design.force_inputs[j] else model_force(j, z_pred, v_prev[j])
                for j in range(nd)]
     F_meas = ca.vertcat(*f_model)
-    e = y - ca.mtimes(DM(design.H), z_pred) - ca.mtimes(DM(design.D_measured), F_meas)
-    z_filt = z_pred + ca.mtimes(DM(design.M), e)
+    e = y - ca.mtimes(mat("H"), z_pred) - ca.mtimes(mat("D_measured"), F_meas)
+    z_filt = z_pred + ca.mtimes(mat("M"), e)
     i_df = design.force_error_index
     f_corrected = [f_model[j] + z_filt[i_df + j] for j in range(nd)]
     f = [f_corrected[j] if design.force_estimate == "corrected" and not design.force_inputs[j] else f_model[j]
          for j in range(nd)]
-    f_c = -ca.mtimes(DM(design.K), z_filt[:ns])
-    v = [ca.if_else((f_c[j] - f[j]) * f[j] > 0, design.v_max[j], 0.0) for j in range(nd)]
+    f_c = -ca.mtimes(mat("K"), z_filt[:ns])
+    v = [ca.if_else((f_c[j] - f[j]) * f[j] > 0, v_max[j], 0.0) for j in range(nd)]
     f_int = [f_model[j] if design.force_inputs[j] else model_force(j, z_filt, v[j]) for j in range(nd)]
-    z_next = ca.mtimes(DM(design.A), z_filt) + ca.mtimes(DM(design.B_interval), ca.vertcat(*f_int)) \
-        + ca.mtimes(DM(design.B_measured), F_meas)
+    z_next = ca.mtimes(mat("A"), z_filt) + ca.mtimes(mat("B_interval"), ca.vertcat(*f_int)) \
+        + ca.mtimes(mat("B_measured"), F_meas)
     s_next = [_advance_damper(dampers[j], s_model[j], velocity(j, z_filt), displacement(j, z_filt), v[j], design.dt)
               for j in range(nd) if ms[j]]
     return {"xc": xc, "meas": meas, "xc_next": ca.vertcat(z_next, *v, *s_next), "v": ca.vertcat(*v), "f_c": f_c,

@@ -112,7 +112,8 @@ def controller_stages(controller: CasadiController, split: bool = True, source: 
     if pieces:
         return tuple(Stage(f, tuple(source if i == "meas" else i for i in ins), tuple(outs), label, kernel)
                      for f, ins, outs, label, kernel in pieces)
-    return (Stage(controller.step_function, ("controller", source), ("controller_next", "v"), "controller"),)
+    inputs = ("controller", source) + (("p",) if controller.step_function.n_in() == 3 else ())
+    return (Stage(controller.step_function, inputs, ("controller_next", "v"), "controller"),)
 
 
 def loop_stages(controller: CasadiController, sensors: SensorModel, split: bool = True) -> tuple[Stage, ...]:
@@ -148,11 +149,19 @@ def bound_step(controller: CasadiController, sensors: SensorModel) -> ca.Functio
 def sensed_step(controller: CasadiController, sensors: SensorModel, v_max) -> ca.Function:
     """``(s, xc, raw) -> (s_next, xc_next, v_cmd, v, meas)``: :func:`loop_stages` (unsplit)
     evaluated in order, and the command ``v_cmd`` saturated to ``v`` (V, per damper;
-    :data:`SAFE_VOLTAGE` where ``v_cmd`` is not finite)."""
+    :data:`SAFE_VOLTAGE` where ``v_cmd`` is not finite).
+
+    A parametric step function ``(xc, inputs, p) -> (xc_next, v)`` (its numbers an input, so one
+    compiled loop serves a whole family of controllers, see :mod:`studio.controllers.parametric`)
+    gives ``(s, xc, raw, p) -> ...``."""
     sf = controller.step_function
-    b = _evaluate(loop_stages(controller, sensors, split=False),
-                  {"sensors": ca.SX.sym("s", sensors.n_states), "controller": ca.SX.sym("xc", sf.size1_in(0)),
-                   "raw": ca.SX.sym("raw", sensors.n_raw)})
-    return ca.Function("sensed_step", [b["sensors"], b["controller"], b["raw"]],
+    buffers = {"sensors": ca.SX.sym("s", sensors.n_states), "controller": ca.SX.sym("xc", sf.size1_in(0)),
+               "raw": ca.SX.sym("raw", sensors.n_raw)}
+    parametric = sf.n_in() == 3
+    if parametric:
+        buffers["p"] = ca.SX.sym("p", sf.size1_in(2))
+    b = _evaluate(loop_stages(controller, sensors, split=False), buffers)
+    extra = [b["p"]] if parametric else []
+    return ca.Function("sensed_step", [b["sensors"], b["controller"], b["raw"], *extra],
                        [b["sensors_next"], b["controller_next"], b["v"], saturate(b["v"], v_max), b["meas"]],
-                       ["s", "xc", "raw"], ["s_next", "xc_next", "v_cmd", "v", "meas"])
+                       ["s", "xc", "raw", *(["p"] if parametric else [])], ["s_next", "xc_next", "v_cmd", "v", "meas"])

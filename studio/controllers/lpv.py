@@ -53,6 +53,10 @@ ACC2, RHO = 0, 1
 N_INPUTS = 2
 #: the paper's names of those two measurements
 PAPER_INPUTS = ("floor2_acc_m_s2", "base_vel_m_s")
+#: a design that blends the damper's displacement into its measured output (``drift_gain``,
+#: :class:`studio.settings.LPVSettings`) reads it as a third input; the paper's name of it
+DISP = 2
+PAPER_DISP = "base_disp_m"
 
 
 def antiwindup_gain(Ad, Cd, weight: float = 1.0) -> np.ndarray:
@@ -87,6 +91,13 @@ class LPVRuntime:
     mirror: np.ndarray | None = None     # (n,) state signs +-1
     transform: np.ndarray | None = None  # (n, n)
     rate_bound: float = float("inf")     # m/s^2, the design's bound on |d rho/dt|
+    #: (drift_gain, velocity_gain): the controller's input is ``y = -(a2 + kd x_b + kv v_b)``
+    measurement: tuple = (0.0, 0.0)
+
+    @property
+    def n_inputs(self) -> int:
+        """The step's inputs: ``[a_top, rho]``, and ``x_b`` if the design reads the displacement."""
+        return N_INPUTS + (1 if self.measurement[0] != 0.0 else 0)
 
     @property
     def n_states(self) -> int:
@@ -101,6 +112,7 @@ class LPVRuntime:
         out = {k: (getattr(self, k).tolist() if isinstance(getattr(self, k), np.ndarray) else getattr(self, k))
                for k in ("rho_grid", "Ad", "Bd", "Cd", "Dd", "L", "dt", "v_max", "zero_velocity_threshold",
                          "mirror", "transform", "rate_bound")}
+        out["measurement"] = list(self.measurement)
         return out
 
     @classmethod
@@ -109,7 +121,8 @@ class LPVRuntime:
         opt = {k: (np.asarray(d[k], dtype=float) if d.get(k) is not None else None) for k in ("mirror", "transform")}
         return cls(**arr, dt=float(d["dt"]), v_max=float(d["v_max"]),
                    zero_velocity_threshold=float(d["zero_velocity_threshold"]), **opt,
-                   rate_bound=float(d.get("rate_bound", float("inf"))))
+                   rate_bound=float(d.get("rate_bound", float("inf"))),
+                   measurement=tuple(float(x) for x in d.get("measurement", (0.0, 0.0))))
 
 
 #: Largest relative interpolation error of the tables (2-norm of the interpolated discrete
@@ -283,7 +296,8 @@ def runtime_from_design(design, dt: float, v_max: float, grid_points: int | None
         np.einsum("ij,gjk,kl->gil", Ti, Ad, T), np.einsum("ij,gjk->gik", Ti, Bd), np.einsum("gij,jk->gik", Cd, T),
         Dd, np.einsum("ij,gjk->gik", Ti, L)))
     return LPVRuntime(rho, Ad, Bd, Cd, Dd, L, dt, v_max, zero_velocity_threshold, mirror, T,
-                      float(getattr(design, "rate_bound", float("inf"))))
+                      float(getattr(design, "rate_bound", float("inf"))),
+                      tuple(getattr(design, "measurement", (0.0, 0.0))))
 
 
 #: Half-width (m/s) of the grid interval that straddles rho = 0: the input matrix has the Coulomb
@@ -354,18 +368,33 @@ def interpolated(runtime: LPVRuntime, rho):
 def table_function(runtime: LPVRuntime, name: str = "lpv_tables_at") -> ca.Function:
     """``meas -> tables``: the packed ``[vec Ad, vec Bd, vec Cd, vec Dd, vec L]`` at the measured
     rho (``meas = [a_top, rho]``, the controller's two inputs)."""
-    meas = ca.SX.sym("meas", N_INPUTS)
+    meas = ca.SX.sym("meas", runtime.n_inputs)
     return ca.Function(name, [meas], [_lookup(runtime, meas[RHO])], ["meas"], ["tables"])
+
+
+def measured_output(meas, drift_gain, velocity_gain):
+    """The design's measured output from the step's inputs ``[a_top, rho, (x_b)]``:
+    ``-(a_top + drift_gain x_b + velocity_gain rho)`` (numbers or CasADi symbols; the gains'
+    terms are left out where they are the number 0, so the paper's design is ``-a_top`` itself)."""
+    y = -meas[ACC2]
+    if not (isinstance(drift_gain, (int, float)) and drift_gain == 0.0):
+        y = y - drift_gain * meas[DISP]
+    if not (isinstance(velocity_gain, (int, float)) and velocity_gain == 0.0):
+        y = y - velocity_gain * meas[RHO]
+    return y
 
 
 def update_function(runtime: LPVRuntime, name: str = "lpv_update") -> ca.Function:
     """``(xc, meas, tables) -> (xc_next, v)``: output, saturation, zero-velocity rule, anti-windup."""
     n = runtime.n_states
     xc = ca.SX.sym("xc", n)
-    meas = ca.SX.sym("meas", N_INPUTS)
+    meas = ca.SX.sym("meas", runtime.n_inputs)
     flat = ca.SX.sym("tables", n * n + 3 * n + 1)
     rho = meas[RHO]
-    y = -meas[ACC2]  # the design's measured output: minus the absolute 2nd-floor acceleration
+    kd, kv = runtime.measurement
+    # the design's measured output: minus the absolute 2nd-floor acceleration (plus, if the design
+    # reads them, the base drift and velocity)
+    y = measured_output(meas, kd, kv)
     Ad, Bd, Cd, Dd, L = _unpack(runtime, flat)
     u = ca.mtimes(Cd, xc) + Dd * y
     v = ca.if_else(ca.fabs(rho) < runtime.zero_velocity_threshold, 0.0, ca.fmin(ca.fmax(u, 0.0), runtime.v_max))
@@ -462,7 +491,7 @@ def step_function(runtime: LPVRuntime, name: str = "lpv_step") -> ca.Function:
     anti-windup (:func:`update_function` of :func:`table_function`, inlined); its inputs are the
     absolute top-floor acceleration (m/s^2) and the measured damper velocity (m/s)."""
     xc = ca.SX.sym("xc", runtime.n_states)
-    meas = ca.SX.sym("meas", N_INPUTS)
+    meas = ca.SX.sym("meas", runtime.n_inputs)
     x_next, v = update_function(runtime)(xc, meas, table_function(runtime)(meas))
     return ca.Function(name, [xc, meas], [x_next, v], ["xc", "meas"], ["xc_next", "v"])
 
@@ -475,8 +504,10 @@ class LPVController(CasadiController):
     ``design_verified``: whether its design earned the rate-bounded certificate (``lpv_paper``
     runs without it, for comparison; the case rows say so)."""
 
-    def __init__(self, runtime: LPVRuntime, name: str = "lpv", inputs=PAPER_INPUTS, measurements=None,
+    def __init__(self, runtime: LPVRuntime, name: str = "lpv", inputs=None, measurements=None,
                  design_verified: bool = True):
+        if inputs is None:
+            inputs = PAPER_INPUTS + ((PAPER_DISP,) if runtime.n_inputs > N_INPUTS else ())
         self.runtime = runtime
         self.design_verified = bool(design_verified)
         super().__init__(name, step_function(runtime, f"{name}_step"), np.zeros(runtime.n_states), inputs=inputs,
@@ -548,10 +579,11 @@ def default_design(problem, name: str = "lpv"):
     return _DESIGNS[key]
 
 
-def required_inputs(problem, who: str = "lpv") -> tuple[str, str]:
-    """The names of the LPV controller's two measurements in ``problem``: the absolute
-    acceleration of the top level and the velocity of the (one) damper; a clear error when the
-    problem has several dampers or lacks either channel."""
+def required_inputs(problem, who: str = "lpv", displacement: bool = False) -> tuple[str, ...]:
+    """The names of the LPV controller's measurements in ``problem``: the absolute acceleration
+    of the top level and the velocity of the (one) damper, and with ``displacement`` (a design
+    that reads it, ``drift_gain``) the damper's displacement; a clear error when the problem has
+    several dampers or lacks a channel."""
     damper = problem.single_damper(f"the LPV controller {who!r}")
     top = problem.structure.n_dof - 1
     acc = problem.sensors.channel("acceleration", top)
@@ -563,10 +595,18 @@ def required_inputs(problem, who: str = "lpv") -> tuple[str, str]:
     if vel is None:
         missing.append(f"the velocity of damper {damper.name!r} (a displacement channel at each end it does not share "
                        "with the ground, or a damper-displacement channel)")
+    disp = None
+    if displacement:
+        i, j = damper.between if damper.between is not None else (None, None)
+        disp = problem.sensors.channel("damper-displacement", 0) or (
+            problem.sensors.channel("displacement", j - 1) if i == 0 else None)
+        if disp is None:
+            missing.append(f"the displacement of damper {damper.name!r} (its design reads it: drift_gain; a "
+                           "damper-displacement channel, or a displacement channel where it meets the ground)")
     if missing:
         raise StudioInputError(f"{problem.source or 'problem'} [sensors]: controller {who!r} needs "
                                + " and ".join(missing))
-    return acc, vel
+    return (acc, vel) + ((disp,) if displacement else ())
 
 
 _RUNTIMES: dict[tuple, tuple] = {}
@@ -582,8 +622,8 @@ def controller_for(problem, design=None, antiwindup: bool = True, name: str = "l
     """
     import sys
 
-    inputs = required_inputs(problem, name)
     design = design if design is not None else default_design(problem, design_name)
+    inputs = required_inputs(problem, name, displacement=getattr(design, "measurement", (0.0, 0.0))[0] != 0.0)
     v = design.verification
     verified = bool(getattr(v, "verified", False))
     if not verified:

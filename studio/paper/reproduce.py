@@ -37,7 +37,7 @@ from studio import __version__
 from studio.errors import StudioInputError
 from studio.fileio import check_output_dir, json_default, staged_dir
 from studio.metrics import benchmark_indices, j_indices
-from studio.paper import baselines, codegen, floors, identification, lpv, nmpc, report, robustness
+from studio.paper import baselines, codegen, floors, frontier, identification, lpv, nmpc, report, robustness
 from studio.paper import published as paper
 from studio.paper.controllers import SLOW_CONTROLLERS, table_controllers
 from studio.paper.runs import RunCache
@@ -375,6 +375,8 @@ def _reproduce_into(problem: Problem, out: Path, quick: bool, design_damper: str
                     row["j_indices"] = {**j_indices(runs[(row["record"], row["pga_g"], _label(row))],
                                                     runs[(ref["record"], ref["pga_g"], _label(ref))], mass),
                                         **benchmark_indices(row, ref)}
+            if problem.n_dampers == 1:
+                results["frontier"] = frontier.frontier_section(problem, cases, out)
         else:
             results["skipped"].append("cases")
         results["cases"] = cases

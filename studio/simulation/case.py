@@ -171,9 +171,10 @@ def run_case(problem: Problem, record: str | GroundMotion, pga_g: float, control
 
 
 def case_checks(problem: Problem, controller: Controller, motion: GroundMotion, result: SimulationResult,
-                row: dict, shaker) -> dict:
+                row: dict, shaker, damper_peaks=None) -> dict:
     """The :data:`CHECKS` flags of a run, and a warning message for each one raised; for LPV
-    controllers also the :data:`LPV_CHECKS`."""
+    controllers also the :data:`LPV_CHECKS`. ``damper_peaks``: each damper's peak displacement
+    (m) when ``result`` has no state history (a batched run, :mod:`studio.simulation.batch`)."""
     warnings = []
     faults = int(result.info.get("controller_faults", 0))
     if faults:
@@ -182,9 +183,12 @@ def case_checks(problem: Problem, controller: Controller, motion: GroundMotion, 
     stroke_exceeded = False
     if controller.damper:
         q = np.asarray(result.states)[:problem.structure.n_dof]
-        for d in problem.dampers:
+        for k, d in enumerate(problem.dampers):
             i, j = d.between
-            peak = float(np.max(np.abs(q[j - 1] - (q[i - 1] if i > 0 else 0.0)))) if q.size else 0.0
+            if damper_peaks is not None:
+                peak = float(damper_peaks[k])
+            else:
+                peak = float(np.max(np.abs(q[j - 1] - (q[i - 1] if i > 0 else 0.0)))) if q.size else 0.0
             if peak > d.stroke_m:
                 stroke_exceeded = True
                 what = ("base drift" if problem.n_dampers == 1 and d.between == (0, 1)

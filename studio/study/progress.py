@@ -11,10 +11,10 @@ class ProgressBar:
     shows how many are stored and how many this run computed, with the rate and the ETA)."""
 
     def __init__(self, total: int, initial: int = 0, label: str = "study", stream=None, width: int = 30,
-                 quiet: bool = False):
+                 quiet: bool = False, unit: str = "cases"):
         self.total, self.done, self.initial = total, initial, initial
         self._progress = Progress(label, quiet=quiet, stream=stream, width=width, remember=False)
-        self._progress.start("cases", total, "cases", initial=initial)
+        self._progress.start(unit, total, unit, initial=initial)
 
     def update(self, n: int) -> None:
         self.done += n

@@ -17,13 +17,15 @@ import time
 import numpy as np
 
 from studio.bound import BoundSettings, TranscriptionSettings, semi_active_bound
-from studio.controllers.base import Controller
+from studio.controllers.base import CasadiController, Controller
 from studio.controllers.registry import resolve
 from studio.errors import StudioError
-from studio.excitation import GroundMotion
+from studio.excitation import GroundMotion, ShakerLimits, check_shaker
 from studio.metrics import METRICS, OPTIONAL_METRICS, flat_floor_columns, floor_metrics
 from studio.problem import Problem
-from studio.simulation.case import run_case
+from studio.simulation.batch import BatchCase, simulate_batch
+from studio.simulation.case import case_checks, prepare_motion, run_case
+from studio.simulation.simulate import SimulationResult
 from studio.simulation.variants import apply_variant, variant_plant
 from studio.study.cases import BoundTask, StudyCase
 
@@ -32,6 +34,7 @@ BOUND_COLUMNS = ("bound_drift_limit_cm", "bound_solver_cm_s2", "bound_replay_gap
                  "bound_solves", "bound_warm_start_v", "bound_seconds")
 
 _local = threading.local()
+_PLANTS: dict[tuple, object] = {}
 
 
 def _resolved(spec: str, problem: Problem) -> Controller:
@@ -137,31 +140,88 @@ def run_bound_case(problem: Problem, motion: GroundMotion, case: StudyCase, task
 
 def run_batch(problem: Problem, motions: dict[str, GroundMotion], cases: list[StudyCase],
               setups: dict[str, Controller | BoundTask | str], token: str = "") -> list[dict]:
-    """Run ``cases`` in order and return their rows (the unit of work of a Dask task).
+    """Run ``cases`` and return their rows in order (the unit of work of a Dask task).
 
     ``setups[label]`` is the controller resolved on the client, or, when that could not be
     shipped (not picklable), its spec string: then the worker resolves it, once per thread.
     ``token`` identifies the study run that computed the rows (stored with them). A bound case's
     entry is its :class:`~studio.study.cases.BoundTask`; ``setups`` then holds its ``drift_of``
-    controller too.
+    controller too. Cases whose controller is compiled into the loop (and has no scheduling
+    check, which needs the time history) run together through
+    :func:`studio.simulation.batch.simulate_batch`, one compiled call per controller family.
     """
     where = f"{socket.gethostname()}:{os.getpid()}"
-    rows = []
+    resolved = {}
     for case in cases:
         setup = setups[case.controller]
-        if isinstance(setup, BoundTask):
+        resolved[case.controller] = _resolved(setup, problem) if isinstance(setup, str) else setup
+    batched = [c for c in cases if isinstance(resolved[c.controller], CasadiController)
+               and getattr(resolved[c.controller], "scheduling", None) is None]
+    done = {c.case_id: r for c, r in zip(batched, _run_compiled_cases(problem, motions, batched, resolved))}
+    rows = []
+    for case in cases:
+        setup = resolved[case.controller]
+        row = done.get(case.case_id)
+        if row is None and isinstance(setup, BoundTask):
             reference = setups[setup.drift_of]
             if isinstance(reference, str):
                 reference = _resolved(reference, problem)
             row = run_bound_case(problem, motions[case.record], case, setup, reference)
-            row["worker"] = where
-            row["run_token"] = token
-            rows.append(row)
-            continue
-        if isinstance(setup, str):
-            setup = _resolved(setup, problem)
-        row = run_study_case(problem, motions[case.record], case, setup)
+        elif row is None:
+            row = run_study_case(problem, motions[case.record], case, setup)
         row["worker"] = where
         row["run_token"] = token
+        rows.append(row)
+    return rows
+
+
+def _run_compiled_cases(problem: Problem, motions: dict[str, GroundMotion], cases: list[StudyCase],
+                        resolved: dict[str, Controller]) -> list[dict]:
+    """The rows of :func:`run_study_case` for compiled controllers, through one batched roll-out."""
+    if not cases:
+        return []
+    t0 = time.perf_counter()
+    dt = problem.sensors.dt
+    plants, prepared, batch = {}, {}, []
+    for case in cases:
+        ctl = resolved[case.controller]
+        pkey = (problem.fingerprint(), repr(case.variant), ctl.damper)
+        if pkey not in _PLANTS:  # a worker builds each plant variant once, whatever the batch
+            _PLANTS[pkey] = variant_plant(problem, case.variant, damper=ctl.damper)
+        mkey = (case.record, case.pga_g, case.time_scale)
+        if mkey not in prepared:
+            prepared[mkey] = prepare_motion(problem, motions[case.record], case.pga_g, case.time_scale)
+        batch.append(BatchCase(prepared[mkey], ctl, plant=_PLANTS[pkey], noise_seed=case.noise_seed))
+    try:
+        metrics = simulate_batch(problem, batch, per_floor=True)
+        error = ""
+    except StudioError as exc:
+        metrics, error = [{k: float("nan") for k in METRICS} for _ in cases], f"{type(exc).__name__}: {exc}"
+    wall = (time.perf_counter() - t0) / len(cases)
+    limits = ShakerLimits(**problem.shaker) if problem.shaker else ShakerLimits()
+    rows = []
+    for case, m, b in zip(cases, metrics, batch):
+        row = case_row(case)
+        row.update({k: m[k] for k in METRICS})
+        ctl = resolved[case.controller]
+        if error:
+            row.update(check_columns({}))
+            row.update(status="error", error=error, controller_name=ctl.kind, duration_s=float("nan"), wall_s=wall)
+            rows.append(row)
+            continue
+        n = int(m["samples"])
+        # the checks of run_case, from the batch's counts (a run without its time histories)
+        summary = SimulationResult(np.arange(n) * dt, np.zeros(0), {}, np.zeros(0), np.zeros((0, 0)),
+                                   np.zeros((0, 0)), ctl.name, dt=dt, info={"controller_faults": m["controller_faults"]})
+        shaker = check_shaker(b.motion, limits)
+        case_row_ = {"pga_g": case.pga_g, "time_scale": case.time_scale, **row,
+                     "shaker_exceeded": list(shaker.exceeded)}
+        case_row_.update(case_checks(problem, ctl, b.motion, summary, case_row_, shaker,
+                                     damper_peaks=m["damper_peak_disp_m"]))
+        row.update(check_columns(case_row_))
+        row.update(flat_floor_columns(m))
+        finite = all(np.isfinite(row[k]) for k in METRICS if k not in OPTIONAL_METRICS)
+        row.update(status="ok" if finite else "diverged", error="" if finite else "non-finite response",
+                   controller_name=ctl.kind, duration_s=(n - 1) * dt, wall_s=wall)
         rows.append(row)
     return rows

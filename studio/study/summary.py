@@ -1,6 +1,7 @@
 """Summary tables of a study: per controller (and per intensity), each metric's median and
-maximum, and the median and worst ratio to the passive reference and to the structure without
-damper.
+maximum, the median and worst ratio to the passive reference and to the structure without
+damper, and, with two passive voltages or more, the peak acceleration's ratio to the passive
+frontier at equal drift (``median_vs_frontier``, ``better_than_frontier``).
 
 With bound tasks (``[bound]`` in the spec), :func:`with_efficiency` adds each controller's share
 of the achievable gain over the passive frontier as a further metric, ``efficiency``.
@@ -17,7 +18,7 @@ import numpy as np
 import pandas as pd
 
 from studio.metrics import BENCHMARK_INDICES, benchmark_indices
-from studio.frontier import efficiency_at_drift, frontier_from_rows
+from studio.frontier import efficiency_at_drift, frontier_from_rows, passive_frontier, passive_voltage
 
 PAIR_COLUMNS = ["record", "pga_g", "time_scale", "sample"]
 
@@ -81,10 +82,40 @@ def _ratios(ok: pd.DataFrame, metrics: list[str], reference: str | None, suffix:
     return pd.DataFrame(out, index=ok.index)
 
 
+def _frontier_ratios(ok: pd.DataFrame) -> pd.Series:
+    """``peak_acc2_cm_s2/frontier``: each row's peak 2nd-floor acceleration over the passive
+    frontier at its own peak drift (the study's ``passive:V`` controllers of the same record, PGA,
+    time scale and sample, interpolated in drift; :mod:`studio.frontier`); ``nan`` with fewer than
+    two passive voltages or a drift outside their range."""
+    out = pd.Series(np.nan, index=ok.index, name="peak_acc2_cm_s2/frontier")
+    if ok.empty or not {"peak_acc2_cm_s2", "peak_drift_cm", "controller"} <= set(ok.columns):
+        return out
+    acc = ok["peak_acc2_cm_s2"].to_numpy(dtype=float)
+    drift = ok["peak_drift_cm"].to_numpy(dtype=float)
+    volts = np.array([np.nan if (v := passive_voltage(c)) is None else v for c in ok["controller"]])
+    usable = np.isfinite(volts) & np.isfinite(acc) & np.isfinite(drift)
+    codes = ok.groupby(PAIR_COLUMNS, sort=False).ngroup().to_numpy()
+    ratios = np.full(acc.size, np.nan)
+    order = np.argsort(codes, kind="stable")
+    for rows in np.split(order, np.flatnonzero(np.diff(codes[order])) + 1):
+        points = {volts[i]: (drift[i], acc[i]) for i in rows if usable[i]}  # one point per voltage
+        if len(points) < 2:
+            continue
+        vs = sorted(points)
+        f = passive_frontier(vs, [points[v][0] for v in vs], [points[v][1] for v in vs])
+        for i in rows:
+            value = f.at(drift[i])
+            ratios[i] = acc[i] / value if np.isfinite(value) and value > 0 else np.nan
+    out[:] = ratios
+    return out
+
+
 def with_ratios(rows: pd.DataFrame, metrics: list[str], passive: str | None, without: str | None) -> pd.DataFrame:
-    """The successful rows with columns ``<metric>/passive`` and ``<metric>/without`` added."""
+    """The successful rows with columns ``<metric>/passive``, ``<metric>/without`` and
+    ``peak_acc2_cm_s2/frontier`` added."""
     ok = rows[rows["status"] == "ok"].copy()
-    return pd.concat([ok, _ratios(ok, metrics, passive, "passive"), _ratios(ok, metrics, without, "without")], axis=1)
+    return pd.concat([ok, _ratios(ok, metrics, passive, "passive"), _ratios(ok, metrics, without, "without"),
+                      _frontier_ratios(ok)], axis=1)
 
 
 def summarise(rows: pd.DataFrame, metrics: list[str], controllers: list[str], passive: str | None,
@@ -92,7 +123,9 @@ def summarise(rows: pd.DataFrame, metrics: list[str], controllers: list[str], pa
     """One row per (controller, *by, metric).
 
     Columns: ``n`` (successful cases), ``failed``, ``median`` and ``max`` of the metric,
-    ``median_vs_passive``, ``worst_vs_passive``, ``median_vs_without``, ``worst_vs_without``.
+    ``median_vs_passive``, ``worst_vs_passive``, ``median_vs_without``, ``worst_vs_without``, and
+    for ``peak_acc2_cm_s2`` ``median_vs_frontier`` and ``better_than_frontier`` (share of cases
+    below the passive frontier at equal drift; the study needs two passive voltages or more).
     """
     ratios = with_ratios(rows, metrics, passive, without)
     out = []
@@ -103,13 +136,16 @@ def summarise(rows: pd.DataFrame, metrics: list[str], controllers: list[str], pa
         n_failed = int((group["status"] != "ok").sum())
         for m in metrics:
             vp, vw = ok[f"{m}/passive"].dropna(), ok[f"{m}/without"].dropna()
+            vf = ok["peak_acc2_cm_s2/frontier"].dropna() if m == "peak_acc2_cm_s2" else pd.Series(dtype=float)
             out.append({**base, "metric": m, "n": int(ok[m].notna().sum()), "failed": n_failed,
                         "median": float(ok[m].median()) if len(ok) else np.nan,
                         "max": float(ok[m].max()) if len(ok) else np.nan,
                         "median_vs_passive": float(vp.median()) if len(vp) else np.nan,
                         "worst_vs_passive": float(vp.max()) if len(vp) else np.nan,
                         "median_vs_without": float(vw.median()) if len(vw) else np.nan,
-                        "worst_vs_without": float(vw.max()) if len(vw) else np.nan})
+                        "worst_vs_without": float(vw.max()) if len(vw) else np.nan,
+                        "median_vs_frontier": float(vf.median()) if len(vf) else np.nan,
+                        "better_than_frontier": float((vf < 1.0).mean()) if len(vf) else np.nan})
     table = pd.DataFrame(out)
     if table.empty:
         return table

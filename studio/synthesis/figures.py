@@ -38,8 +38,19 @@ def _tf(A, B, C, D, s):
     return np.array([(C @ np.linalg.solve(si * np.eye(n) - A, B) + D).item() for si in s])
 
 
-def frozen_responses(design, rhos=(0.05, 0.15, 0.3), freq_hz=None, passive_voltage: float = 4.0):
-    """Frequency responses at frozen ``rhos`` (m/s) over ``freq_hz`` (default 0.3-30 Hz)."""
+#: the frozen ``rho`` of the figures, as fractions of the design's ``rho_max`` (0.05, 0.15 and
+#: 0.3 m/s for the paper's range)
+FROZEN_FRACTIONS = (1.0 / 6.0, 0.5, 1.0)
+
+
+def _frozen_rhos(design, rhos):
+    return tuple(min(round(f * design.rho_max, 12), design.rho_max) for f in FROZEN_FRACTIONS) if rhos is None else rhos
+
+
+def frozen_responses(design, rhos=None, freq_hz=None, passive_voltage: float = 4.0):
+    """Frequency responses at frozen ``rhos`` (m/s; default :data:`FROZEN_FRACTIONS` of the
+    design's range) over ``freq_hz`` (default 0.3-30 Hz)."""
+    rhos = _frozen_rhos(design, rhos)
     freq_hz = np.logspace(np.log10(0.3), np.log10(30.0), 400) if freq_hz is None else np.asarray(freq_hz, float)
     s = 2j * np.pi * freq_hz
     p = design.problem
@@ -56,7 +67,8 @@ def frozen_responses(design, rhos=(0.05, 0.15, 0.3), freq_hz=None, passive_volta
         AK, BK, CK, DK = design.controller_matrices(r)
         Acl, Bcl, _, _, gp = design.analysis_closed_loop(r)
         nK = AK.shape[0]
-        Cy = np.hstack([gp.y_true[0], np.zeros((1, nK))])  # the acceleration itself, not the filtered one
+        # the acceleration itself: not the filtered one, nor a measured output that blends more in
+        Cy = np.hstack([q0.C2, np.zeros((1, gp.n - q0.C2.shape[1] + nK))])
         Cu = np.hstack([DK @ gp.C2, CK])
         # y = -(absolute 2nd-floor acceleration): the transmissibility is |y / w|
         hc = _tf(Acl, Bcl[:, [0]], -Cy, np.zeros((1, 1)), s)
@@ -77,7 +89,7 @@ def peak_table(responses, bands_hz=((1.5, 3.0), (4.0, 7.0), (7.5, 11.0))) -> lis
     return rows
 
 
-def plot_frozen_responses(design, path, rhos=(0.05, 0.15, 0.3), passive_voltage: float = 4.0):
+def plot_frozen_responses(design, path, rhos=None, passive_voltage: float = 4.0):
     """Write a PNG of :func:`frozen_responses` (transmissibility and voltage per rho)."""
     import matplotlib
 

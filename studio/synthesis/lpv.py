@@ -89,20 +89,31 @@ def design_grid(settings: LPVSettings, eps: float) -> np.ndarray:
 
 
 class PlantFamily:
-    """The generalised plant as a function of ``rho`` (physical units) for given weights."""
+    """The generalised plant as a function of ``rho`` (physical units) for given weights.
 
-    def __init__(self, problem, weights: DesignWeights, eps: float, loop: SampledLoop | None = None):
+    ``measurement = (drift_gain, velocity_gain)``: the measured output is
+    ``y = -(a2 + drift_gain x_b + velocity_gain v_b)`` (``x_b``, ``v_b`` the damper's displacement
+    and velocity, states of the plant), the weights still see ``a2``; ``(0, 0)``: the
+    accelerometer alone."""
+
+    def __init__(self, problem, weights: DesignWeights, eps: float, loop: SampledLoop | None = None,
+                 measurement: tuple[float, float] = (0.0, 0.0)):
         from studio.models.plant import CoupledPlant
 
         if not (np.isfinite(eps) and eps > 0):
             raise StudioInputError(f"eps must be a positive number (m/s), got {eps!r}")
         try:
-            self.qlpv = CoupledPlant.from_problem(problem).quasi_lpv(eps)
+            plant = CoupledPlant.from_problem(problem)
+            self.qlpv = plant.quasi_lpv(eps)
         except ValueError as exc:
             raise StudioInputError(f"problem {getattr(problem, 'name', '?')}: {exc}") from None
         self.weights = weights
         self.loop = loop
         self.eps = float(eps)
+        self.measurement = (float(measurement[0]), float(measurement[1]))
+        if not all(np.isfinite(self.measurement)):
+            raise StudioInputError(f"measurement gains must be finite numbers, got {measurement!r}")
+        self.C2_measured = self.qlpv.C2 - blend_row(plant.structure.damper_selector, self.measurement)
         self._cache: dict[float, GeneralizedPlant] = {}
 
     def at(self, rho: float) -> GeneralizedPlant:
@@ -111,10 +122,21 @@ class PlantFamily:
         gp = self._cache.get(key)
         if gp is None:
             q = self.qlpv
-            gp = augment(q.A(key), q.B1, q.B2(key), q.C2, q.D21, q.D22, self.weights, self.loop)
+            blended = self.measurement != (0.0, 0.0)
+            gp = augment(q.A(key), q.B1, q.B2(key), self.C2_measured, q.D21, q.D22, self.weights, self.loop,
+                         C_perf=q.C2 if blended else None)
             if len(self._cache) < 4096:
                 self._cache[key] = gp
         return gp
+
+
+def blend_row(damper_selector: np.ndarray, measurement: tuple[float, float]) -> np.ndarray:
+    """``(1, 2n)``: ``drift_gain x_b + velocity_gain v_b`` on the plant state ``[q, q']``, with
+    ``x_b = E q`` the (one) damper's displacement and ``v_b`` its velocity (``E`` the
+    ``damper_selector`` row)."""
+    E = np.asarray(damper_selector, dtype=float).reshape(1, -1)
+    kd, kv = measurement
+    return np.hstack([kd * E, kv * E])
 
 
 def mirror_signs(family: PlantFamily, rhos: np.ndarray, tol: float = 1e-10):
@@ -168,6 +190,19 @@ def design_weights(settings: LPVSettings, base: DesignWeights | None = None) -> 
               else TransferWeight((1.0,), (1.0,), "W_m"))
         w = w.with_modal_channel(wm).with_modal_penalty(settings.modal_penalty)
     return w.regularised(settings.sensor_noise, w.control_penalty)
+
+
+def settings_weights(settings: LPVSettings) -> DesignWeights:
+    """``W_s = ws_gain (w^2/10) / (s^2 + 2 zeta w s + w^2)``, ``W_u = wu_gain s / (s + 2 pi f_u)``
+    of ``settings`` (:class:`~studio.settings.LPVSettings`). Coefficients are rounded to 12
+    significant digits, so that the default settings give the paper's weights exactly
+    (``1/(s^2 + s + 10)``, ``1.2e-4 s/(s + 40)``, :meth:`DesignWeights.paper`)."""
+    r = lambda x: float(f"{x:.12g}")  # noqa: E731
+    w = 2.0 * np.pi * settings.ws_freq_hz
+    ws = TransferWeight((r(settings.ws_gain * w * w / 10.0),), (1.0, r(2.0 * settings.ws_damping * w), r(w * w)),
+                        "W_s")
+    wu = TransferWeight((r(settings.wu_gain), 0.0), (1.0, r(2.0 * np.pi * settings.wu_corner_hz)), "W_u")
+    return DesignWeights(ws, wu)
 
 
 def analysis_weights(weights: DesignWeights, base: DesignWeights | None = None) -> DesignWeights:
@@ -280,6 +315,11 @@ class LPVDesign:
         return self.settings.objective
 
     @property
+    def measurement(self) -> tuple[float, float]:
+        """``(drift_gain, velocity_gain)`` of the measured output (see :class:`PlantFamily`)."""
+        return float(self.settings.drift_gain), float(self.settings.velocity_gain)
+
+    @property
     def basis_name(self) -> str:
         return self.settings.basis
 
@@ -287,7 +327,7 @@ class LPVDesign:
     @property
     def family(self) -> PlantFamily:
         if self._family is None:
-            self._family = PlantFamily(self.problem, self.weights, self.eps, self.loop)
+            self._family = PlantFamily(self.problem, self.weights, self.eps, self.loop, self.measurement)
         return self._family
 
     @property
@@ -296,7 +336,7 @@ class LPVDesign:
         model and no noise: the frozen norms are computed on it."""
         if self._analysis is None:
             self._analysis = PlantFamily(self.problem, analysis_weights(self.weights, self.base_weights),
-                                         self.eps, self.loop)
+                                         self.eps, self.loop, self.measurement)
         return self._analysis
 
     @property
@@ -487,7 +527,8 @@ def _design(problem, settings, verify, weights, options) -> LPVDesign:
     eps = float(LPV_EPS if settings.eps is None else settings.eps)
     if not (np.isfinite(eps) and eps > 0):
         raise StudioInputError(f"eps must be a positive number (m/s), got {settings.eps!r}")
-    base = weights if weights is not None else DesignWeights.paper()
+    base = weights if weights is not None else settings_weights(settings)
+    measurement = (float(settings.drift_gain), float(settings.velocity_gain))
     rhos = design_grid(settings, eps)
     bas = lmi.basis(settings.basis, settings.rho_max)
     relax = float(settings.reconstruction_relax)
@@ -495,7 +536,7 @@ def _design(problem, settings, verify, weights, options) -> LPVDesign:
     v_unit = float(problem.damper.v_max)
 
     # stage 1: the paper's problem taken literally
-    fam1 = PlantFamily(problem, base.with_modal_channel(None).regularised(0.0, 0.0), eps)
+    fam1 = PlantFamily(problem, base.with_modal_channel(None).regularised(0.0, 0.0), eps, None, measurement)
     plants1 = [fam1.at(float(r)) for r in rhos]
     for r, gp in zip(rhos, plants1):
         check_stabilisable_detectable(gp, where=f"generalised plant at rho = {r:+.4f} m/s")
@@ -504,7 +545,7 @@ def _design(problem, settings, verify, weights, options) -> LPVDesign:
     prob1, h1 = st1.build("gamma", bound=settings.variable_bound)
     res1 = _solve(prob1, {h1.gains[0][0]: 1.0}, settings.solver, "stage1", stats)
     if not res1.optimal and not _usable(res1):
-        raise SolverError(_infeasible_message(problem, rhos, settings, base, eps))
+        raise SolverError(_infeasible_message(problem, rhos, settings, base, eps, measurement))
     gamma_opt = h1.gains[0][0].value(res1.x)
     _log(f"stage 1 gamma_opt = {gamma_opt:.6g} ({res1.iterations} iterations, {res1.solve_seconds:.2f} s)")
     gamma_max = (1.0 + settings.backoff) * gamma_opt
@@ -517,7 +558,7 @@ def _design(problem, settings, verify, weights, options) -> LPVDesign:
     # stages 2 and 3 on the design model
     loop = sampled_loop_for(problem, settings)
     wd = design_weights(settings, base)
-    fam = PlantFamily(problem, wd, eps, loop)
+    fam = PlantFamily(problem, wd, eps, loop, measurement)
     plants = [fam.at(float(r)) for r in rhos]
     for r, gp in zip(rhos, plants):
         check_stabilisable_detectable(gp, where=f"design model at rho = {r:+.4f} m/s")
@@ -569,7 +610,7 @@ def _design(problem, settings, verify, weights, options) -> LPVDesign:
     design = LPVDesign(problem=problem, settings=settings, grid=rhos, eps=eps, weights=wd, loop=loop,
                        gamma=gamma, gamma_opt=float(gamma_opt), X=X, Y=Ys, bound_mode=mode, bound_values=bvals,
                        scaling=st.scaling, tau_y=1.0, tau_x=1.0, symmetric=st.masks is not None,
-                       modal_bounds=modal_bounds, relax=relax, base_weights=weights, solver_stats=stats,
+                       modal_bounds=modal_bounds, relax=relax, base_weights=base, solver_stats=stats,
                        solve_seconds=solve_seconds)
     design._family = fam
     design.tau_y, design.tau_x = choose_taus(design)
@@ -745,11 +786,11 @@ def _mirror_values(rhos, keep, vals_kept):
     return out
 
 
-def _infeasible_message(problem, rhos, settings, weights, eps) -> str:
+def _infeasible_message(problem, rhos, settings, weights, eps, measurement=(0.0, 0.0)) -> str:
     """Explain an infeasible stage 1, with the best bound found on a relaxed problem."""
     best = None
     try:
-        fam = PlantFamily(problem, weights.with_modal_channel(None).regularised(0.0, 0.0), eps)
+        fam = PlantFamily(problem, weights.with_modal_channel(None).regularised(0.0, 0.0), eps, None, measurement)
         plants = [fam.at(float(r)) for r in rhos]
         sc = make_scaling(plants, w_unit=G_UNIT, u_unit=float(problem.damper.v_max), y_unit=G_UNIT)
         prob, h = lmi.build([sc.apply(p) for p in plants], rhos, lmi.basis("constant"), 0.0, mode="gamma",

@@ -342,7 +342,8 @@ class SampledLoop:
 HOLDS = ("filter", "pade", "none")
 
 
-def augment(A, B1, B2, C2, D21, D22, weights: DesignWeights, loop: SampledLoop | None = None) -> GeneralizedPlant:
+def augment(A, B1, B2, C2, D21, D22, weights: DesignWeights, loop: SampledLoop | None = None,
+            C_perf=None) -> GeneralizedPlant:
     """Mixed-sensitivity generalised plant of a SISO-measurement plant (see module docstring).
 
     Parameters
@@ -354,6 +355,9 @@ def augment(A, B1, B2, C2, D21, D22, weights: DesignWeights, loop: SampledLoop |
     loop : SampledLoop, optional
         Sensor filter and hold between plant and controller. With a loop the measurement noise
         enters after the filter and only the measurement: the weights see the true ``y``.
+    C_perf : array_like, optional
+        Row of the quantity that ``W_s`` and ``W_m`` weigh, when it is not the measured output
+        ``C2`` (a measurement that blends other channels in); same ``D21``.
 
     Returns
     -------
@@ -384,7 +388,9 @@ def augment(A, B1, B2, C2, D21, D22, weights: DesignWeights, loop: SampledLoop |
     b = _Builder(A, np.hstack([B1, np.zeros((n, nwe - B1.shape[1]))]), B2)
     b.names = [f"x{i}" for i in range(n)]
     y_row = lambda: np.hstack([C2, np.zeros((1, b.n - n))])  # noqa: E731  (y = C2 x, padded)
-    z_ws = b.filtered(weights.ws, y_row(), D_true, "ws")
+    Cp = C2 if C_perf is None else np.atleast_2d(np.asarray(C_perf, dtype=float))
+    perf_row = lambda: np.hstack([Cp, np.zeros((1, b.n - n))])  # noqa: E731  (what the weights see)
+    z_ws = b.filtered(weights.ws, perf_row(), D_true, "ws")
     z_wu = b.filtered_input(weights.wu, "wu")
     group0 = [b.output(*z_ws), b.output(-z_wu[0], np.zeros((1, nwe)), -z_wu[2])]
     if weights.control_penalty > 0:
@@ -394,7 +400,7 @@ def augment(A, B1, B2, C2, D21, D22, weights: DesignWeights, loop: SampledLoop |
         group0.append(b.output(C_r, np.zeros((1, nwe)), D_r))
     groups = [group0]
     if weights.wm is not None:
-        group1 = [b.output(*b.filtered(weights.wm, y_row(), D_true, "wm"))]
+        group1 = [b.output(*b.filtered(weights.wm, perf_row(), D_true, "wm"))]
         if weights.modal_penalty > 0:
             # the modal group's own price of the voltage: without it the per-point modal bounds
             # are approached only with unbounded gains
