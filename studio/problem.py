@@ -79,7 +79,7 @@ class PassiveSweepSpec:
 
 #: the sections ``studio reproduce`` can run, in data-flow order
 REPRODUCE_SECTIONS = ("identification", "lpv", "time_scale_fit", "passive_sweep", "cases", "robustness", "codegen",
-                      "nmpc")
+                      "nmpc", "bound")
 
 
 @dataclass(frozen=True)

@@ -84,12 +84,12 @@ class _CaseBounds:
         return self.solved[key]
 
 
-def _controller_entry(row: dict, frontier, bounds: _CaseBounds, curve: list[dict], quick: bool) -> dict:
+def _controller_entry(row: dict, frontier, bounds: _CaseBounds, curve: list[dict], solve_each: bool) -> dict:
     drift, value = float(row["peak_drift_cm"]), float(row["peak_acc2_cm_s2"])
     entry = {"controller": row.get("controller"), "controller_spec": row.get("controller_spec"),
              "peak_acc2_cm_s2": value, "peak_drift_cm": drift,
              "passive_frontier_cm_s2": frontier.at(drift) if frontier is not None else math.nan}
-    if quick:
+    if not solve_each:
         entry["bound_cm_s2"], entry["bound_source"] = _interpolate(curve, drift), "interpolated on the curve"
     else:
         r = bounds.at(drift)
@@ -101,7 +101,7 @@ def _controller_entry(row: dict, frontier, bounds: _CaseBounds, curve: list[dict
     return entry
 
 
-def _case_block(problem: Problem, record: str, g: float, rows: list[dict], quick: bool, settings: BoundSettings,
+def _case_block(problem: Problem, record: str, g: float, rows: list[dict], solve_each: bool, settings: BoundSettings,
                 voltages, curve_voltages) -> tuple[dict, BoundResult | None, str]:
     """One case's block of the section, the bound at the reference drift and the reference's spec."""
     bounds = _CaseBounds(problem, record, g, settings, voltages)
@@ -123,7 +123,7 @@ def _case_block(problem: Problem, record: str, g: float, rows: list[dict], quick
         "passive": ({"voltages_v": frontier.voltages_v.tolist(), "peak_drift_cm": frontier.drifts.tolist(),
                      "peak_acc2_cm_s2": frontier.values.tolist()} if frontier is not None else None),
         "bound_curve": curve,
-        "controllers": [_controller_entry(row, frontier, bounds, curve, quick) for row in rows],
+        "controllers": [_controller_entry(row, frontier, bounds, curve, solve_each) for row in rows],
         "at_reference_drift": {"controller": reference.get("controller_spec"),
                                **(_point(first) if isinstance(first, BoundResult) else {"error": first})},
     }
@@ -131,7 +131,7 @@ def _case_block(problem: Problem, record: str, g: float, rows: list[dict], quick
 
 
 def bound_section(problem: Problem, out_dir: str | Path, quick: bool = False, cases: list[dict] | None = None,
-                  settings: BoundSettings | None = None) -> dict:
+                  settings: BoundSettings | None = None, solve_each: bool | None = None, progress=None) -> dict:
     """The bound and the efficiencies for the problem's cases (see the module docstring).
 
     Parameters
@@ -141,6 +141,10 @@ def bound_section(problem: Problem, out_dir: str | Path, quick: bool = False, ca
     quick : a three-point bound curve, and efficiencies from it instead of a solve per controller
     cases : result rows of the controllers to rate (default: the passive reference only)
     settings : the bound's settings (peak objective)
+    solve_each : solve the bound at each controller's own drift (default: ``not quick``); else
+        interpolate it on the case's bound curve (every solve is kept on disk either way,
+        :mod:`studio.bound.cache`)
+    progress : a :class:`~studio.report.progress.Progress` advanced once per case
 
     Returns
     -------
@@ -149,6 +153,7 @@ def bound_section(problem: Problem, out_dir: str | Path, quick: bool = False, ca
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     settings = settings or BoundSettings()
+    solve_each = not quick if solve_each is None else solve_each
     # the frontier: every other volt with quick, else the problem's passive sweep voltages
     voltages = tuple(float(v) for v in np.arange(0.0, problem.damper.v_max + 1e-9, 2.0)) if quick else None
     curve_voltages = [v for v in (QUICK_CURVE_VOLTAGES if quick else CURVE_VOLTAGES) if v <= problem.damper.v_max]
@@ -157,8 +162,10 @@ def bound_section(problem: Problem, out_dir: str | Path, quick: bool = False, ca
     for case in problem.cases:
         record, g = case.record, float(case.pga_g)
         rows = _case_rows(cases or [], record, g) or [run_case(problem, record, g, DEFAULT_DRIFT_OF).row]
-        block, first, label = _case_block(problem, record, g, rows, quick, settings, voltages, curve_voltages)
+        block, first, label = _case_block(problem, record, g, rows, solve_each, settings, voltages, curve_voltages)
         blocks.append(block)
+        if progress is not None:
+            progress.advance()
         if first is not None:
             histories.append((first, label))
     files = {}
@@ -169,6 +176,7 @@ def bound_section(problem: Problem, out_dir: str | Path, quick: bool = False, ca
         r, label = max(histories, key=lambda h: (h[0].intervals, h[0].pga_g))
         files["voltage"] = str(figure_voltage(problem, r, out / "bound_voltage.png", reference=label))
     return {"cases": blocks, "objective": settings.objective, "quick": quick,
+            "bound_at_controller": "solved at its drift" if solve_each else "interpolated on the bound curve",
             "settings": {"substeps": settings.transcription.substeps, "delta_m_s": settings.transcription.delta,
                          "tol": settings.tol},
             "efficiency": "(passive_frontier - controller) / (passive_frontier - bound), all at the controller's "

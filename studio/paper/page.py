@@ -287,6 +287,41 @@ def tables(results: dict, number: int) -> Section:
     return sec
 
 
+def fair_ground(results: dict, out: Path, files: dict) -> Section | None:
+    """Every controller against the passive frontier at its own drift, and the share of the
+    achievable gain (over the frontier, up to the clairvoyant bound) it captures."""
+    rows = [c for c in results["cases"] if "acc2_vs_frontier" in c]
+    if not rows:
+        return None
+    has_bound = any("efficiency" in c for c in rows)
+    eff = [c["efficiency"] for c in rows if np.isfinite(c.get("efficiency", np.nan)) and c["controller"] != "passive"]
+    text = ("A softer damper always lowers the floor acceleration and raises the drift, so each controller is set "
+            "beside the passive damper that drifts as much (constant voltages 0-8 V, interpolated in drift): a ratio "
+            "below 1 beats every passive damper at equal drift.")
+    if has_bound and eff:
+        text += (" The bound is the clairvoyant semi-active optimum at the same drift (every voltage history allowed, "
+                 "the record known in advance); efficiency is the share of the gain from the frontier to the bound "
+                 f"that a controller captures, here {min(eff):.2f} to {max(eff):.2f} over the cases.")
+    sec = Section("Fair ground: acceleration at equal drift", text, anchor="fair")
+    header = ["case", "controller", "peak acc. (cm/s²)", "peak drift (cm)", "frontier (cm/s²)", "vs frontier",
+              "vs passive 4 V"] + (["bound (cm/s²)", "efficiency"] if has_bound else [])
+    body = []
+    for c in rows:
+        line = [case_label(c["record"], c["pga_g"]), c.get("label") or name(c["controller"]),
+                Cell(fmt(c["peak_acc2_cm_s2"], 1), "num"), Cell(fmt(c["peak_drift_cm"], 3), "num"),
+                Cell(fmt(c["frontier_acc2_cm_s2"], 1), "num"), Cell(fmt(c["acc2_vs_frontier"], 3), "num"),
+                Cell(fmt(c["acc2_vs_passive4"], 3), "num")]
+        if has_bound:
+            line += [Cell(fmt(c.get("bound_acc2_cm_s2", np.nan), 1), "num"),
+                     Cell(fmt(c.get("efficiency", np.nan), 2), "num")]
+        body.append(line)
+    sec.table("Each controller against the passive frontier at its own peak drift", header, body)
+    if "pareto" in results.get("bound", {}).get("figures", {}):
+        sec.figure(out / Path(results["bound"]["figures"]["pareto"]).name,
+                   "Per case: the passive frontier, the bound as a curve over drift, and each controller.")
+    return sec
+
+
 def controllers(results: dict, out: Path, files: dict) -> Section:
     cases = results["cases"]
     pairs = case_list(cases)
@@ -437,7 +472,8 @@ def write_page(results: dict, out: Path) -> Path:
     files = results.get("figures", {})
     sections = [overview(results), records(results, out, files), identification(results, out, files),
                 lpv(results, out, files), time_scale(results, out, files), passive(results, out, files),
-                tables(results, 1), tables(results, 2), controllers(results, out, files), robustness(results),
+                tables(results, 1), tables(results, 2), fair_ground(results, out, files), controllers(results, out, files),
+                robustness(results),
                 codegen(results), nmpc(results, out, files)]
     title = f"studio reproduce: {results['problem']}"
     subtitle = ("LPV control of an MR damper for smart base isolation, reproduced in simulation: every number below "

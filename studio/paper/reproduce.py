@@ -36,6 +36,7 @@ import numpy as np
 from studio import __version__
 from studio.errors import StudioInputError
 from studio.fileio import check_output_dir, json_default, staged_dir
+from studio.bound.section import bound_section
 from studio.metrics import benchmark_indices, j_indices
 from studio.paper import baselines, codegen, floors, frontier, identification, lpv, nmpc, report, robustness
 from studio.paper import published as paper
@@ -52,14 +53,14 @@ DESIGN_DAMPERS = ("identified", "nominal")
 #: in the order they run: the slow loops (on worker processes since the start) are collected
 #: after the sections that do not need them
 SECTIONS = ("identification", "LPV design", "time-scale fit", "passive sweeps", "closed loops", "robustness",
-            "code generation", "NMPC (IPOPT) closed loops", "NMPC comparison", "report")
+            "code generation", "NMPC (IPOPT) closed loops", "bound", "NMPC comparison", "report")
 
 
 #: results.json ``timings_s`` keys (kept from before the progress display) -> its sections
 TIMING_KEYS = {"identification": ("identification",), "lpv": ("LPV design",), "time_scale_fit": ("time-scale fit",),
                "passive_sweep": ("passive sweeps",), "cases": ("closed loops", "NMPC (IPOPT) closed loops"),
                "robustness": ("robustness",), "codegen": ("code generation",), "nmpc": ("NMPC comparison",),
-               "report": ("report",)}
+               "bound": ("bound",), "report": ("report",)}
 
 
 def timings(times: dict[str, float]) -> dict:
@@ -217,7 +218,7 @@ def reproduce(problem: Problem | str | Path | None = None, out: str | Path = "re
     return results
 
 
-def _progress_sections(sections, fit_time_scale: bool, quick: bool, slow: bool) -> list[str]:
+def _progress_sections(sections, fit_time_scale: bool, quick: bool, slow: bool, single_damper: bool = True) -> list[str]:
     """The progress display's sections of a run of the :data:`~studio.problem.REPRODUCE_SECTIONS`
     ``sections``."""
     out = []
@@ -229,6 +230,8 @@ def _progress_sections(sections, fit_time_scale: bool, quick: bool, slow: bool) 
         if name == "time-scale fit" and not fit_time_scale:
             continue
         if name == "NMPC (IPOPT) closed loops" and (quick or not slow):
+            continue
+        if name == "bound" and (quick or not single_damper or "cases" not in sections):
             continue
         out.append(name)
     return out
@@ -258,7 +261,7 @@ def _reproduce_into(problem: Problem, out: Path, quick: bool, design_damper: str
 
     labelled = table_specs()
     slow_any = any(s.split(":")[0] in SLOW_CONTROLLERS for _, s in labelled) or not spec.controllers
-    sections = _progress_sections(wanted, fit_time_scale, quick, slow_any)
+    sections = _progress_sections(wanted, fit_time_scale, quick, slow_any, problem.n_dampers == 1)
     prog = Progress("reproduce --quick" if quick else "reproduce", sections, quiet=quiet)
     with prog.captured(), contextlib.ExitStack() as stack:
         fit = None
@@ -375,8 +378,16 @@ def _reproduce_into(problem: Problem, out: Path, quick: bool, design_damper: str
                     row["j_indices"] = {**j_indices(runs[(row["record"], row["pga_g"], _label(row))],
                                                     runs[(ref["record"], ref["pga_g"], _label(ref))], mass),
                                         **benchmark_indices(row, ref)}
+            if "bound" in wanted and not quick and problem.n_dampers == 1:
+                prog.start("bound", len(pairs), "cases")
+                # the bound at each controller's drift, interpolated on each case's five-point curve
+                # (solved once: later runs read the solves from the cache)
+                results["bound"] = bound_section(problem, out, cases=cases, solve_each=False, progress=prog)
+            elif "bound" in wanted:
+                results["skipped"].append("bound")
+                prog.note("bound: skipped (" + ("--quick" if quick else "several dampers") + ")")
             if problem.n_dampers == 1:
-                results["frontier"] = frontier.frontier_section(problem, cases, out)
+                results["frontier"] = frontier.frontier_section(problem, cases, out, results.get("bound"))
         else:
             results["skipped"].append("cases")
         results["cases"] = cases
