@@ -394,10 +394,12 @@ class NMPCSettings(_Settings):
 
     Solvers
     -------
-    qp_iterations : fixed projected-Newton iterations of the RTI's box-constrained QP
+    qp_iterations : most active-set / projected-Newton iterations of the RTI's box-constrained QP
+        per sample (its worst-case run time; 3 fits a Cortex-M7 at 500 Hz with a wide margin,
+        ``benchmarks/embedded.py``); at the cap the last iterate, feasible and no costlier than
+        the warm start, is applied and the next samples carry on from it (status 3)
     qp_tolerance : projected-gradient norm of the scaled QP (voltages in units of ``v_max``)
-        below which the QP counts as solved;
-        above it the RTI falls back to the shifted previous plan (status 1)
+        at or below which the QP counts as solved and stops
     passive_voltage_v : fallback voltage when no valid plan exists (status 2); ``None``: half the
         (smallest) damper ``v_max`` (4 V on the paper's testbed)
     ipopt_max_iter, ipopt_budget_s : IPOPT iteration and CPU-time limits per sample; beyond them
@@ -421,7 +423,7 @@ class NMPCSettings(_Settings):
     ground_band_hz: float = 20.0
     peak_factor: float = 3.0
     force_error_time_s: float = 0.01
-    qp_iterations: int = 6
+    qp_iterations: int = 3
     qp_tolerance: float = 1.0e-6
     passive_voltage_v: float | None = None
     ipopt_max_iter: int = 100

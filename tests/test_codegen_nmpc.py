@@ -25,11 +25,15 @@ def test_default_rti_generates_static_code(problem, tmp_path):
     kernels = (tmp_path / "rti" / "nmpc_rti_kernels.c").read_text()
     for text in (src, kernels):
         assert not re.search(r"\b(malloc|calloc|free|printf)\s*\(", re.sub(r"/\*.*?\*/", "", text, flags=re.DOTALL))
-    # the interval function is defined once and called N times; condensing and QP are loops
+    # the interval function is defined once and called in a loop over the N intervals; condensing
+    # and QP are loops
     ctl = NMPCRTI(problem)
-    defs = re.findall(r"^/\* nmpc_rti_linearise:\(.*\*/\nstatic int (casadi_f\d+)\(", src, flags=re.MULTILINE)
-    assert len(defs) == 1
-    assert src.count(f"if ({defs[0]}(") == ctl.model.N
+    defs = re.findall(r"^/\* nmpc_rti_trajectory_linearise:\(.*\*/\nstatic int (casadi_f\d+)\(", src,
+                      flags=re.MULTILINE)
+    assert len(defs) == 1 and src.count(f"if ({defs[0]}(") == 0
+    loop = kernels[kernels.index("int nmpc_rti_trajectory("):]
+    loop = loop[loop.index(f"for (j = 0; j < {ctl.model.N}; ++j)"):]
+    assert loop[:loop.index("return 0;")].count("nmpc_rti_trajectory_linearise(") == 1
     assert "nmpc_qp_iteration" not in src and "nmpc_rti_condense_step" not in src
     assert "int nmpc_rti_condense(" in kernels and "int nmpc_rti_qp(" in kernels
     assert kernels.count("for (") > 10

@@ -90,9 +90,12 @@ class Call:
     ``<program>_<label>`` (default: the Function's name).
 
     ``kernel``: hand-written loop C for the same Function (``{"source", "sz_iw", "sz_w"}``, the
-    source one function ``@fn@`` in CasADi's calling convention, ``@real@``/``@MATH@``/``@LIT@``
-    for the program's type and macros), emitted instead of CasADi's straight-line code; it must
-    compute what ``function`` computes (the program's tests compare the two)."""
+    source one function ``@fn@`` in CasADi's calling convention, ``@real@``/``@MATH@``/``@LIT@``/
+    ``@HUGE@`` for the program's type and macros), emitted instead of CasADi's straight-line code; it must
+    compute what ``function`` computes (the program's tests compare the two). Optionally
+    ``"helpers": {key: Function}``: CasADi Functions generated with the rest (CasADi's calling
+    convention) that the kernel calls as ``@helper:key@``; its ``sz_iw``/``sz_w`` include theirs
+    (a helper that calls a never-inlined Function needs more: the emitter refuses it)."""
 
     function: ca.Function
     inputs: tuple
@@ -485,7 +488,14 @@ def emit_program(program: Program, out_dir: str | Path, real: str = "double", st
         funs.append(c.function if c.kernel else _renamed(c.function, f"{name}_{label}", p.expand))
     kernels = [(c, f"{name}_{label}") for c, label in zip(p.calls, labels) if c.kernel]
     entry = {id(c): (f"{name}_{label}" if c.kernel else f.name()) for c, f, label in zip(p.calls, funs, labels)}
-    casadi_funs = [f for c, f in zip(p.calls, funs) if not c.kernel]
+    helpers = {}  # (call index, key) -> renamed Function that a kernel calls
+    for i, c in enumerate(p.calls):
+        for key, hf in ((c.kernel or {}).get("helpers") or {}).items():
+            helpers[i, key] = _renamed(hf, f"{name}_{labels[i]}_{c_identifier(key)}", p.expand)
+            if any(getattr(helpers[i, key], f"sz_{k}")() > getattr(hf, f"sz_{k}")() for k in ("arg", "res", "iw", "w")):
+                raise RuntimeError(f"codegen {name}: helper {key!r} of call {labels[i]} needs more work memory "
+                                   "than its kernel was sized for")
+    casadi_funs = [f for c, f in zip(p.calls, funs) if not c.kernel] + list(helpers.values())
     casadi_c = f"{name}_casadi.c"
     gen = ca.CodeGenerator(casadi_c, {"with_header": True, "casadi_real": "double", "casadi_int": "int",
                                       "prefix": f"{name}_", "with_export": False, "main": False, "with_mem": False})
@@ -525,8 +535,13 @@ def emit_program(program: Program, out_dir: str | Path, real: str = "double", st
                     " * Each function computes what the CasADi Function it replaces computes. */",
                     "#include <math.h>", "", f'#include "{name}_casadi.h"', ""]
         for c, fn in kernels:
-            kernel_c.append(c.kernel["source"].replace("@fn@", fn).replace("@real@", f"{name}_real")
-                            .replace("@MATH@", f"{NAME}_MATH").replace("@LIT@", f"{NAME}_LIT"))
+            ksrc = c.kernel["source"]
+            for (i, key), hf in helpers.items():
+                if p.calls[i] is c:
+                    ksrc = ksrc.replace(f"@helper:{key}@", hf.name())
+            kernel_c.append(ksrc.replace("@fn@", fn).replace("@real@", f"{name}_real")
+                            .replace("@MATH@", f"{NAME}_MATH").replace("@LIT@", f"{NAME}_LIT")
+                            .replace("@HUGE@", f"{NAME}_HUGE"))
         kernel_text = mark_parameters_used("\n".join(kernel_c))
         if forbidden_calls(kernel_text):
             raise RuntimeError(f"codegen {name}: a kernel calls {forbidden_calls(kernel_text)}")

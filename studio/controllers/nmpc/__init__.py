@@ -25,7 +25,7 @@ from studio.controllers.nmpc.estimator import Estimator, EstimatorDesign, design
 from studio.controllers.nmpc.ipopt import NMPCIpopt
 from studio.controllers.nmpc.model import PredictionModel
 from studio.controllers.nmpc.qp import BoxQP
-from studio.controllers.nmpc.rti import NMPCRTI, STATUS_OK, STATUS_PASSIVE, STATUS_SHIFTED
+from studio.controllers.nmpc.rti import NMPCRTI, STATUS_OK, STATUS_PASSIVE, STATUS_SHIFTED, STATUS_UNCONVERGED
 from studio.settings import NMPCSettings, unknown_key_message
 from studio.errors import StudioInputError
 
@@ -34,6 +34,7 @@ __all__ = [
     "STATUS_OK",
     "STATUS_PASSIVE",
     "STATUS_SHIFTED",
+    "STATUS_UNCONVERGED",
     "BoxQP",
     "Estimator",
     "EstimatorDesign",

@@ -31,66 +31,174 @@ def _sum(terms: list[str]) -> str:
     return " + ".join(terms)
 
 
-def condense_kernel(N: int, nx: int, nr: int) -> dict:
-    """The condensing loop for ``N`` intervals, ``nx`` states and ``nr`` residuals per node."""
-    col_rows = "\n".join(f"        col[{r}] = {_sum([f'A[{k * nx + r}] * Gc[{k}]' for k in range(nx)])};"
-                         for r in range(nx))
-    j_rows = "\n".join(f"        Jc[{r}] = {_sum([f'Rx[{k * nr + r}] * Gc[{k}]' for k in range(nx)])};"
-                       for r in range(nr))
-    j_rows_last = "\n".join(f"      Jc[{r}] = {_sum([f'Rx[{k * nr + r}] * Gc[{k}]' for k in range(nx)])} + Ru[{r}];"
-                            for r in range(nr))
-    dot_ic = _sum([f"Ji[{r}] * Jc[{r}]" for r in range(nr)])
-    dot_cr = _sum([f"Jc[{r}] * res_j[{r}]" for r in range(nr)])
+def trajectory_kernel(N: int, nx: int, nr: int, factors, i_ag: int, i_dF: int | None, linearise) -> dict:
+    """The simulation and linearisation over the horizon (``RTIFunctions.trajectory``): the
+    interval Function ``linearise`` called ``N`` times in a loop, its outputs written straight into
+    the stacked arrays. ``factors``: the ground-acceleration factors at the nodes ``0..N``;
+    ``i_ag``, ``i_dF``: the estimate's ground-acceleration and force-error entries (``i_dF``
+    ``None``: the force error is left out of the prediction)."""
+    fac = ", ".join(f"@LIT@({float(f)!r})" for f in factors)
+    sz_arg, sz_res = linearise.sz_arg(), linearise.sz_res()
+    own = 2 * nx + 3
+    src = f"""
+/* Trajectory (RTIFunctions.trajectory): N = {N} intervals of {nx} states, each the interval Function
+ * (x, u, ag0, ag1, dF) -> (x_next, A, B, r, Rx, Ru, cost) called on the previous x_next.
+ * arg: z_filt (the estimate: x = its first {nx} entries, ground acceleration at {i_ag}), u_bar ({N});
+ * res: A_all, B_all, r_all, Rx_all, Ru_all (stacked interval by interval), cost (the sum), x_N. */
+static const @real@ traj_ground_factor[{N + 1}] = {{{fac}}};
+
+int @fn@(const @real@** arg, @real@** res, int* iw, @real@* w, int mem) {{
+  const @real@* z = arg[0];
+  const @real@* u = arg[1];
+  const @real@* a2[{sz_arg}];
+  @real@* r2[{sz_res}];
+  @real@* x = w;
+  @real@* x_next = w + {nx};
+  @real@* ag = w + {2 * nx};   /* ag0, ag1 of the interval, its cost */
+  @real@ cost = @LIT@(0.0), ag_hat;
+  int j, i;
+  (void)mem;
+  if (z == 0 || u == 0) return 1;
+  for (i = 0; i < {nx}; ++i) x[i] = z[i];
+  ag_hat = z[{i_ag}];
+  for (j = 0; j < {N}; ++j) {{
+    @real@* t;
+    ag[0] = traj_ground_factor[j] * ag_hat;
+    ag[1] = traj_ground_factor[j + 1] * ag_hat;
+    a2[0] = x;
+    a2[1] = u + j;
+    a2[2] = ag;
+    a2[3] = ag + 1;
+    a2[4] = {"0" if i_dF is None else f"z + {i_dF}"};
+    r2[0] = x_next;
+    r2[1] = res[0] ? res[0] + j * {nx * nx} : 0;
+    r2[2] = res[1] ? res[1] + j * {nx} : 0;
+    r2[3] = res[2] ? res[2] + j * {nr} : 0;
+    r2[4] = res[3] ? res[3] + j * {nr * nx} : 0;
+    r2[5] = res[4] ? res[4] + j * {nr} : 0;
+    r2[6] = ag + 2;
+    if (@helper:linearise@(a2, r2, iw, w + {own}, 0)) return 1;
+    cost = j == 0 ? ag[2] : cost + ag[2];
+    t = x;
+    x = x_next;
+    x_next = t;
+  }}
+  if (res[5]) res[5][0] = cost;
+  if (res[6]) for (i = 0; i < {nx}; ++i) res[6][i] = x[i];
+  return 0;
+}}
+"""
+    return {"source": src, "sz_iw": int(linearise.sz_iw()), "sz_w": own + int(linearise.sz_w()),
+            "helpers": {"linearise": linearise}}
+
+
+def condense_kernel(N: int, nx: int, nr: int, rx_pattern, ru_pattern=()) -> dict:
+    """The condensing loop for ``N`` intervals, ``nx`` states and ``nr`` residuals per node;
+    ``rx_pattern``, ``ru_pattern``: the structural nonzeros ``(row, column)`` of the residual
+    Jacobians ``dr/dx`` and ``dr/du`` (the others are exact zeros, skipped)."""
+    rx = sorted((int(r), int(c)) for r, c in rx_pattern)
+    ru = sorted({int(r) for r, _ in ru_pattern})
+    rx_cols = [[c for r, c in rx if r == k] for k in range(nr)]
+    rx_loads = "\n".join(f"    const @real@ rx{r}_{c} = Rx[{c * nr + r}];" for r, c in rx)
+    ru_loads = "\n".join(f"    const @real@ ru{r} = Ru[{r}];" for r in ru)
+    live = []
+    for k in range(nr):
+        tests = [f"rx{k}_{c} != @LIT@(0.0)" for c in rx_cols[k]] + ([f"ru{k} != @LIT@(0.0)"] if k in ru else [])
+        live.append(f"    Jr[{k}] = 0;" if not tests else
+                    f"    Jr[{k}] = ({' || '.join(tests)}) ? J + {N} * nk++ : 0;\n"
+                    f"    if (Jr[{k}]) rk[nk - 1] = res_j[{k}];")
+    # G_next = A G, two rows of A at a time held in registers, over the columns of G
+    passes = []
+    for r0 in range(0, nx, 2):
+        rows = [r for r in (r0, r0 + 1) if r < nx]
+        coef = "\n".join(f"      const @real@ a{r}_{k} = A[{k * nx + r}];" for r in rows for k in range(nx))
+        body = "\n".join([f"        const @real@ " + ", ".join(f"g{k} = Go[{k}]" for k in range(nx)) + ";"]
+                         + [f"        Gn[{r}] = {_sum([f'a{r}_{k} * g{k}' for k in range(nx)])};" for r in rows])
+        passes.append(f"""    {{
+{coef}
+      for (c = 0; c < j; ++c) {{
+        const @real@* Go = G_old + c * {nx};
+        @real@* Gn = G_new + c * {nx};
+{body}
+      }}
+    }}""")
+
+    def j_entries(col: str, with_ru: bool) -> str:
+        out = []
+        for k in range(nr):
+            terms = [f"rx{k}_{c} * Gn[{c}]" for c in rx_cols[k]]
+            if with_ru and k in ru:
+                terms.append(f"ru{k}")
+            if terms:
+                out.append(f"      if (Jr[{k}]) Jr[{k}][{col}] = {_sum(terms)};")
+        return "\n".join(out)
+
+    b_col = "\n".join(f"      Gn[{r}] = B[{r}];" for r in range(nx))
     src = f"""
 /* Condensing (RTIFunctions.condense_all): N = {N} intervals, {nx} states, {nr} residuals per node.
  * arg: A_all ({nx}x{nx} per interval), B_all, r_all, Rx_all ({nr}x{nx}), Ru_all; res: H ({N}x{N}), g, G_N ({nx}x{N});
- * all column-major. The sensitivity matrix G of inputs 0..j-1 is updated in place, column by column. */
+ * all column-major. The sensitivities G of inputs 0..j-1 go from one buffer to the other node by
+ * node (the last node writes G_N); the rows of J = dr/du of every node are kept, except those of
+ * a residual whose Jacobian row is zero at that node (they add exact zeros), and each entry of H
+ * and g is one sum over the kept rows, in the order of the CasADi twin (node by node, residual by
+ * residual). */
 int @fn@(const @real@** arg, @real@** res, int* iw, @real@* w, int mem) {{
   @real@* H = res[0];
   @real@* g = res[1];
-  @real@* G = res[2];
-  @real@* col = w;            /* {nx}: one new column of G */
-  @real@* J = w + {nx};        /* {nr}x{N}: residual sensitivities of this node */
-  int i, j, c, r;
-  (void)iw;
+  @real@* J = w;                      /* the kept rows of J, {N} entries each (columns 0..j of node j) */
+  @real@* rk = w + {N * nr * N};      /* the residual of each kept row */
+  @real@* G_old;
+  @real@* G_new;
+  int* first = iw;                    /* the first kept row of each node */
+  int i, j, c, q, nk = 0;
   (void)mem;
-  if (H == 0 || g == 0 || G == 0) return 1;
-  for (i = 0; i < {N * N}; ++i) H[i] = @LIT@(0.0);
-  for (i = 0; i < {N}; ++i) g[i] = @LIT@(0.0);
-  for (i = 0; i < {nx * N}; ++i) G[i] = @LIT@(0.0);
+  if (H == 0 || g == 0 || res[2] == 0) return 1;
+  /* node j writes buffer (j + N - 1) % 2: node N-1 writes res[2] */
+  G_old = {"res[2]" if N % 2 == 0 else "w + " + str(N * nr * N + N * nr)};
+  G_new = {"w + " + str(N * nr * N + N * nr) if N % 2 == 0 else "res[2]"};
   for (j = 0; j < {N}; ++j) {{
     const @real@* A = arg[0] + j * {nx * nx};
     const @real@* B = arg[1] + j * {nx};
     const @real@* res_j = arg[2] + j * {nr};
     const @real@* Rx = arg[3] + j * {nr * nx};
     const @real@* Ru = arg[4] + j * {nr};
-    /* G_next = A G + B e_j' */
+    @real@* Jr[{nr}];
+{rx_loads}
+{ru_loads}
+    (void)Rx;
+    (void)Ru;
+    first[j] = nk;
+{chr(10).join(live)}
+    /* G_next = A G + B e_j' (columns 0..j-1, then j), J = Rx G_next + Ru e_j' */
+{chr(10).join(passes)}
     for (c = 0; c < j; ++c) {{
-      @real@* Gc = G + c * {nx};
-{col_rows}
-      for (r = 0; r < {nx}; ++r) Gc[r] = col[r];
-    }}
-    for (r = 0; r < {nx}; ++r) G[j * {nx} + r] = B[r];
-    /* J = Rx G_next + Ru e_j' */
-    for (c = 0; c < j; ++c) {{
-      const @real@* Gc = G + c * {nx};
-      @real@* Jc = J + c * {nr};
-{j_rows}
+      const @real@* Gn = G_new + c * {nx};
+{j_entries("c", False)}
     }}
     {{
-      const @real@* Gc = G + j * {nx};
-      @real@* Jc = J + j * {nr};
-{j_rows_last}
+      @real@* Gn = G_new + j * {nx};
+{b_col}
+{j_entries("j", True)}
     }}
-    /* H += J' J, g += J' r on the leading block */
-    for (c = 0; c <= j; ++c) {{
-      const @real@* Jc = J + c * {nr};
-      for (i = 0; i <= c; ++i) {{
-        const @real@* Ji = J + i * {nr};
-        H[c * {N} + i] += {dot_ic};
-      }}
-      g[c] += {dot_cr};
+    {{
+      @real@* t = G_old;
+      G_old = G_new;
+      G_new = t;
     }}
+  }}
+  first[{N}] = nk;
+  /* H[i, c] (i <= c) and g[c]: sums over the kept rows of the nodes c..N-1 */
+  for (c = 0; c < {N}; ++c) {{
+    const @real@* J0 = J + {N} * first[c];
+    const int nq = nk - first[c];
+    @real@ s = @LIT@(0.0);
+    {{
+      const @real@* Jc = J0 + c;
+      const @real@* rq = rk + first[c];
+      for (q = 0; q < nq; ++q, Jc += {N}) s += *Jc * rq[q];
+    }}
+    g[c] = s;
+@HSUMS@
   }}
   /* the lower triangle: the same sums (CasADi's H is symmetric by construction) */
   for (c = 0; c < {N}; ++c) {{
@@ -99,121 +207,236 @@ int @fn@(const @real@** arg, @real@** res, int* iw, @real@* w, int mem) {{
   return 0;
 }}
 """
-    return {"source": src, "sz_iw": 0, "sz_w": nx + nr * N}
+    hsums = []
+    for width in (8, 4, 2):
+        init = ", ".join(f"s{k} = @LIT@(0.0)" for k in range(width))
+        acc = "\n".join(f"        s{k} += Jq[{k}] * jc;" for k in range(width))
+        st = "\n".join(f"      H[c * {N} + i + {k}] = s{k};" for k in range(width))
+        loop = "for" if width > 2 else "if"
+        cond = f"i + {width} <= c + 1"
+        step = f"; i += {width}" if width > 2 else ""
+        head = f"for (; {cond}{step})" if loop == "for" else f"if ({cond})"
+        hsums.append(f"""    {head} {{
+      @real@ {init};
+      const @real@* Jq = J0 + i;
+      const @real@* Jc = J0 + c;
+      for (q = 0; q < nq; ++q, Jq += {N}, Jc += {N}) {{
+        const @real@ jc = *Jc;
+{acc}
+      }}
+{st}{"" if loop == "for" else chr(10) + f"      i += {width};"}
+    }}""")
+    hsums.append(f"""    if (i <= c) {{
+      const @real@* Jq = J0 + i;
+      const @real@* Jc = J0 + c;
+      s = @LIT@(0.0);
+      for (q = 0; q < nq; ++q, Jq += {N}, Jc += {N}) s += *Jq * *Jc;
+      H[c * {N} + i] = s;
+    }}""")
+    src = src.replace("@HSUMS@", "    i = 0;\n" + "\n".join(hsums))
+    return {"source": src, "sz_iw": N + 1, "sz_w": N * nr * N + N * nr + nx * N}
 
 
-def box_qp_kernel(n: int, iterations: int) -> dict:
-    """The box-QP iterations for ``n`` variables, ``iterations`` of them, from ``d = 0``."""
+def _unrolled_dot(n: int, x: str, y: str) -> str:
+    """``x[0]*y[0] + x[1]*y[1] + ...`` over ``n`` entries, left to right."""
+    return _sum([f"{x}[{k}] * {y}[{k}]" for k in range(n)])
+
+
+def box_qp_kernel(n: int, iterations: int, tolerance: float) -> dict:
+    """The box-QP iterations for ``n`` variables, at most ``iterations`` of them, from ``d = 0``,
+    stopping once the projected-gradient norm is at most ``tolerance``."""
     steps = ", ".join(f"@LIT@({a!r})" for a in STEP_LENGTHS)
-    mv_sum = _sum([f"Hi[{k * n}] * x[{k}]" for k in range(n)])
+    axpy_first = "\n".join(f"      z[{i}] = Hk[{i}] * xk;" for i in range(n))
+    axpy_rest = "\n".join(f"      z[{i}] += Hk[{i}] * xk;" for i in range(n))
+    # qp_sub_dot: case m subtracts entry 0 (m before the end), then falls through to the rest
+    cases = []
+    for m in range(n - 1, 0, -1):
+        cases.append(f"    case {m}:\n      t = t - xe[-{m}] * ye[-{m}];\n      /* fall through */")
+    subdot_cases = "\n".join(cases)
+    cases2 = []
+    for m in range(n - 1, 0, -1):
+        cases2.append(f"    case {m}:\n      a = a - x0e[-{m}] * ye[-{m}];\n      b = b - x1e[-{m}] * ye[-{m}];\n"
+                      "      /* fall through */")
+    subdot2_cases = "\n".join(cases2)
     src = f"""
-/* Box QP (BoxQP.solve_from_zero): n = {n}, at most {iterations} iterations from d = 0, then the
- * projected-gradient norm. arg: H ({n}x{n}, column-major), g, lb, ub; res: d, pg. */
+/* Box QP (BoxQP.solve_from_zero): n = {n}, at most {iterations} iterations from d = 0, stopping once the
+ * projected-gradient norm is at most {tolerance!r}; then that norm (+inf if H, g, lb or ub is not finite).
+ * arg: H ({n}x{n}, column-major, symmetric bit for bit as the condensing builds it: the kernel reads
+ * its columns where CasADi reads its rows), g, lb, ub; res: d, pg. */
 #define QP_N {n}
+#if defined(__GNUC__)
+#define QP_INLINE static inline __attribute__((always_inline))
+#else
+#define QP_INLINE static inline
+#endif
 static const @real@ qp_step_lengths[{len(STEP_LENGTHS)}] = {{{steps}}};
 
-static @real@ qp_clip(@real@ x, @real@ lo, @real@ hi) {{
-  return @MATH@(fmin)(@MATH@(fmax)(x, lo), hi);
+/* fmax and fmin (a NaN argument gives the other one); single precision compares, since a
+ * Cortex-M4F has no instruction for them and newlib's fmaxf is a call */
+static @real@ qp_fmax(@real@ x, @real@ y) {{
+  if (sizeof(@real@) < sizeof(double)) return (x > y || isnan(y)) ? x : y;
+  return @MATH@(fmax)(x, y);
 }}
 
-/* z = H x (the sum over k in increasing order, as CasADi's mtimes) */
-static void qp_mv(const @real@* H, const @real@* x, @real@* z) {{
+static @real@ qp_fmin(@real@ x, @real@ y) {{
+  if (sizeof(@real@) < sizeof(double)) return (x < y || isnan(y)) ? x : y;
+  return @MATH@(fmin)(x, y);
+}}
+
+static @real@ qp_clip(@real@ x, @real@ lo, @real@ hi) {{
+  return qp_fmin(qp_fmax(x, lo), hi);
+}}
+
+/* |d - P(d - G)|_inf */
+static @real@ qp_pg_norm(const @real@* d, const @real@* G, const @real@* lb, const @real@* ub) {{
+  @real@ pg = @LIT@(0.0);
   int i;
-  for (i = 0; i < QP_N; ++i) {{
-    const @real@* Hi = H + i;
-    z[i] = {mv_sum};
+  for (i = 0; i < QP_N; ++i) pg = qp_fmax(pg, @MATH@(fabs)(d[i] - qp_clip(d[i] - G[i], lb[i], ub[i])));
+  return pg;
+}}
+
+/* z = H x, the sum over k in increasing order as CasADi's mtimes, over the nonzero entries of x
+ * only (the zero products CasADi adds change nothing): column by column for a few nonzeros,
+ * else as dot products with the columns of the symmetric H */
+static void qp_mv(const @real@* H, const @real@* x, @real@* z) {{
+  int i, k, nnz = 0;
+  for (k = 0; k < QP_N; ++k) nnz += x[k] != @LIT@(0.0);
+  if (nnz == QP_N) {{
+    for (i = 0; i < QP_N; ++i) {{
+      const @real@* Hi = H + i * QP_N;
+      z[i] = {_unrolled_dot(n, "Hi", "x")};
+    }}
+    return;
   }}
+  for (k = 0; k < QP_N; ++k) {{
+    if (x[k] != @LIT@(0.0)) {{
+      const @real@* Hk = H + k * QP_N;
+      const @real@ xk = x[k];
+      if (nnz > 0) {{
+{axpy_first}
+        nnz = -1;
+      }} else {{
+{axpy_rest}
+      }}
+    }}
+  }}
+  if (nnz == 0) for (i = 0; i < QP_N; ++i) z[i] = @LIT@(0.0);
 }}
 
 static @real@ qp_dot(const @real@* x, const @real@* y) {{
-  @real@ s = x[0] * y[0];
-  int i;
-  for (i = 1; i < QP_N; ++i) s += x[i] * y[i];
-  return s;
+  return {_unrolled_dot(n, "x", "y")};
 }}
 
-static @real@ qp_cost(const @real@* H, const @real@* g, const @real@* x, @real@* tmp) {{
-  qp_mv(H, x, tmp);
-  return @LIT@(0.5) * qp_dot(x, tmp) + qp_dot(g, x);
+/* t - x[0]*y[0] - x[1]*y[1] - ... - x[m-1]*y[m-1], left to right (m < QP_N): a jump into an
+ * unrolled sequence (the entries counted back from x + m), so that a short sum costs no loop */
+QP_INLINE @real@ qp_sub_dot(@real@ t, const @real@* x, const @real@* y, int m) {{
+  const @real@* xe = x + m;
+  const @real@* ye = y + m;
+  switch (m) {{
+@SUBDOT_CASES@
+    default:
+      break;
+  }}
+  return t;
 }}
 
-/* The Cholesky factor L of H over the free variables (act[i] == 0), kept in the work memory with
- * its mask: a solve with the same mask as the last factorisation reuses it (the factorisation is
- * a deterministic function of H and the mask, so reusing it gives the same numbers). */
+/* the same for two sums at once that share y: t0 - x0[0]*y[0] - ..., t1 - x1[0]*y[0] - ... */
+QP_INLINE void qp_sub_dot2(@real@* t0, @real@* t1, const @real@* x0, const @real@* x1, const @real@* y, int m) {{
+  const @real@* x0e = x0 + m;
+  const @real@* x1e = x1 + m;
+  const @real@* ye = y + m;
+  @real@ a = *t0, b = *t1;
+  switch (m) {{
+@SUBDOT2_CASES@
+    default:
+      break;
+  }}
+  *t0 = a;
+  *t1 = b;
+}}
+
+/* The Cholesky factor of H over the free variables (act[i] == 0): row a of L (Lr, rows
+ * contiguous) and column a (Lc, its transpose) belong to the a-th free index. It stays in the
+ * work memory with the free indices it was computed for; the entries of its leading rows depend
+ * only on the leading free indices, so a new mask refactorises only the rows from the first free
+ * index that differs: the same numbers as a factorisation from scratch, in the same order. As in
+ * CasADi's evaluation of the twin (which turns t * (1 / l) into t / l), the entries are divided by
+ * the diagonal. */
 typedef struct {{
-  @real@* L;
-  @real@* inv_diag;
-  @real@* mask;
+  @real@* Lr;
+  @real@* Lc;
   int* free_idx;
+  int* new_idx;
   int nf;
   int valid;
 }} qp_factor;
 
 static void qp_factorise(const @real@* H, const @real@* act, qp_factor* f) {{
-  int nf = 0, a, b, c, i, j, same = f->valid;
-  @real@* L = f->L;
+  int nf = 0, first = 0, a, b, i;
+  int* idx = f->free_idx;
   for (i = 0; i < QP_N; ++i) {{
-    if (act[i] != f->mask[i]) same = 0;
+    if (act[i] == @LIT@(0.0)) f->new_idx[nf++] = i;
   }}
-  if (same) return;
-  for (i = 0; i < QP_N; ++i) {{
-    f->mask[i] = act[i];
-    if (act[i] == @LIT@(0.0)) f->free_idx[nf++] = i;
+  if (f->valid) {{
+    while (first < nf && first < f->nf && idx[first] == f->new_idx[first]) ++first;
+    if (first == nf && nf == f->nf) return;
   }}
+  for (i = first; i < nf; ++i) idx[i] = f->new_idx[i];
   f->nf = nf;
   f->valid = 1;
-  for (b = 0; b < nf; ++b) {{
-    j = f->free_idx[b];
-    {{
-      @real@ s = H[j * QP_N + j];
-      for (c = 0; c < b; ++c) s = s - L[c * QP_N + b] * L[c * QP_N + b];
-      L[b * QP_N + b] = @MATH@(sqrt)(s);
-      f->inv_diag[b] = @LIT@(1.0) / L[b * QP_N + b];
+  for (a = first; a < nf; ++a) {{
+    @real@* La = f->Lr + a * QP_N;
+    const @real@* Ha = H + idx[a] * QP_N;
+    const @real@* Lb = f->Lr;
+    @real@* Lca = f->Lc + a;
+    /* two entries of row a at a time: L(a, b) and L(a, b+1), the latter's last term after the former */
+    for (b = 0; b + 1 < a; b += 2, Lb += 2 * QP_N, Lca += 2 * QP_N) {{
+      @real@ t0 = Ha[idx[b]], t1 = Ha[idx[b + 1]];
+      qp_sub_dot2(&t0, &t1, Lb, Lb + QP_N, La, b);
+      La[b] = t0 / Lb[b];
+      Lca[0] = La[b];
+      t1 = t1 - La[b] * Lb[QP_N + b];
+      La[b + 1] = t1 / Lb[QP_N + b + 1];
+      Lca[QP_N] = La[b + 1];
     }}
-    for (a = b + 1; a < nf; ++a) {{
-      @real@ t = H[j * QP_N + f->free_idx[a]];
-      for (c = 0; c < b; ++c) t = t - L[c * QP_N + a] * L[c * QP_N + b];
-      L[b * QP_N + a] = t * f->inv_diag[b];
+    if (b < a) {{
+      La[b] = qp_sub_dot(Ha[idx[b]], La, Lb, b) / Lb[b];
+      Lca[0] = La[b];
     }}
+    La[a] = @MATH@(sqrt)(qp_sub_dot(Ha[idx[a]], La, La, a));
   }}
 }}
 
-/* x with x_A = 0 and H_FF x_F = rhs_F: the masked solve of BoxQP over the free variables */
+/* x with x_A = 0 and H_FF x_F = rhs_F: the masked solve of BoxQP over the free variables; y and
+ * xc hold the intermediate and the solution over the free variables */
 static void qp_masked_solve(const @real@* H, const @real@* act, const @real@* rhs, @real@* x, @real@* y,
-                            qp_factor* f) {{
-  int a, c, k, i, nf;
-  const @real@* L;
+                            @real@* xc, qp_factor* f) {{
+  int a, i, nf;
+  const int* idx;
   qp_factorise(H, act, f);
   nf = f->nf;
-  L = f->L;
+  idx = f->free_idx;
   for (i = 0; i < QP_N; ++i) x[i] = @LIT@(0.0);
-  for (a = 0; a < nf; ++a) {{
-    @real@ t = rhs[f->free_idx[a]];
-    for (c = 0; c < a; ++c) t = t - L[c * QP_N + a] * y[c];
-    y[a] = t * f->inv_diag[a];
+  for (a = 0; a + 1 < nf; a += 2) {{ /* two rows at a time, the second's last term after the first */
+    const @real@* La = f->Lr + a * QP_N;
+    @real@ t0 = rhs[idx[a]], t1 = rhs[idx[a + 1]];
+    qp_sub_dot2(&t0, &t1, La, La + QP_N, y, a);
+    y[a] = t0 / La[a];
+    t1 = t1 - La[QP_N + a] * y[a];
+    y[a + 1] = t1 / La[QP_N + a + 1];
   }}
+  if (a < nf) y[a] = qp_sub_dot(rhs[idx[a]], f->Lr + a * QP_N, y, a) / f->Lr[a * QP_N + a];
   for (a = nf - 1; a >= 0; --a) {{
-    @real@ t = y[a];
-    for (k = a + 1; k < nf; ++k) t = t - L[a * QP_N + k] * x[f->free_idx[k]];
-    x[f->free_idx[a]] = t * f->inv_diag[a];
+    xc[a] = qp_sub_dot(y[a], f->Lc + a * QP_N + a + 1, xc + a + 1, nf - 1 - a) / f->Lr[a * QP_N + a];
+    x[idx[a]] = xc[a];
   }}
 }}
 
-/* z = H x over the nonzero entries of x only (the zero products CasADi adds change nothing) */
-static void qp_mv_sparse(const @real@* H, const @real@* x, @real@* z) {{
-  int i, k, first = 1;
-  for (i = 0; i < QP_N; ++i) z[i] = @LIT@(0.0);
-  for (k = 0; k < QP_N; ++k) {{
-    if (x[k] != @LIT@(0.0)) {{
-      const @real@* Hk = H + k * QP_N;
-      if (first) {{
-        for (i = 0; i < QP_N; ++i) z[i] = Hk[i] * x[k];
-        first = 0;
-      }} else {{
-        for (i = 0; i < QP_N; ++i) z[i] += Hk[i] * x[k];
-      }}
-    }}
-  }}
+/* sum + |x_0| + |x_1| + ...: not finite if an entry is NaN or inf (or the sum overflows) */
+static @real@ qp_magnitudes(const @real@* x, int n, @real@ sum) {{
+  int i;
+  for (i = 0; i < n; ++i) sum += @MATH@(fabs)(x[i]);
+  return sum;
 }}
 
 int @fn@(const @real@** arg, @real@** res, int* iw, @real@* w, int mem) {{
@@ -223,8 +446,7 @@ int @fn@(const @real@** arg, @real@** res, int* iw, @real@* w, int mem) {{
   const @real@* ub = arg[3];
   @real@* d = w;
   @real@* G = d + QP_N;
-  @real@* t = G + QP_N;
-  @real@* act = t + QP_N;
+  @real@* act = G + QP_N;
   @real@* d_act = act + QP_N;
   @real@* rhs = d_act + QP_N;
   @real@* xs = rhs + QP_N;
@@ -233,89 +455,132 @@ int @fn@(const @real@** arg, @real@** res, int* iw, @real@* w, int mem) {{
   @real@* x1 = Hs + QP_N;
   @real@* G1 = x1 + QP_N;
   @real@* p = G1 + QP_N;
-  @real@* best = p + QP_N;
-  @real@* da = best + QP_N;
-  @real@* tmp = da + QP_N;
-  @real@* inv_diag = tmp + QP_N;
-  @real@* y = inv_diag + QP_N;
-  @real@* mask = y + QP_N;
-  @real@* L = mask + QP_N;
+  @real@* Hp = p + QP_N;
+  @real@* da = Hp + QP_N;
+  @real@* cc = da + QP_N;
+  @real@* Hs_a = cc + QP_N;
+  @real@* best_d = Hs_a + QP_N;
+  @real@* best_Hs = best_d + QP_N;
+  @real@* tmp = best_Hs + QP_N;
+  @real@* y = tmp + QP_N;
+  @real@* xc = y + QP_N;
+  @real@* Lr = xc + QP_N;
+  @real@* Lc = Lr + QP_N * QP_N;
   qp_factor fac;
-  int it, i, m, same;
+  @real@ pg = @LIT@(0.0), sum = @LIT@(0.0);
+  int it, i, m, stopped = 0;
   (void)mem;
-  (void)res;
-  fac.L = L;
-  fac.inv_diag = inv_diag;
-  fac.mask = mask;
+  fac.Lr = Lr;
+  fac.Lc = Lc;
   fac.free_idx = iw;
+  fac.new_idx = iw + QP_N;
   fac.nf = 0;
   fac.valid = 0;
-  for (i = 0; i < QP_N; ++i) d[i] = @LIT@(0.0);
+  for (i = 0; i < QP_N; ++i) {{
+    d[i] = @LIT@(0.0);
+    G[i] = g[i];
+  }}
   for (it = 0; it < {iterations}; ++it) {{
-    @real@ curv, alpha, eps, bq;
-    /* 1. active-set point and exact line search on the segment to it */
-    qp_mv(H, d, G);
-    for (i = 0; i < QP_N; ++i) {{
-      @real@ lo, hi;
-      G[i] = G[i] + g[i];
-      t[i] = d[i] - G[i] / H[i * QP_N + i];
-      lo = t[i] <= lb[i] ? @LIT@(1.0) : @LIT@(0.0);
-      hi = t[i] >= ub[i] ? @LIT@(1.0) : @LIT@(0.0);
-      act[i] = (lo != @LIT@(0.0) || hi != @LIT@(0.0)) ? @LIT@(1.0) : @LIT@(0.0);
-      d_act[i] = lo * lb[i] + hi * ub[i];
+    @real@ curv, alpha, eps;
+    int best, moved;
+    /* 0. a point that meets the tolerance ends the solve */
+    pg = qp_pg_norm(d, G, lb, ub);
+    if (pg <= @LIT@({tolerance!r})) {{
+      stopped = 1;
+      break;
     }}
-    qp_mv_sparse(H, d_act, tmp);
+    /* 1. active-set point and exact line search on the segment to it */
+    for (i = 0; i < QP_N; ++i) {{
+      @real@ t = d[i] - G[i] / H[i * QP_N + i];
+      int lo = t <= lb[i], hi = t >= ub[i];
+      act[i] = (lo || hi) ? @LIT@(1.0) : @LIT@(0.0);
+      d_act[i] = (lo ? lb[i] : @LIT@(0.0)) + (hi ? ub[i] : @LIT@(0.0));
+    }}
+    qp_mv(H, d_act, tmp);
     for (i = 0; i < QP_N; ++i) rhs[i] = -(g[i] + tmp[i]);
-    qp_masked_solve(H, act, rhs, xs, y, &fac);
+    qp_masked_solve(H, act, rhs, xs, y, xc, &fac);
     for (i = 0; i < QP_N; ++i) step[i] = qp_clip((@LIT@(1.0) - act[i]) * xs[i] + d_act[i], lb[i], ub[i]) - d[i];
     qp_mv(H, step, Hs);
     curv = qp_dot(step, Hs);
-    alpha = curv > @LIT@(0.0) ? @MATH@(fmin)(@MATH@(fmax)(-qp_dot(G, step) / curv, @LIT@(0.0)), @LIT@(1.0)) : @LIT@(0.0);
-    eps = @LIT@(0.0);
+    alpha = curv > @LIT@(0.0) ? qp_fmin(qp_fmax(-qp_dot(G, step) / curv, @LIT@(0.0)), @LIT@(1.0)) : @LIT@(0.0);
     for (i = 0; i < QP_N; ++i) {{
       x1[i] = d[i] + alpha * step[i];
       G1[i] = G[i] + alpha * Hs[i];
-      eps = @MATH@(fmax)(eps, @MATH@(fabs)(x1[i] - qp_clip(x1[i] - G1[i], lb[i], ub[i])));
     }}
-    eps = @MATH@(fmin)(@LIT@({ACTIVE_EPS!r}), eps);
-    /* 2. projected Newton from there: the lowest cost among the step lengths, or no step */
+    eps = qp_fmin(@LIT@({ACTIVE_EPS!r}), qp_pg_norm(x1, G1, lb, ub));
+    /* 2. projected Newton from there: the first of the step lengths that lowers the cost, or no step */
     for (i = 0; i < QP_N; ++i) {{
       int a1 = (x1[i] <= lb[i] + eps && G1[i] > @LIT@(0.0)) || (x1[i] >= ub[i] - eps && G1[i] < @LIT@(0.0));
       act[i] = a1 ? @LIT@(1.0) : @LIT@(0.0);
       rhs[i] = -G1[i];
     }}
-    qp_masked_solve(H, act, rhs, p, y, &fac);
-    for (i = 0; i < QP_N; ++i) p[i] = p[i] - act[i] * G1[i] / H[i * QP_N + i];
-    for (i = 0; i < QP_N; ++i) best[i] = x1[i];
-    bq = qp_cost(H, g, x1, tmp);
+    qp_masked_solve(H, act, rhs, p, y, xc, &fac);
+    for (i = 0; i < QP_N; ++i) {{
+      if (act[i] != @LIT@(0.0)) p[i] = p[i] - G1[i] / H[i * QP_N + i];
+    }}
+    qp_mv(H, p, Hp);
+    best = -1;
     for (m = 0; m < {len(STEP_LENGTHS)}; ++m) {{
+      const @real@ a = qp_step_lengths[m];
       @real@ qa;
-      for (i = 0; i < QP_N; ++i) da[i] = qp_clip(x1[i] + qp_step_lengths[m] * p[i], lb[i], ub[i]);
-      qa = qp_cost(H, g, da, tmp);
-      if (qa < bq) {{
-        for (i = 0; i < QP_N; ++i) best[i] = da[i];
-        bq = qa;
+      /* the step s = P(x1 + a p) - x1 as a p + c, c nonzero where a bound cuts it */
+      for (i = 0; i < QP_N; ++i) {{
+        @real@ ap = a * p[i], z = x1[i] + ap;
+        if (z < lb[i]) {{
+          da[i] = lb[i];
+          cc[i] = (lb[i] - x1[i]) - ap;
+        }} else if (z > ub[i]) {{
+          da[i] = ub[i];
+          cc[i] = (ub[i] - x1[i]) - ap;
+        }} else {{
+          da[i] = z;
+          cc[i] = @LIT@(0.0);
+        }}
+      }}
+      qp_mv(H, cc, tmp);
+      qa = @LIT@(0.0);
+      for (i = 0; i < QP_N; ++i) {{
+        @real@ si = a * p[i] + cc[i];
+        Hs_a[i] = a * Hp[i] + tmp[i];
+        if (i == 0) {{
+          qa = si * (G1[i] + @LIT@(0.5) * Hs_a[i]);
+        }} else {{
+          qa += si * (G1[i] + @LIT@(0.5) * Hs_a[i]);
+        }}
+      }}
+      if (qa < @LIT@(0.0)) {{ /* the first step length that lowers the cost */
+        @real@* sw = best_d;
+        best_d = da;
+        da = sw;
+        sw = best_Hs;
+        best_Hs = Hs_a;
+        Hs_a = sw;
+        best = m;
+        break;
       }}
     }}
-    same = 1;
+    moved = 0;
     for (i = 0; i < QP_N; ++i) {{
-      if (best[i] != d[i]) same = 0;
-      d[i] = best[i];
+      @real@ dn = best >= 0 ? best_d[i] : x1[i];
+      @real@ Gn = best >= 0 ? G1[i] + best_Hs[i] : G1[i];
+      if (dn != d[i] || Gn != G[i]) moved = 1;
+      d[i] = dn;
+      G[i] = Gn;
     }}
-    if (same) break; /* a fixed point: every further iteration returns d again */
+    if (!moved) break; /* a fixed point: every further iteration returns d and G again */
   }}
+  if (!stopped) pg = qp_pg_norm(d, G, lb, ub);
+  sum = qp_magnitudes(H, QP_N * QP_N, sum);
+  sum = qp_magnitudes(g, QP_N, sum);
+  sum = qp_magnitudes(lb, QP_N, sum);
+  sum = qp_magnitudes(ub, QP_N, sum);
+  if (!(sum < @HUGE@)) pg = @HUGE@;
   if (res[0]) for (i = 0; i < QP_N; ++i) res[0][i] = d[i];
-  if (res[1]) {{
-    @real@ pg = @LIT@(0.0);
-    qp_mv(H, d, G);
-    for (i = 0; i < QP_N; ++i) {{
-      G[i] = G[i] + g[i];
-      pg = @MATH@(fmax)(pg, @MATH@(fabs)(d[i] - qp_clip(d[i] - G[i], lb[i], ub[i])));
-    }}
-    res[1][0] = pg;
-  }}
+  if (res[1]) res[1][0] = pg;
   return 0;
 }}
 #undef QP_N
+#undef QP_INLINE
 """
-    return {"source": src, "sz_iw": n, "sz_w": 18 * n + n * n}
+    src = src.replace("@SUBDOT_CASES@", subdot_cases).replace("@SUBDOT2_CASES@", subdot2_cases)
+    return {"source": src, "sz_iw": 2 * n, "sz_w": 21 * n + 2 * n * n}

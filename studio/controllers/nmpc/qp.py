@@ -70,23 +70,42 @@ def _clip(d, lb, ub):
     return ca.fmin(ca.fmax(d, lb), ub)
 
 
-def projected_gradient_norm(H, g, lb, ub, d):
-    """``|d - P(d - (H d + g))|_inf`` (numeric or symbolic)."""
-    G = ca.mtimes(H, d) + g
+def _pg_norm(d, G, lb, ub):
+    """``|d - P(d - G)|_inf`` for the gradient ``G`` at ``d``."""
     return ca.mmax(ca.fabs(d - _clip(d - G, lb, ub)))
 
 
-class BoxQP:
-    """The box QP of size ``n`` with ``iterations`` fixed iterations (see the module docstring).
+def _finite_data(*arrays):
+    """1 if every entry is finite: the sum of their magnitudes, left to right (the kernel's
+    order), is below inf (NaN and inf propagate into it)."""
+    s = 0
+    for a in arrays:
+        v = ca.vec(a)
+        for i in range(v.numel()):
+            s = s + ca.fabs(v[i])
+    return s < np.inf
 
-    ``iteration``: ``(H, g, lb, ub, d) -> d_next``; ``solve``: ``(H, g, lb, ub, d0) -> (d, pg)``
-    with ``pg`` the projected-gradient norm of the returned ``d``.
+
+def projected_gradient_norm(H, g, lb, ub, d):
+    """``|d - P(d - (H d + g))|_inf`` (numeric or symbolic)."""
+    return _pg_norm(d, ca.mtimes(H, d) + g, lb, ub)
+
+
+class BoxQP:
+    """The box QP of size ``n`` with at most ``iterations`` iterations (see the module docstring).
+
+    ``tolerance``: an iteration whose point already has a projected-gradient norm at most this
+    returns it unchanged (the solve stops there; 0: only at the exact solution).
+
+    ``iteration``: ``(H, g, lb, ub, d, G) -> (d_next, G_next)`` with ``G = H d + g`` carried
+    along; ``solve``: ``(H, g, lb, ub, d0) -> (d, pg)`` with ``pg`` the projected-gradient norm
+    of the returned ``d``.
     """
 
-    def __init__(self, n: int, iterations: int, inline: bool = False):
-        self.n, self.iterations = n, iterations
+    def __init__(self, n: int, iterations: int, inline: bool = False, tolerance: float = 0.0):
+        self.n, self.iterations, self.tolerance = n, iterations, float(tolerance)
         H = ca.SX.sym("H", n, n)
-        g, lb, ub, d = (ca.SX.sym(s, n) for s in ("g", "lb", "ub", "d"))
+        g, lb, ub, d, G = (ca.SX.sym(s, n) for s in ("g", "lb", "ub", "d", "G"))
         hd = ca.diag(H)
 
         opts = {} if inline else {"never_inline": True}
@@ -102,11 +121,9 @@ class BoxQP:
         def masked_solve(active, rhs):
             return self.masked_solve(H, active, rhs)
 
-        def cost(x):
-            return 0.5 * ca.dot(x, ca.mtimes(H, x)) + ca.dot(g, x)
-
+        # 0. done: the point already meets the tolerance (then it is returned as it is)
+        done = _pg_norm(d, G, lb, ub) <= self.tolerance
         # 1. active-set (semismooth Newton) point, exact line search on the segment to it
-        G = ca.mtimes(H, d) + g
         t = d - G / hd
         lo, hi = t <= lb, t >= ub
         active = ca.logic_or(lo, hi)
@@ -119,36 +136,54 @@ class BoxQP:
         positive = curv > 0
         alpha = ca.if_else(positive, ca.fmin(ca.fmax(-ca.dot(G, step) / ca.if_else(positive, curv, 1.0), 0.0), 1.0), 0.0)
         x1 = d + alpha * step
-        # 2. projected Newton from there, lowest cost among the step lengths (or no step)
         G1 = G + alpha * Hs
-        eps = ca.fmin(ACTIVE_EPS, ca.mmax(ca.fabs(x1 - _clip(x1 - G1, lb, ub))))
+        # 2. projected Newton from there, the first of the step lengths that lowers the cost (or no step). The
+        # cost change of the step s = P(x1 + a p) - x1 is s' (G1 + H s / 2), and H s = a H p + H c
+        # with c = s - a p nonzero only where the bounds cut the step: one product with H for
+        # all step lengths, and the gradient at the new point is G1 + H s
+        eps = ca.fmin(ACTIVE_EPS, _pg_norm(x1, G1, lb, ub))
         act1 = ca.logic_or(ca.logic_and(x1 <= lb + eps, G1 > 0), ca.logic_and(x1 >= ub - eps, G1 < 0))
         p = masked_solve(act1, -G1) - act1 * G1 / hd
-        best_d, best_q = x1, cost(x1)
-        for a in STEP_LENGTHS:
-            da = _clip(x1 + a * p, lb, ub)
-            qa = cost(da)
-            better = qa < best_q
-            best_d = ca.if_else(better, da, best_d)
-            best_q = ca.if_else(better, qa, best_q)
-        self.iteration = ca.Function("nmpc_qp_iteration", [H, g, lb, ub, d], [best_d],
-                                     ["H", "g", "lb", "ub", "d"], ["d_next"], opts)
+        Hp = ca.mtimes(H, p)
+        best_d, best_Hs = x1, ca.DM.zeros(n)
+        for a in reversed(STEP_LENGTHS):  # the first (longest) step that lowers the cost wins
+            ap = a * p
+            z = x1 + ap
+            below, above = z < lb, z > ub
+            da = ca.if_else(below, lb, ca.if_else(above, ub, z))
+            c = ca.if_else(below, (lb - x1) - ap, ca.if_else(above, (ub - x1) - ap, 0.0))
+            s = ap + c
+            Hs_a = a * Hp + ca.mtimes(H, c)
+            lower = ca.dot(s, G1 + 0.5 * Hs_a) < 0
+            best_d = ca.if_else(lower, da, best_d)
+            best_Hs = ca.if_else(lower, Hs_a, best_Hs)
+        d_next = ca.if_else(done, d, best_d)
+        G_next = ca.if_else(done, G, G1 + best_Hs)
+        self.iteration = ca.Function("nmpc_qp_iteration", [H, g, lb, ub, d, G], [d_next, G_next],
+                                     ["H", "g", "lb", "ub", "d", "G"], ["d_next", "G_next"], opts)
+        #: (H, g, lb, ub) -> 1 if every entry is finite
+        hv = ca.SX.sym("H", n * n)
+        self.finite_data = ca.Function("nmpc_qp_finite", [hv, g, lb, ub], [_finite_data(hv, g, lb, ub)],
+                                       ["H", "g", "lb", "ub"], ["ok"])
         #: (H, g, lb, ub, d) -> projected-gradient norm
         self.pg_function = ca.Function("nmpc_qp_pg", [H, g, lb, ub, d], [projected_gradient_norm(H, g, lb, ub, d)],
                                        ["H", "g", "lb", "ub", "d"], ["pg"])
         Hm, gm, lbm, ubm = ca.MX.sym("H", n * n), ca.MX.sym("g", n), ca.MX.sym("lb", n), ca.MX.sym("ub", n)
-        dm = ca.MX.zeros(n)
+        dm, Gm = ca.MX.zeros(n), gm
         for _ in range(iterations):
-            dm = self.iteration(ca.reshape(Hm, n, n), gm, lbm, ubm, dm)
+            dm, Gm = self.iteration(ca.reshape(Hm, n, n), gm, lbm, ubm, dm, Gm)
         #: ``(vec H, g, lb, ub) -> (d, pg)`` from ``d = 0``: the whole solve, column vectors (the C
-        #: of studio.codegen is a loop with the same operations, see kernels.py)
+        #: of studio.codegen is a loop with the same operations, see kernels.py); ``pg`` from the
+        #: gradient carried along
+        ok = self.finite_data(Hm, gm, lbm, ubm)
         self.solve_from_zero = ca.Function("nmpc_box_qp_from_zero", [Hm, gm, lbm, ubm],
-                                           [dm, self.pg_function(ca.reshape(Hm, n, n), gm, lbm, ubm, dm)],
+                                           [dm, ca.if_else(ok, _pg_norm(dm, Gm, lbm, ubm), np.inf)],
                                            ["H", "g", "lb", "ub"], ["d", "pg"])
-        dk = d
+        dk, Gk = d, ca.mtimes(H, d) + g
         for _ in range(iterations):
-            dk = self.iteration(H, g, lb, ub, dk)
-        self.solve = ca.Function("nmpc_box_qp", [H, g, lb, ub, d], [dk, projected_gradient_norm(H, g, lb, ub, dk)],
+            dk, Gk = self.iteration(H, g, lb, ub, dk, Gk)
+        self.solve = ca.Function("nmpc_box_qp", [H, g, lb, ub, d],
+                                 [dk, ca.if_else(self.finite_data(ca.vec(H), g, lb, ub), _pg_norm(dk, Gk, lb, ub), np.inf)],
                                  ["H", "g", "lb", "ub", "d0"], ["d", "pg"])
 
     def __call__(self, H, g, lb, ub, d0=None):

@@ -9,17 +9,21 @@ One 500 Hz step, as one CasADi SX Function ``(xc, meas[5]) -> (xc_next, v)``:
    ``G_j = dx_j/du`` by the recursion ``G_{j+1} = A_j G_j + B_j e_j'``, the residual Jacobians
    ``J_j = R_x G_j + R_u e_j'`` and the Gauss-Newton Hessian ``sum J_j' J_j`` and gradient
    ``sum J_j' r_j``, plus the exact quadratic rate penalty;
-4. the condensed box-constrained QP in scaled voltages (units of ``v_max``) solved by a fixed
-   number of active-set / projected-Newton iterations (:mod:`~studio.controllers.nmpc.qp`);
-5. checks: every number finite, and the QP's projected-gradient norm below
-   ``NMPCSettings.qp_tolerance``;
+4. the condensed box-constrained QP in scaled voltages (units of ``v_max``) solved by at most
+   ``NMPCSettings.qp_iterations`` active-set / projected-Newton iterations, which stop once the
+   projected-gradient norm is at most ``NMPCSettings.qp_tolerance``
+   (:mod:`~studio.controllers.nmpc.qp`);
+5. checks: every number finite (estimate, QP data, QP solution);
 6. the first voltage of the plan, clamped to ``[0, v_max]``; the estimator's prediction with it.
 
-Status (kept in ``xc`` and returned by :meth:`NMPCRTI.replay`): 0 solved; 1 the QP did not
-reach the tolerance in its fixed iterations: the shifted previous plan is applied; 2 a non-finite
-number appeared: the passive voltage is applied, the plan reset to it (and a non-finite estimate
-reset to rest). The iteration counts are fixed, so the step's run time is too; there is no time
-budget to overrun.
+Status (kept in ``xc`` and returned by :meth:`NMPCRTI.replay`): 0 solved; 3 the QP reached its
+iteration cap above the tolerance: its last iterate is applied and kept as the plan (it is
+feasible and its QP cost is no higher than the warm start's: every iteration can only lower
+it; the next samples carry on from it, the real-time iteration's way of spreading the work over
+time); 2 a non-finite number appeared: the passive voltage is applied, the plan reset to it (and
+a non-finite estimate reset to rest). Status 1 (the shifted previous plan applied) is the IPOPT
+controller's fallback. The iteration count is bounded, so is the step's run time; there is no
+time budget to overrun.
 
 Controller state ``xc = [z_pred (nz), plan (N, V), v_prev (V), status]``.
 
@@ -46,7 +50,7 @@ from studio.controllers.nmpc.qp import BoxQP
 from studio.settings import NMPCSettings
 from studio.errors import StudioInputError
 
-STATUS_OK, STATUS_SHIFTED, STATUS_PASSIVE = 0, 1, 2
+STATUS_OK, STATUS_SHIFTED, STATUS_PASSIVE, STATUS_UNCONVERGED = 0, 1, 2, 3
 
 
 def _sym_outer(J):
@@ -72,19 +76,25 @@ class RTIFunctions:
 
         # one interval: propagate and linearise (residual and its Jacobians at the node it ends at)
         x, u, ag0, ag1, dF = (ca.SX.sym(n, k) for n, k in (("x", nx), ("u", nd), ("ag0", 1), ("ag1", 1), ("dF", nd)))
-        x_next = model.step(x, u, ag0, ag1, dF)
-        A, B = ca.jacobian(x_next, x), ca.jacobian(x_next, u)
+        x_next, A, B = model.step_linearised(x, u, ag0, ag1, dF)
         xn = ca.SX.sym("xn", nx)
         r_sym = model.residual(xn, u, ag1, dF)
         res_jac = ca.Function("res_jac", [xn, u, ag1, dF], [r_sym, ca.jacobian(r_sym, xn), ca.jacobian(r_sym, u)])
         r, Rx, Ru = res_jac(x_next, u, ag1, dF)
-        self.linearise = ca.Function(
-            "nmpc_rti_linearise", [x, u, ag0, ag1, dF],
-            [x_next, ca.densify(A), ca.densify(B), ca.densify(r), ca.densify(Rx), ca.densify(Ru), 0.5 * ca.sumsqr(r)],
-            ["x", "u", "ag0", "ag1", "dF"], ["x_next", "A", "B", "r", "Rx", "Ru", "cost"], opts)
-        # one condensing step: sensitivities G_j = dx_j/du and the Gauss-Newton sums; the C of
-        # studio.codegen computes the same numbers in a loop that skips the structural zeros
-        # (columns of inputs that come later), in the same order of operations
+        #: structural nonzeros ``(row, column)`` of the residual Jacobians (the rest are exact zeros)
+        self.rx_pattern = tuple(zip(*res_jac.sparsity_out(1).get_triplet()))
+        self.ru_pattern = tuple(zip(*res_jac.sparsity_out(2).get_triplet()))
+        lin_out = [x_next, ca.densify(A), ca.densify(B), ca.densify(r), ca.densify(Rx), ca.densify(Ru),
+                   0.5 * ca.sumsqr(r)]
+        lin_names = (["x", "u", "ag0", "ag1", "dF"], ["x_next", "A", "B", "r", "Rx", "Ru", "cost"])
+        self.linearise = ca.Function("nmpc_rti_linearise", [x, u, ag0, ag1, dF], lin_out, *lin_names, opts)
+        #: the same, inlined where it is called (what the C of the trajectory loop calls)
+        self.linearise_body = ca.Function("nmpc_rti_linearise", [x, u, ag0, ag1, dF], lin_out, *lin_names)
+        # one condensing step: sensitivities G_j = dx_j/du and the Gauss-Newton sums, residual
+        # by residual (H + J_0' J_0 + J_1' J_1 + ..., the rows of J = dr_j/du); the C of
+        # studio.codegen computes the same numbers in loops that skip the structural zeros
+        # (columns of inputs that come later, zeros of the residual Jacobians, residuals whose
+        # Jacobian row is zero at a node), in the same order of operations
         As, Bs, rs = ca.SX.sym("A", nx, nx), ca.SX.sym("B", nx, nd), ca.SX.sym("r", nr)
         Rxs, Rus = ca.SX.sym("Rx", nr, nx), ca.SX.sym("Ru", nr, nd)
         Gam = ca.SX.sym("G", nx, nu)
@@ -92,9 +102,13 @@ class RTIFunctions:
         Hacc, gacc = ca.SX.sym("H", nu, nu), ca.SX.sym("g", nu)
         Gam_next = ca.mtimes(As, Gam) + ca.mtimes(Bs, e.T)
         J = ca.mtimes(Rxs, Gam_next) + ca.mtimes(Rus, e.T)
+        H_next, g_next = Hacc, gacc
+        for k in range(nr):
+            H_next = H_next + _sym_outer(J[k, :])
+            g_next = g_next + J[k, :].T * rs[k]
         self.condense_step = ca.Function(
             "nmpc_rti_condense_step", [As, Bs, rs, Rxs, Rus, Gam, e, Hacc, gacc],
-            [Gam_next, Hacc + _sym_outer(J), gacc + ca.mtimes(J.T, rs)],
+            [Gam_next, H_next, g_next],
             ["A", "B", "r", "Rx", "Ru", "G", "e", "H", "g"], ["G_next", "H_next", "g_next"], opts)
         # all N steps, on the stacked linearisation (vectors, column-major per interval)
         nb, nru = nx * nd, nr * nd
@@ -111,7 +125,7 @@ class RTIFunctions:
         self.condense_all = ca.Function("nmpc_rti_condense", [A_all, B_all, r_all, Rx_all, Ru_all],
                                     [ca.vec(Hk), gk, ca.vec(Gk)],
                                     ["A_all", "B_all", "r_all", "Rx_all", "Ru_all"], ["H", "g", "G_N"])
-        self.qp = BoxQP(nu, s.qp_iterations, inline=inline)
+        self.qp = BoxQP(nu, s.qp_iterations, inline=inline, tolerance=s.qp_tolerance)
         self.nr = nr
 
     def unit(self, j: int) -> np.ndarray:
@@ -220,27 +234,24 @@ class NMPCRTI(CasadiController):
         zf_s, d_s, pg_s = ca.SX.sym("z_filt", nz), ca.SX.sym("d", nu), ca.SX.sym("pg")
         u_new = ca.fmin(ca.fmax(ub_s + vm * d_s, 0.0), vm)
         z_ok = _all_finite(zf_s)
-        ok = ca.logic_and(z_ok, _all_finite(u_new, pg_s))
+        ok = ca.logic_and(z_ok, _all_finite(d_s, u_new, pg_s))
         converged = pg_s <= self.settings.qp_tolerance
-        status = ca.if_else(ok, ca.if_else(converged, STATUS_OK, STATUS_SHIFTED), STATUS_PASSIVE)
-        plan_next = ca.if_else(ok, ca.if_else(converged, u_new, ub_s), ca.DM.ones(nu) * self.passive_voltage_v)
+        status = ca.if_else(ok, ca.if_else(converged, STATUS_OK, STATUS_UNCONVERGED), STATUS_PASSIVE)
+        plan_next = ca.if_else(ok, u_new, ca.DM.ones(nu) * self.passive_voltage_v)
         v = ca.fmin(ca.fmax(plan_next[0] if nd == 1 else plan_next[:nd], 0.0), vm_now)
         z_next = est.predict(ca.if_else(z_ok, zf_s, ca.DM.zeros(nz)), v, vp_s)
         finish = ca.Function("nmpc_rti_finish", [zf_s, ub_s, d_s, pg_s, vp_s],
                              [ca.vertcat(z_next, plan_next, v, status), v, status])
 
         # the step as an MX graph of column-vector pieces, which studio.codegen emits one by one:
-        # front (estimator update, warm start, simulation and linearisation over the horizon),
+        # estimator update and warm start, simulation and linearisation over the horizon,
         # condensing, QP set-up, the QP, finish
+        zf_m, ub_m = ca.MX.sym("z_filt", nz), ca.MX.sym("u_bar", nu)
+        dF_m = zf_m[est.i_dF] if nd == 1 else zf_m[est.i_dF:est.i_dF + nd]
+        x_N, A_all, B_all, r_all, Rx_all, Ru_all, cost = fn.trajectory(zf_m[:nx], zf_m[est.i_ag], dF_m, ub_m)
+        trajectory = ca.Function("nmpc_rti_trajectory", [zf_m, ub_m], [A_all, B_all, r_all, Rx_all, Ru_all, cost, x_N],
+                                 ["z_filt", "u_bar"], ["A_all", "B_all", "r_all", "Rx_all", "Ru_all", "cost", "x_N"])
         xc, meas = ca.MX.sym("xc", nxc), ca.MX.sym("meas", n_in)
-        z_filt, u_bar, v_prev = prepare(xc, meas)
-        ag0 = z_filt[est.i_ag]
-        dF = z_filt[est.i_dF] if nd == 1 else z_filt[est.i_dF:est.i_dF + nd]
-        x_N, A_all, B_all, r_all, Rx_all, Ru_all, cost = fn.trajectory(z_filt[:nx], ag0, dF, u_bar)
-        front = ca.Function("nmpc_rti_front", [xc, meas],
-                            [z_filt, u_bar, v_prev, A_all, B_all, r_all, Rx_all, Ru_all, cost, x_N],
-                            ["xc", "meas"], ["z_filt", "u_bar", "v_prev", "A_all", "B_all", "r_all", "Rx_all",
-                                             "Ru_all", "cost", "x_N"])
         Hv, gv, Gv = ca.SX.sym("H", nu * nu), ca.SX.sym("g", nu), ca.SX.sym("G", nx * nu)
         x_N_s = ca.SX.sym("xN", nx)
         qp_setup_v = ca.Function("nmpc_rti_qp_setup_v", [Hv, gv, cs, Gv, x_N_s, ub_s, vp_s],
@@ -249,19 +260,26 @@ class NMPCRTI(CasadiController):
                                               vp_s))])
         qp_solve = fn.qp.solve_from_zero
         # the loop C kernels are written for one damper (one voltage per interval)
-        condense_kernel = kernels.condense_kernel(m.N, nx, N_RESIDUALS) if nd == 1 else None
+        condense_kernel = (kernels.condense_kernel(m.N, nx, N_RESIDUALS, fn.rx_pattern, fn.ru_pattern) if nd == 1
+                           else None)
+        trajectory_kernel = (kernels.trajectory_kernel(m.N, nx, N_RESIDUALS, m.ground_factors(), est.i_ag,
+                                                       est.i_dF if self.settings.hold_force_error else None,
+                                                       fn.linearise_body)
+                             if nd == 1 else None)
         self.codegen_pieces = (
-            (front, ("controller", "meas"), ("z_filt", "u_bar", "v_prev", "A_all", "B_all", "r_all", "Rx_all",
-                                             "Ru_all", "cost", "x_N"), "front", None),
+            (prepare, ("controller", "meas"), ("z_filt", "u_bar", "v_prev"), "prepare", None),
+            (trajectory, ("z_filt", "u_bar"), ("A_all", "B_all", "r_all", "Rx_all", "Ru_all", "cost", "x_N"),
+             "trajectory", trajectory_kernel),
             (fn.condense_all, ("A_all", "B_all", "r_all", "Rx_all", "Ru_all"), ("H", "g", "G_N"), "condense",
              condense_kernel),
             (qp_setup_v, ("H", "g", "cost", "G_N", "x_N", "u_bar", "v_prev"), ("Hq", "gq", "lb", "ub", None),
              "qp_setup", None),
             (qp_solve, ("Hq", "gq", "lb", "ub"), ("d", "pg"), "qp",
-             kernels.box_qp_kernel(nu, self.settings.qp_iterations)),
+             kernels.box_qp_kernel(nu, self.settings.qp_iterations, self.settings.qp_tolerance)),
             (finish, ("z_filt", "u_bar", "d", "pg", "v_prev"), ("controller_next", "v", None), "finish", None),
         )
-        z_filt, u_bar, v_prev, A_all, B_all, r_all, Rx_all, Ru_all, cost, x_N = front(xc, meas)
+        z_filt, u_bar, v_prev = prepare(xc, meas)
+        A_all, B_all, r_all, Rx_all, Ru_all, cost, x_N = trajectory(z_filt, u_bar)
         H, g, G_N = fn.condense_all(A_all, B_all, r_all, Rx_all, Ru_all)
         Hq, gq, lb, ub, cost = qp_setup_v(H, g, cost, G_N, x_N, u_bar, v_prev)
         #: (xc, meas) -> (H, g, lb, ub, u_bar) of the scaled QP in d = (u - u_bar) / v_max
@@ -285,7 +303,7 @@ class NMPCRTI(CasadiController):
 
     @property
     def status(self) -> int:
-        """Status of the last :meth:`step` (0 solved, 1 shifted plan, 2 passive)."""
+        """Status of the last :meth:`step` (0 solved, 3 QP at its iteration cap, 2 passive)."""
         return round(self._x[-1])
 
     def replay(self, measurements: np.ndarray) -> dict[str, np.ndarray]:
