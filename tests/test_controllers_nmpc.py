@@ -16,6 +16,7 @@ from studio.controllers.nmpc import (
     STATUS_OK,
     STATUS_PASSIVE,
     STATUS_SHIFTED,
+    STATUS_UNCONVERGED,
     NMPCIpopt,
     NMPCSettings,
     PredictionModel,
@@ -125,6 +126,36 @@ def test_box_qp_matches_active_set_reference():
         assert np.max(np.abs(d - dr)) < 1e-9
         n_active.append(np.sum((d <= lb) | (d >= ub)))
     assert min(n_active) < 5 < max(n_active)  # the set covers few and many active bounds
+
+
+def test_box_qp_stops_at_its_tolerance_and_says_so_for_non_finite_data():
+    """The iterations stop once the projected-gradient norm is at most the tolerance (here at the
+    start, where it is that of d = 0, or after the first iteration); without one they run to the
+    exact solution. A non-finite number in the data gives pg = inf (the RTI's status 2)."""
+    n = 20
+    rng = np.random.default_rng(4)
+    J = rng.standard_normal((60, n))
+    H = J.T @ J + 1e-1 * np.eye(n)
+    g = 100 * rng.standard_normal(n)
+    lb, ub = -np.ones(n), np.ones(n)
+    pg0 = float(np.max(np.abs(np.clip(-g, lb, ub))))
+    d_exact, pg_exact = BoxQP(n, 20)(H, g, lb, ub)
+    assert pg_exact < 1e-12 and np.sum((d_exact <= lb) | (d_exact >= ub)) > 5
+    d, pg = BoxQP(n, 5, tolerance=pg0)(H, g, lb, ub)
+    assert pg == pg0 and not np.any(d)  # d = 0 already meets it: no iteration
+    d1, pg1 = BoxQP(n, 1)(H, g, lb, ub)
+    assert 1e-12 < pg1 < pg0  # one iteration does not solve this one
+    d, pg = BoxQP(n, 5, tolerance=pg1)(H, g, lb, ub)
+    assert pg == pg1 and np.array_equal(d, d1)  # stopped after the first iteration
+    d, pg = BoxQP(n, 5, tolerance=1e-9)(H, g, lb, ub)
+    assert pg <= 1e-9 and np.max(np.abs(d - d_exact)) < 1e-8
+    for bad in (np.inf, np.nan):
+        Hb = H.copy()
+        Hb[3, 7] = Hb[7, 3] = bad
+        assert BoxQP(n, 3, tolerance=1e-6)(Hb, g, lb, ub)[1] == np.inf
+        gb = g.copy()
+        gb[5] = bad
+        assert BoxQP(n, 3, tolerance=1e-6)(H, gb, lb, ub)[1] == np.inf
 
 
 # -- RTI against IPOPT ----------------------------------------------------------------------
@@ -254,18 +285,42 @@ def test_rti_non_finite_measurement_gives_passive_voltage_then_recovers(problem,
     assert later[-1] == STATUS_OK and all(s != STATUS_PASSIVE for s in later)
 
 
-def test_rti_unconverged_qp_applies_the_shifted_plan(problem, el_centro_06):
+def test_rti_qp_at_its_iteration_cap_applies_its_last_iterate(problem, el_centro_06):
+    """A QP stopped at its iteration cap above the tolerance: status 3, and its last iterate is
+    applied and kept as the plan; it is feasible and its QP cost is no higher than the warm
+    start's (d = 0)."""
     run, _ = el_centro_06
     ctl = NMPCRTI(problem, NMPCSettings(qp_iterations=1, qp_tolerance=1e-12))
-    S = ctl.model.warm_start_matrix()
-    shifted_seen = 0
+    one = BoxQP(ctl.model.N, 1)  # the same single iteration (no tolerance to stop before it)
+    nz, N, vm = ctl.nz, ctl.model.N, ctl.model.v_max
+    capped = 0
     for k in range(600):
-        plan = ctl._x[ctl.nz:ctl.nz + ctl.model.N].copy()
-        v = ctl.step(run.result.measurements[:, k])
-        if ctl.status == STATUS_SHIFTED:
-            shifted_seen += 1
-            assert v == pytest.approx(float(np.clip(S @ plan, 0, 8)[0]), abs=1e-12)
-    assert shifted_seen > 10
+        meas = run.result.measurements[:, k]
+        H, g, lb, ub, u_bar = (np.asarray(a) for a in ctl.qp_data_function(ctl._x, ctl.select(meas)))
+        g, lb, ub, u_bar = g.ravel(), lb.ravel(), ub.ravel(), u_bar.ravel()
+        v = ctl.step(meas)
+        if ctl.status != STATUS_UNCONVERGED:
+            continue
+        capped += 1
+        d, pg = one(H, g, lb, ub)
+        assert pg > 1e-12 and np.all(d >= lb) and np.all(d <= ub)
+        assert 0.5 * d @ H @ d + g @ d <= 0.0
+        plan = np.clip(u_bar + vm * d, 0.0, vm)
+        assert v == pytest.approx(plan[0], abs=1e-12)
+        assert np.allclose(ctl._x[nz:nz + N], plan, rtol=0, atol=1e-12)
+    assert capped > 10
+
+
+def test_rti_default_qp_cap_leaves_the_closed_loop_as_solved_to_convergence(problem, el_centro_06):
+    """The default cap (3 iterations) against 20 on El Centro 0.6 g: the cap is reached in under
+    1 % of the samples, and peak and RMS top-floor acceleration and base drift agree within
+    0.01 % (measured: 5e-6 relative)."""
+    run, rep = el_centro_06
+    assert NMPCSettings().qp_iterations == 3
+    assert 0 < np.mean(rep["status"] == STATUS_UNCONVERGED) < 0.01
+    many = run_case(problem, "el-centro", 0.6, NMPCRTI(problem, NMPCSettings(qp_iterations=20))).row
+    for key in ("peak_acc2_cm_s2", "rms_acc2_cm_s2", "peak_drift_cm", "rms_drift_cm"):
+        assert run.row[key] == pytest.approx(many[key], rel=1e-4), key
 
 
 def test_ipopt_failure_and_budget_overrun_fall_back(problem):

@@ -187,18 +187,37 @@ int @fn@(const @real@** arg, @real@** res, int* iw, @real@* w, int mem) {{
     }}
   }}
   first[{N}] = nk;
-  /* H[i, c] (i <= c) and g[c]: sums over the kept rows of the nodes c..N-1 */
-  for (c = 0; c < {N}; ++c) {{
-    const @real@* J0 = J + {N} * first[c];
-    const int nq = nk - first[c];
-    @real@ s = @LIT@(0.0);
-    {{
-      const @real@* Jc = J0 + c;
-      const @real@* rq = rk + first[c];
-      for (q = 0; q < nq; ++q, Jc += {N}) s += *Jc * rq[q];
+  /* H[i, c] (i <= c) and g[c]: sums over the kept rows of the nodes c..N-1, two columns c, c + 1
+   * at a time (the rows of node c count for column c only, and come first) */
+  for (c = 0; c + 2 <= {N}; c += 2) {{
+    const int q0 = first[c], q1 = first[c + 1];
+    @real@ s = @LIT@(0.0), t = @LIT@(0.0);
+    for (q = q0; q < q1; ++q) s += J[q * {N} + c] * rk[q];
+    for (; q < nk; ++q) {{
+      s += J[q * {N} + c] * rk[q];
+      t += J[q * {N} + c + 1] * rk[q];
     }}
     g[c] = s;
-@HSUMS@
+    g[c + 1] = t;
+    i = 0;
+@HPAIRS@
+    {{
+      const @real@* Jq = J + q1 * {N} + c + 1;
+      t = @LIT@(0.0);
+      for (q = q1; q < nk; ++q, Jq += {N}) t += *Jq * *Jq;
+      H[(c + 1) * {N} + c + 1] = t;
+    }}
+  }}
+  for (; c < {N}; ++c) {{ /* an odd N: the last column alone */
+    const int q0 = first[c];
+    @real@ s = @LIT@(0.0);
+    for (q = q0; q < nk; ++q) s += J[q * {N} + c] * rk[q];
+    g[c] = s;
+    for (i = 0; i <= c; ++i) {{
+      s = @LIT@(0.0);
+      for (q = q0; q < nk; ++q) s += J[q * {N} + i] * J[q * {N} + c];
+      H[c * {N} + i] = s;
+    }}
   }}
   /* the lower triangle: the same sums (CasADi's H is symmetric by construction) */
   for (c = 0; c < {N}; ++c) {{
@@ -207,33 +226,28 @@ int @fn@(const @real@** arg, @real@** res, int* iw, @real@* w, int mem) {{
   return 0;
 }}
 """
-    hsums = []
-    for width in (8, 4, 2):
-        init = ", ".join(f"s{k} = @LIT@(0.0)" for k in range(width))
-        acc = "\n".join(f"        s{k} += Jq[{k}] * jc;" for k in range(width))
-        st = "\n".join(f"      H[c * {N} + i + {k}] = s{k};" for k in range(width))
-        loop = "for" if width > 2 else "if"
-        cond = f"i + {width} <= c + 1"
-        step = f"; i += {width}" if width > 2 else ""
-        head = f"for (; {cond}{step})" if loop == "for" else f"if ({cond})"
-        hsums.append(f"""    {head} {{
+    hpairs = []
+    for width in (4, 2, 1):
+        init = ", ".join([f"s{k} = @LIT@(0.0)" for k in range(width)] + [f"t{k} = @LIT@(0.0)" for k in range(width)])
+        own = "\n".join(f"          s{k} += Jq[{k}] * jc;" for k in range(width))
+        both = "\n".join(f"          s{k} += Jq[{k}] * jc;\n          t{k} += Jq[{k}] * jd;" for k in range(width))
+        st = "\n".join(f"      H[c * {N} + i + {k}] = s{k};\n      H[(c + 1) * {N} + i + {k}] = t{k};" for k in range(width))
+        head = f"for (; i + {width} <= c + 1; i += {width})" if width == 4 else f"if (i + {width} <= c + 1)"
+        tail = "" if width == 4 else f"\n      i += {width};"
+        hpairs.append(f"""    {head} {{
       @real@ {init};
-      const @real@* Jq = J0 + i;
-      const @real@* Jc = J0 + c;
-      for (q = 0; q < nq; ++q, Jq += {N}, Jc += {N}) {{
-        const @real@ jc = *Jc;
-{acc}
+      const @real@* Jq = J + q0 * {N} + i;
+      for (q = q0; q < q1; ++q, Jq += {N}) {{
+        const @real@ jc = Jq[c - i];
+{own.replace("          ", "        ")}
       }}
-{st}{"" if loop == "for" else chr(10) + f"      i += {width};"}
+      for (; q < nk; ++q, Jq += {N}) {{
+        const @real@ jc = Jq[c - i], jd = Jq[c + 1 - i];
+{both.replace("          ", "        ")}
+      }}
+{st}{tail}
     }}""")
-    hsums.append(f"""    if (i <= c) {{
-      const @real@* Jq = J0 + i;
-      const @real@* Jc = J0 + c;
-      s = @LIT@(0.0);
-      for (q = 0; q < nq; ++q, Jq += {N}, Jc += {N}) s += *Jq * *Jc;
-      H[c * {N} + i] = s;
-    }}""")
-    src = src.replace("@HSUMS@", "    i = 0;\n" + "\n".join(hsums))
+    src = src.replace("@HPAIRS@", "\n".join(hpairs))
     return {"source": src, "sz_iw": N + 1, "sz_w": N * nr * N + N * nr + nx * N}
 
 
