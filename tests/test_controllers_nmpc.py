@@ -90,6 +90,24 @@ def test_prediction_over_the_horizon_matches_fine_integration(problem):
     assert worst.max() > 1e-4  # a real discretisation error, not the same integrator twice
 
 
+def test_linearised_step_is_the_step_with_its_jacobians(problem):
+    """The RTI's interval linearisation (the chain rule through the RK4 stages) gives the RK4
+    step and its Jacobians as CasADi's differentiation of the step itself, to rounding, with one
+    and two substeps."""
+    rng = np.random.default_rng(5)
+    for substeps in (1, 2):
+        model = PredictionModel(problem, NMPCSettings(rk4_substeps=substeps))
+        x, v, a0, a1, dF = ca.SX.sym("x", 6), ca.SX.sym("v"), ca.SX.sym("a0"), ca.SX.sym("a1"), ca.SX.sym("dF")
+        xn = model.step(x, v, a0, a1, dF)
+        ref = ca.Function("ref", [x, v, a0, a1, dF], [xn, ca.jacobian(xn, x), ca.jacobian(xn, v)])
+        for _ in range(5):
+            args = [np.concatenate([rng.uniform(-0.01, 0.01, 3), rng.uniform(-0.2, 0.2, 3)]), rng.uniform(0, 8),
+                    rng.uniform(-5, 5), rng.uniform(-5, 5), rng.uniform(-1, 1)]
+            for a, b in zip(model.step_linearised(*args), ref(*args)):
+                a, b = np.asarray(a), np.asarray(b)
+                assert np.max(np.abs(a - b)) <= 1e-12 * np.max(np.abs(b)), substeps
+
+
 def test_condensed_gradient_is_the_exact_gradient(problem, rti):
     """Gauss-Newton changes the Hessian only: the condensed gradient J'r is the gradient of the
     NMPC cost itself (central differences), and the condensed cost is that cost."""

@@ -1,24 +1,32 @@
-"""Loop C for the two heavy pieces of the RTI step, equal to their CasADi definitions.
+"""Loop C for the three heavy pieces of the RTI step, equal to their CasADi definitions.
 
-CasADi generates straight-line C: the condensing (``RTIFunctions.condense_all``) and the QP
-(``BoxQP.solve_from_zero``) become about 200 kB of code and ~130,000 operations per step, most
-of them on structural zeros: the sensitivities of later inputs and the masked (active) rows of
-the reduced Newton systems. The C below computes the same numbers with loops that skip them, in
-the same order of floating-point operations as the CasADi expressions (so the results equal
-CasADi's evaluation of the same Functions, which ``tests/test_nmpc_codegen.py`` checks):
+CasADi generates straight-line C: the trajectory (``RTIFunctions.trajectory``), the condensing
+(``RTIFunctions.condense_all``) and the QP (``BoxQP.solve_from_zero``) become hundreds of kB of
+code, most of the QP's and the condensing's operations on structural zeros (sensitivities of
+later inputs, zeros of the residual Jacobians, the masked rows of the reduced Newton systems).
+The C below computes the same numbers with loops that skip them, in the same order of
+floating-point operations as the CasADi expressions, so that the results equal CasADi's
+evaluation of the same Functions bit for bit (``tests/test_codegen_nmpc.py``); where CasADi
+rewrites an expression (it evaluates ``t * (1 / l)`` as ``t / l``) the C does what CasADi does:
 
-* ``condense``: per interval, ``G_next[:, c] = A G[:, c]`` for the earlier inputs ``c < j``, ``B``
-  for ``c = j``, nothing later; ``J = Rx G_next (+ Ru)``; ``H += J' J`` and ``g += J' r`` on the
-  leading ``(j+1) x (j+1)`` block (everything else adds exact zeros in the CasADi version);
-* ``box_qp``: the iterations of :class:`~studio.controllers.nmpc.qp.BoxQP` from ``d = 0``; the
+* ``trajectory``: the interval Function (simulation and linearisation, CasADi's C) called once
+  per interval in a loop, its outputs written straight into the stacked arrays;
+* ``condense``: per interval, ``G_next = A G`` on the columns of the earlier inputs (two rows of
+  ``A`` held at a time), ``B`` for this one; the rows of ``J = Rx G_next (+ Ru)`` over the
+  structural nonzeros of ``Rx``, a row skipped where it is zero at that node; then each entry of
+  ``H`` and ``g`` one sum over the kept rows (two columns at a time), in the twin's order;
+* ``box_qp``: the iterations of :class:`~studio.controllers.nmpc.qp.BoxQP` from ``d = 0``, ended
+  by the first point that meets the tolerance (the twin returns it unchanged from then on); the
   masked Cholesky factorisation and solves run over the free variables only (the active rows are
-  exact zeros and unit diagonals in the masked matrix), and the iterations stop early once an
-  iteration returns its input unchanged (bit for bit): the remaining ones would return it again.
+  exact zeros and unit diagonals in the masked matrix), a new mask refactorises only the rows
+  from its first change (the leading ones are the same numbers), and products with ``H`` skip
+  the zero entries of the vector.
 
 Each returns the C source of one function with CasADi's calling convention
 ``int @fn@(const real** arg, real** res, int* iw, real* w, int mem)`` and its work sizes;
-``@real@``, ``@MATH@`` and ``@LIT@`` are the program's real type, math-function and constant
-macros (filled in by :mod:`studio.codegen`, which controllers do not import).
+``@real@``, ``@MATH@``, ``@LIT@`` and ``@HUGE@`` are the program's real type, math-function,
+constant and infinity macros, ``@helper:NAME@`` a CasADi Function the kernel calls (filled in by
+:mod:`studio.codegen`, which controllers do not import).
 """
 
 from __future__ import annotations

@@ -1,8 +1,11 @@
-"""A small dense box-constrained QP solver as CasADi SX, with a fixed iteration count.
+"""A small dense box-constrained QP solver as CasADi SX, with a bounded iteration count.
 
 ``min 0.5 d' H d + g' d  s.t.  lb <= d <= ub`` with ``H`` symmetric positive definite (the RTI's
-condensed Gauss-Newton Hessian plus the rate penalty). Each iteration takes two steps, each of
-which can only lower the cost, from the best point so far:
+condensed Gauss-Newton Hessian plus the rate penalty), from ``d = 0`` (the warm start). Each
+iteration first checks the optimality measure, the projected-gradient norm
+``|d - P(d - G)|_inf`` with ``G = H d + g`` (zero exactly at the solution): at or below the
+tolerance the point is returned as it is, and the solve ends. Otherwise it takes two steps, each
+of which can only lower the cost:
 
 1. a semismooth-Newton / primal-dual active-set step (Hintermueller, Ito and Kunisch 2002): the
    bounds where the scaled gradient step ``d - G / diag(H)`` leaves the box are fixed at those
@@ -10,19 +13,23 @@ which can only lower the cost, from the best point so far:
    box, and an exact line search on the segment to it (the cost is a 1-D quadratic there) keeps
    the iteration monotone. Once the active set is right this lands on the solution exactly;
 2. a projected Newton step (Bertsekas 1982): epsilon-active bounds fixed, Newton on the rest,
-   a scaled gradient step on the active ones, projected, with the lowest-cost step length of
-   :data:`STEP_LENGTHS` (or none). This is the safeguard where the active-set guess of step 1
-   gives no descent.
+   a scaled gradient step on the active ones, projected, with the first step length of
+   :data:`STEP_LENGTHS` that lowers the cost (or none). This is the safeguard where the
+   active-set guess of step 1 gives no descent.
 
-The reduced systems use the masked Hessian ``diag(f) H diag(f) + diag(1 - f)`` and an unrolled
-Cholesky factorisation, so their shape is fixed. Every iterate is feasible; the optimality
-measure is the projected-gradient norm ``|d - P(d - (H d + g))|_inf``, zero exactly at the
-solution. On 1,596 QPs taken from closed-loop RTI runs (El Centro 0.6 g, Northridge 0.3 g) it
-was below 1e-9 after at most 7 iterations, after 2 in 96 % of them.
+The gradient ``G`` is carried from one iteration to the next (``G + H s`` for a step ``s``; the
+cost change of a projected step ``s = a p + c``, ``c`` nonzero only where a bound cuts it, is
+``s' (G + H s / 2)`` with ``H s = a H p + H c``): one product with ``H`` per step. The reduced
+systems use the masked Hessian ``diag(f) H diag(f) + diag(1 - f)`` and an unrolled Cholesky
+factorisation, so their shape is fixed. Every iterate is feasible. On the 15,944 QPs of the
+four closed-loop cases of the paper (El Centro 0.2 / 0.6 g, Northridge 0.3 / 0.7 g, sensor
+noise; the default controller's closed loops) the tolerance 1e-6 was met at the warm start or
+after one iteration in 83 %, after three in 99.0 %, after eight in all.
 
-Each iteration is one never-inlined SX Function, so the generated C calls it ``iterations`` times
-instead of unrolling it; there are no branches, no allocation and no data-dependent loops: the
-run time is fixed.
+Each iteration is one never-inlined SX Function (no branches, no allocation: both branches of
+every ``if_else`` are evaluated), so the compiled simulator calls it ``iterations`` times; the
+generated C (``kernels.py``) computes the same numbers and stops at the first point that meets
+the tolerance, so its worst-case run time is that of ``iterations`` iterations.
 """
 
 from __future__ import annotations

@@ -30,11 +30,14 @@ Controller state ``xc = [z_pred (nz), plan (N, V), v_prev (V), status]``.
 Structure of the CasADi graph: the step is an SX Function holding one call to a never-inlined MX
 Function (``nmpc_rti_core``), itself a chain of calls: SX glue (estimator update and warm
 start; QP set-up; checks, status and prediction), 20 calls of the never-inlined interval
-Function (propagation, linearisation, condensing step) and ``qp_iterations`` calls of the QP
-iteration. The compiled simulator and :mod:`studio.codegen` inline SX steps; this keeps the MX
-inside intact, so the C passes the 20 x 20 Hessian between the calls by pointer instead of
-copying it element by element (an SX step made the C 1.7 times larger, 914 against 551 kB, the
-build 7 times slower and the step 40 % slower).
+Function (propagation and linearisation), the condensing (20 calls of its step) and
+``qp_iterations`` calls of the QP iteration. The compiled simulator and :mod:`studio.codegen`
+inline SX steps; this keeps the MX inside intact, so the C passes the 20 x 20 Hessian between
+the calls by pointer instead of copying it element by element (an SX step made the C 1.7 times
+larger, 914 against 551 kB, the build 7 times slower and the step 40 % slower).
+:attr:`NMPCRTI.codegen_pieces` hands :mod:`studio.codegen` the same chain with loop C for the
+trajectory (the interval Function called in a loop), the condensing and the QP
+(:mod:`~studio.controllers.nmpc.kernels`).
 """
 
 from __future__ import annotations
