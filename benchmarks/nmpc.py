@@ -1,6 +1,6 @@
 """Speed of the NMPC controllers: the generated-C RTI step, and IPOPT per sample.
 
-The default RTI (``nmpc_rti``: horizon 20 intervals of 8 ms, 6 QP iterations) is generated to C
+The default RTI (``nmpc_rti``: horizon 20 intervals of 8 ms, at most 3 QP iterations) is generated to C
 with :func:`studio.codegen.generate`, run in the closed loop on El Centro 0.6 g with sensor noise
 (seed 1) through ctypes to record its raw inputs, and the record is then replayed ``--repeats``
 times by the generated timing harness (strict flags, -O2), every ``nmpc_rti_step`` call timed

@@ -395,9 +395,10 @@ class NMPCSettings(_Settings):
     Solvers
     -------
     qp_iterations : most active-set / projected-Newton iterations of the RTI's box-constrained QP
-        per sample (its worst-case run time; 3 fits a Cortex-M7 at 500 Hz with a wide margin,
-        ``benchmarks/embedded.py``); at the cap the last iterate, feasible and no costlier than
-        the warm start, is applied and the next samples carry on from it (status 3)
+        per sample, which bound its run time (with 3 the generated step needs at most 141k
+        instructions on a Cortex-M7, ``benchmarks/embedded.py``); at the cap the last iterate,
+        feasible and no costlier than the warm start, is applied and the next samples carry on
+        from it (status 3)
     qp_tolerance : projected-gradient norm of the scaled QP (voltages in units of ``v_max``)
         at or below which the QP counts as solved and stops
     passive_voltage_v : fallback voltage when no valid plan exists (status 2); ``None``: half the

@@ -5,10 +5,11 @@ One 500 Hz step, as one CasADi SX Function ``(xc, meas[5]) -> (xc_next, v)``:
 1. estimator measurement update (:mod:`~studio.controllers.nmpc.estimator`);
 2. warm start: the previous plan shifted by one sample, clipped to ``[0, v_max]``;
 3. linearisation along the simulated warm-start trajectory (single shooting from the estimate,
-   RK4 over each interval), and condensing to the ``N`` voltages: the state sensitivities
+   RK4 over each interval, its Jacobians by the chain rule through the stages), and condensing
+   to the ``N`` voltages: the state sensitivities
    ``G_j = dx_j/du`` by the recursion ``G_{j+1} = A_j G_j + B_j e_j'``, the residual Jacobians
    ``J_j = R_x G_j + R_u e_j'`` and the Gauss-Newton Hessian ``sum J_j' J_j`` and gradient
-   ``sum J_j' r_j``, plus the exact quadratic rate penalty;
+   ``sum J_j' r_j`` (summed residual by residual), plus the exact quadratic rate penalty;
 4. the condensed box-constrained QP in scaled voltages (units of ``v_max``) solved by at most
    ``NMPCSettings.qp_iterations`` active-set / projected-Newton iterations, which stop once the
    projected-gradient norm is at most ``NMPCSettings.qp_tolerance``
