@@ -4,6 +4,7 @@ one line on stderr and exit status 130, never a traceback nor death by SIGINT. (
 command line's own code runs, the interpreter's start-up is Python's, as for any program.)"""
 
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -28,15 +29,30 @@ def start_up_s():
     return time.perf_counter() - t0
 
 
+def before_the_command_line(returncode: int, err: str) -> bool:
+    """The signal landed in the interpreter's own start-up, before the command line's ``entry``:
+    before Python handles SIGINT at all (killed by it, no output), or in site or runpy importing
+    the packages (Python's traceback), as for any program."""
+    if returncode == -signal.SIGINT and err == "":
+        return True
+    ours = re.search(r'studio/cli/__init__\.py", line \d+, in (entry|main|_run)\n', err) is not None
+    return ("<frozen site>" in err or "<frozen runpy>" in err) and not ours
+
+
 @pytest.mark.parametrize("command", sorted(COMMANDS))
 @pytest.mark.parametrize("after_s", [0.02, 0.15, 0.35, 0.7, 1.2])
 def test_ctrl_c_while_starting_is_one_line_and_130(command, after_s, start_up_s, tmp_path):
-    proc = subprocess.Popen([sys.executable, "-m", "studio.cli", *COMMANDS[command]], env=ENV, cwd=tmp_path,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    time.sleep(start_up_s + after_s)
-    proc.send_signal(signal.SIGINT)
-    out, err = proc.communicate(timeout=120)
+    delay = start_up_s + after_s
+    for _ in range(10):  # on a loaded machine the start-up can take longer than measured: later
+        proc = subprocess.Popen([sys.executable, "-m", "studio.cli", *COMMANDS[command]], env=ENV, cwd=tmp_path,
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        time.sleep(delay)
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=120)
+        if not before_the_command_line(proc.returncode, err):
+            break
+        delay += 0.1
     if proc.returncode == 0:  # it finished before the signal (a fast, warm machine): nothing to check
-        pytest.skip(f"the command finished within {start_up_s + after_s:.2f} s")
+        pytest.skip(f"the command finished within {delay:.2f} s")
     assert proc.returncode == 130, err
     assert err in ("studio: interrupted\n", f"studio {command}: interrupted\n"), err
