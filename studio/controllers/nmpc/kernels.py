@@ -273,12 +273,12 @@ def box_qp_kernel(n: int, iterations: int, tolerance: float) -> dict:
     # qp_sub_dot: case m subtracts entry 0 (m before the end), then falls through to the rest
     cases = []
     for m in range(n - 1, 0, -1):
-        cases.append(f"    case {m}:\n      t = t - xe[-{m}] * ye[-{m}];\n      /* fall through */")
+        cases.append(f"    case {m}:\n      t = t - xe[-{m}] * ye[-{m}];\n      QP_FALLTHROUGH; /* fall through */")
     subdot_cases = "\n".join(cases)
     cases2 = []
     for m in range(n - 1, 0, -1):
         cases2.append(f"    case {m}:\n      a = a - x0e[-{m}] * ye[-{m}];\n      b = b - x1e[-{m}] * ye[-{m}];\n"
-                      "      /* fall through */")
+                      "      QP_FALLTHROUGH; /* fall through */")
     subdot2_cases = "\n".join(cases2)
     src = f"""
 /* Box QP (BoxQP.solve_from_zero): n = {n}, at most {iterations} iterations from d = 0, stopping once the
@@ -290,6 +290,14 @@ def box_qp_kernel(n: int, iterations: int, tolerance: float) -> dict:
 #define QP_INLINE static inline __attribute__((always_inline))
 #else
 #define QP_INLINE static inline
+#endif
+#if defined(__has_attribute)
+#if __has_attribute(fallthrough)
+#define QP_FALLTHROUGH __attribute__((fallthrough))
+#endif
+#endif
+#ifndef QP_FALLTHROUGH
+#define QP_FALLTHROUGH do {{ }} while (0)
 #endif
 static const @real@ qp_step_lengths[{len(STEP_LENGTHS)}] = {{{steps}}};
 
@@ -603,6 +611,7 @@ int @fn@(const @real@** arg, @real@** res, int* iw, @real@* w, int mem) {{
 }}
 #undef QP_N
 #undef QP_INLINE
+#undef QP_FALLTHROUGH
 """
     src = src.replace("@SUBDOT_CASES@", subdot_cases).replace("@SUBDOT2_CASES@", subdot2_cases)
     return {"source": src, "sz_iw": 2 * n, "sz_w": 21 * n + 2 * n * n}
