@@ -251,3 +251,16 @@ def test_bounds_are_solved_once_and_kept(problem, at2_segment, tmp_path, monkeyp
         f.write_bytes(b"not a pickle")
     redone, stored = cache.cached_bound(problem, str(at2_segment), PGA, 0.9, BoundSettings())
     assert not stored and redone.bound_cm_s2 == pytest.approx(first.bound_cm_s2, rel=1e-9)
+
+
+def test_the_bound_key_ignores_the_controllers_design_tables(problem, at2_segment):
+    from studio.bound import cache
+
+    retuned = dataclasses.replace(problem, design=dataclasses.replace(
+        problem.design, lpv=problem.design.lpv.replace(rate_bound=2 * problem.design.lpv.rate_bound)))
+    assert retuned.fingerprint() != problem.fingerprint()
+    args = (str(at2_segment), PGA, 0.9, BoundSettings(), None)
+    assert cache.bound_key(retuned, *args) == cache.bound_key(problem, *args)
+    resampled = dataclasses.replace(problem, passive_sweep=dataclasses.replace(problem.passive_sweep,
+                                                                               voltages_v=(0.0, 8.0)))
+    assert cache.bound_key(resampled, *args) != cache.bound_key(problem, *args)

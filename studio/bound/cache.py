@@ -2,15 +2,17 @@
 
 A bound is an IPOPT solve of seconds to a minute; ``studio reproduce`` asks for the same ones
 every run (the bound curve of each case at the passive voltages' drifts). The key is everything
-the result depends on: the problem's :meth:`~studio.problem.Problem.fingerprint`, the record
-(its name, or the content of an AT2 file), the PGA, the drift limit, the bound's settings, the
-passive voltages of the warm start, the studio version and a hash of the source files that
-compute it (the bound, the models, the simulator). A file that cannot be read is solved anew
-and replaced; a failed solve is not stored.
+the result depends on: the problem's :meth:`~studio.problem.Problem.fingerprint` without its
+``[design.*]`` tables (the controllers' settings do not change the bound), the record (its name,
+or the content of an AT2 file), the PGA, the drift limit, the bound's settings, the passive
+voltages of the warm start (given, or the problem's passive sweep), the studio version and a
+hash of the source files that compute it (the bound, the models, the simulator). A file that
+cannot be read is solved anew and replaced; a failed solve is not stored.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import os
@@ -23,7 +25,7 @@ from studio.bound.solve import BoundResult, BoundSettings, semi_active_bound
 from studio.fileio import source_hash
 from studio.jit import cache_dir
 
-_SOURCES = ("bound", "models", "simulation", "problem.py", "settings.py", "excitation")
+_SOURCES = ("bound", "models", "simulation", "problem.py", "excitation")
 _code_hash: str | None = None
 
 
@@ -44,9 +46,11 @@ def bound_key(problem, record, pga_g: float, drift_cm: float, settings: BoundSet
     global _code_hash
     if _code_hash is None:
         _code_hash = source_hash(_SOURCES)
-    text = json.dumps({"problem": problem.fingerprint(), "record": _record_key(record), "pga_g": float(pga_g),
-                       "drift_cm": round(float(drift_cm), 9), "settings": repr(settings),
-                       "voltages": None if passive_voltages is None else [float(v) for v in passive_voltages],
+    # the plant, not the controllers' design tables: a re-tuned controller leaves the bound as it was
+    plant = dataclasses.replace(problem, design=type(problem.design)())
+    voltages = repr(problem.passive_sweep) if passive_voltages is None else [float(v) for v in passive_voltages]
+    text = json.dumps({"problem": plant.fingerprint(), "record": _record_key(record), "pga_g": float(pga_g),
+                       "drift_cm": round(float(drift_cm), 9), "settings": repr(settings), "voltages": voltages,
                        "studio": __version__, "code": _code_hash}, sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()[:24]
 
