@@ -27,19 +27,22 @@ import numpy as np
 CFLAGS = ("-O2", "-fPIC", "-shared")
 _loaded: dict[str, object] = {}
 
+#: the work buffers of one FN evaluation (host-side drivers: allocated once per call)
+_WORK_BUFFERS = r"""  casadi_int sz_arg, sz_res, sz_iw, sz_w;
+  FN_work(&sz_arg, &sz_res, &sz_iw, &sz_w);
+  const casadi_real** arg = (const casadi_real**) malloc(sizeof(casadi_real*) * (sz_arg > 3 ? sz_arg : 3));
+  casadi_real** res = (casadi_real**) malloc(sizeof(casadi_real*) * (sz_res > 2 ? sz_res : 2));
+  casadi_int* iw = (casadi_int*) malloc(sizeof(casadi_int) * (sz_iw > 0 ? sz_iw : 1));
+  casadi_real* w = (casadi_real*) malloc(sizeof(casadi_real) * (sz_w > 0 ? sz_w : 1));
+"""
+
 _DRIVER = r"""
 #include <stdlib.h>
 #include <string.h>
 /* Roll the sample function FN over N samples: carry_{k+1}, out_k = FN(carry_k, u_k, p). */
 int studio_rollout(const casadi_real* carry0, const casadi_real* U, const casadi_real* P, long long N,
                    casadi_real* carries, casadi_real* outs) {
-  casadi_int sz_arg, sz_res, sz_iw, sz_w;
-  FN_work(&sz_arg, &sz_res, &sz_iw, &sz_w);
-  const casadi_real** arg = (const casadi_real**) malloc(sizeof(casadi_real*) * (sz_arg > 3 ? sz_arg : 3));
-  casadi_real** res = (casadi_real**) malloc(sizeof(casadi_real*) * (sz_res > 2 ? sz_res : 2));
-  casadi_int* iw = (casadi_int*) malloc(sizeof(casadi_int) * (sz_iw > 0 ? sz_iw : 1));
-  casadi_real* w = (casadi_real*) malloc(sizeof(casadi_real) * (sz_w > 0 ? sz_w : 1));
-  casadi_real* cur = (casadi_real*) malloc(sizeof(casadi_real) * NC);
+""" + _WORK_BUFFERS + r"""  casadi_real* cur = (casadi_real*) malloc(sizeof(casadi_real) * NC);
   memcpy(cur, carry0, sizeof(casadi_real) * NC);
   int flag = 0;
   for (long long k = 0; k < N; ++k) {
@@ -64,13 +67,7 @@ _BATCH_DRIVER = r"""
    [2*NO + j] = sum out_j^2, and its final carry in carry_end[c*NC]. */
 int studio_batch(long long n_cases, const long long* offsets, const casadi_real* carry0, const casadi_real* U,
                  const casadi_real* P, casadi_real* stats, casadi_real* carry_end) {
-  casadi_int sz_arg, sz_res, sz_iw, sz_w;
-  FN_work(&sz_arg, &sz_res, &sz_iw, &sz_w);
-  const casadi_real** arg = (const casadi_real**) malloc(sizeof(casadi_real*) * (sz_arg > 3 ? sz_arg : 3));
-  casadi_real** res = (casadi_real**) malloc(sizeof(casadi_real*) * (sz_res > 2 ? sz_res : 2));
-  casadi_int* iw = (casadi_int*) malloc(sizeof(casadi_int) * (sz_iw > 0 ? sz_iw : 1));
-  casadi_real* w = (casadi_real*) malloc(sizeof(casadi_real) * (sz_w > 0 ? sz_w : 1));
-  casadi_real* a = (casadi_real*) malloc(sizeof(casadi_real) * (NC > 0 ? NC : 1));
+""" + _WORK_BUFFERS + r"""  casadi_real* a = (casadi_real*) malloc(sizeof(casadi_real) * (NC > 0 ? NC : 1));
   casadi_real* b = (casadi_real*) malloc(sizeof(casadi_real) * (NC > 0 ? NC : 1));
   casadi_real out[NO > 0 ? NO : 1];
   int flag = 0;
