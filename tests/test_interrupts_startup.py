@@ -55,4 +55,6 @@ def test_ctrl_c_while_starting_is_one_line_and_130(command, after_s, start_up_s,
     if proc.returncode == 0:  # it finished before the signal (a fast, warm machine): nothing to check
         pytest.skip(f"the command finished within {delay:.2f} s")
     assert proc.returncode == 130, err
-    assert err in ("studio: interrupted\n", f"studio {command}: interrupted\n"), err
+    # the command's own progress lines may come first; the Ctrl-C adds one line and no traceback
+    assert err.endswith(("studio: interrupted\n", f"studio {command}: interrupted\n")), err
+    assert err.count("interrupted") == 1 and "Traceback" not in err, err
