@@ -32,3 +32,32 @@ def test_the_slow_loop_in_the_background_gives_the_loop_run_here(short_problem, 
     if cpus > 1:
         assert "closed loops on 1 process, in the background" in err
     assert np.isfinite(results["timings_s"]["sections"]["NMPC (IPOPT) closed loops"])
+
+
+def test_the_loop_workers_end_when_reproduce_is_killed(short_problem, tmp_path):
+    """Killed outright (SIGKILL: no cleanup runs), reproduce leaves no loop worker behind."""
+    import pickle
+    import signal
+    import subprocess
+    import sys
+    import time
+    from pathlib import Path
+
+    import psutil
+
+    if len(os.sched_getaffinity(0)) < 2:
+        pytest.skip("one processor: the loops run in the main process")
+    (tmp_path / "problem.pkl").write_bytes(pickle.dumps(short_problem))
+    code = ("import pickle, sys, studio; studio.reproduce(pickle.load(open(sys.argv[1], 'rb')), sys.argv[2])")
+    env = dict(os.environ, PYTHONPATH=str(Path(__file__).resolve().parent.parent))
+    proc = subprocess.Popen([sys.executable, "-c", code, str(tmp_path / "problem.pkl"), str(tmp_path / "out")],
+                            env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline, workers = time.time() + 120, []
+    while time.time() < deadline and not workers:
+        workers = [c for c in psutil.Process(proc.pid).children(recursive=True) if "spawn_main" in " ".join(c.cmdline())]
+        time.sleep(0.1)
+    assert workers, "no loop worker started"
+    proc.send_signal(signal.SIGKILL)
+    proc.wait(10)
+    gone, alive = psutil.wait_procs(workers, timeout=15)
+    assert not alive, f"{len(alive)} loop worker(s) outlived their parent"

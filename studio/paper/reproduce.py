@@ -90,9 +90,19 @@ def _python_loop(problem: Problem, design_problem: Problem, spec: str, record: s
     return run, log, time.perf_counter() - t0, time.process_time() - c0
 
 
-def _quiet_worker() -> None:
-    """A loop worker leaves Ctrl-C to the parent (which stops the pool): no tracebacks from it."""
+def _quiet_worker(parent: int) -> None:
+    """A loop worker leaves Ctrl-C to the parent (which stops the pool): no tracebacks from it;
+    and it ends itself when the parent is gone (killed outright, it cannot stop the pool)."""
+    import threading
+
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(1.0)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="parent-watch", daemon=True).start()
 
 
 class _SlowLoops:
@@ -114,7 +124,7 @@ class _SlowLoops:
             from concurrent.futures import ProcessPoolExecutor
 
             self.pool = ProcessPoolExecutor(self.workers, mp_context=multiprocessing.get_context("spawn"),
-                                            initializer=_quiet_worker)
+                                            initializer=_quiet_worker, initargs=(os.getpid(),))
             self.futures = {self.pool.submit(_python_loop, problem, design_problem, spec, record, g): (spec, record, g)
                             for spec in self.specs for record, g in self.pairs}
 
