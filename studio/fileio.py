@@ -4,6 +4,7 @@ output paths before any work starts."""
 from __future__ import annotations
 
 import contextlib
+import functools
 import json
 import os
 import shutil
@@ -252,9 +253,11 @@ def read_artifact(path: str | Path, fmt: str, version: int, what: str = "file",
     return data
 
 
-def source_hash(names) -> str:
+@functools.lru_cache(maxsize=None)
+def source_hash(names: tuple[str, ...]) -> str:
     """Hash of studio's source files ``names`` (paths below the package: files or folders), so
-    that an on-disk cache of results they compute is invalidated by an edit of them."""
+    that an on-disk cache of results they compute is invalidated by an edit of them; read once
+    per process."""
     import hashlib
 
     root = Path(__file__).resolve().parent

@@ -26,7 +26,6 @@ from studio.fileio import source_hash
 from studio.jit import cache_dir
 
 _SOURCES = ("bound", "models", "simulation", "problem.py", "excitation")
-_code_hash: str | None = None
 
 
 def bounds_dir() -> Path:
@@ -43,15 +42,12 @@ def _record_key(record) -> str:
 
 
 def bound_key(problem, record, pga_g: float, drift_cm: float, settings: BoundSettings, passive_voltages) -> str:
-    global _code_hash
-    if _code_hash is None:
-        _code_hash = source_hash(_SOURCES)
     # the plant, not the controllers' design tables: a re-tuned controller leaves the bound as it was
     plant = dataclasses.replace(problem, design=type(problem.design)())
     voltages = repr(problem.passive_sweep) if passive_voltages is None else [float(v) for v in passive_voltages]
     text = json.dumps({"problem": plant.fingerprint(), "record": _record_key(record), "pga_g": float(pga_g),
                        "drift_cm": round(float(drift_cm), 9), "settings": repr(settings), "voltages": voltages,
-                       "studio": __version__, "code": _code_hash}, sort_keys=True)
+                       "studio": __version__, "code": source_hash(_SOURCES)}, sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()[:24]
 
 

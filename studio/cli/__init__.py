@@ -61,30 +61,25 @@ def entry() -> None:
 
 
 def _run(argv: list[str] | None) -> int:
+    label = "studio"
     try:
-        parser = build_parser()
-        args = parser.parse_args(argv)
-    except SystemExit as exc:  # argparse: --help (0) or a bad argument (2, one line printed)
-        return int(exc.code or 0)
-    except KeyboardInterrupt:  # while the commands load
-        interrupts.say_interrupted()
-        return 130
-    except Exception:
-        if interrupts.requested():  # the KeyboardInterrupt became another error in an extension's import
-            interrupts.say_interrupted()
-            return 130
-        raise
-    interrupts.name_command(f"studio {args.command}")
-    try:
+        try:
+            args = build_parser().parse_args(argv)
+        except SystemExit as exc:  # argparse: --help (0) or a bad argument (2, one line printed)
+            return int(exc.code or 0)
+        label = f"studio {args.command}"
+        interrupts.name_command(label)
         return int(args.handler(args) or 0)
     except StudioError as exc:
-        print(f"studio {args.command}: error: {exc}".splitlines()[0], file=sys.stderr)
+        print(f"{label}: error: {exc}".splitlines()[0], file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
+    except KeyboardInterrupt:  # also while the commands load
         interrupts.say_interrupted()
         return 130
     except Exception:
-        if interrupts.requested():  # as above: an ImportError "initialization failed", a solver's error
+        # after a Ctrl-C, an extension's import may turn the KeyboardInterrupt into another error
+        # (an ImportError "initialization failed"), as may a solver
+        if interrupts.requested():
             interrupts.say_interrupted()
             return 130
         raise

@@ -25,15 +25,11 @@ from studio.fileio import source_hash
 from studio.jit import cache_dir
 
 _SOURCES = ("synthesis", "models", "problem.py", "settings.py", "controllers/lpv.py", "controllers/design_cache.py")
-_code_hash: str | None = None
 
 
 def code_hash() -> str:
     """Hash of the source files that decide an LPV design (so an edit invalidates the cache)."""
-    global _code_hash
-    if _code_hash is None:
-        _code_hash = source_hash(_SOURCES)
-    return _code_hash
+    return source_hash(_SOURCES)
 
 
 def design_key(problem, settings: dict) -> str:

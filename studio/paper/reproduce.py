@@ -105,6 +105,11 @@ def _quiet_worker(parent: int) -> None:
     threading.Thread(target=watch, name="parent-watch", daemon=True).start()
 
 
+def _say_loop(prog, record: str, g: float, spec: str, row: dict, seconds: float) -> None:
+    prog.note(f"  {case_name(record, g)} {controller_name(spec)}: peak top-floor acc. "
+              f"{row['peak_acc2_cm_s2']:.1f} cm/s², in {seconds:.1f} s")
+
+
 class _SlowLoops:
     """The closed loops of the controllers that run in a Python loop (IPOPT at every sample: a
     minute per case), started on worker processes as soon as the design problem is known, so
@@ -145,8 +150,7 @@ class _SlowLoops:
             cache.put(record, g, spec, run, seconds, cpu)
             logs[(record, g)] = log
             prog.advance(_samples(self.problem, record, g))
-            prog.note(f"  {case_name(record, g)} {controller_name(spec)}: peak top-floor acc. "
-                      f"{run.row['peak_acc2_cm_s2']:.1f} cm/s², in {seconds:.1f} s")
+            _say_loop(prog, record, g, spec, run.row, seconds)
         self.close()
         return logs
 
@@ -162,9 +166,7 @@ class _SlowLoops:
 
                 cache.case(record, g, spec, wrap=wrap)
                 logs[(record, g)] = {k: list(v) for k, v in holder["c"].log.items()}
-                prog.note(f"  {case_name(record, g)} {controller_name(spec)}: peak top-floor acc. "
-                          f"{cache.case(record, g, spec).row['peak_acc2_cm_s2']:.1f} cm/s², in "
-                          f"{cache.seconds(record, g, spec):.1f} s")
+                _say_loop(prog, record, g, spec, cache.case(record, g, spec).row, cache.seconds(record, g, spec))
         return logs
 
     def close(self) -> None:
