@@ -321,6 +321,23 @@ def benchmark_indices(metrics: dict, uncontrolled: dict) -> dict[str, float]:
     return out
 
 
+def benchmark_index_columns(metrics, uncontrolled) -> dict[str, np.ndarray]:
+    """:func:`benchmark_indices` of many cases at once: ``metrics`` and ``uncontrolled`` map each
+    metric to an array over the cases (case ``i`` of ``uncontrolled`` is the structure without
+    damper on case ``i``; NaN where there is none); the same ratios, elementwise (a table's
+    columns, e.g. a study's rows)."""
+    out = {}
+    for name, (metric, _) in BENCHMARK_INDICES.items():
+        if metric is None:
+            out[name] = np.asarray(metrics["damper_force_ratio" if name == "J6" else "damper_energy_ratio"], dtype=float)
+            continue
+        num = np.asarray(metrics[metric], dtype=float)
+        den = np.asarray(uncontrolled[metric], dtype=float) if metric in uncontrolled else np.full(num.shape, np.nan)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            out[name] = np.where(den > 0, num / den, np.nan)
+    return out
+
+
 def j_indices(result: "SimulationResult", uncontrolled: "SimulationResult", mass: np.ndarray) -> dict[str, float]:
     """J1..J8 with descriptive names, normalised by the ``uncontrolled`` run (``J6_device_force``:
     the peak damper force over the *uncontrolled* peak base shear), then J1-J9 under the

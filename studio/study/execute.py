@@ -35,10 +35,10 @@ import pandas as pd
 from studio import interrupts
 from studio.errors import StudioInputError
 from studio.study.cases import StudyCase, StudyPlan, plan_study
-from studio.study.figures import study_figures
+from studio.study.figures import figure_columns, figure_list, figure_png
 from studio.metrics import METRICS
 from studio.study.progress import ProgressBar
-from studio.study.runner import case_row, check_columns, run_batch
+from studio.study.runner import case_row, check_columns, prepare_worker, run_batch
 from studio.study import workers as workers_module
 from studio.study.spec import StudySpec
 from studio.study.store import CaseStore
@@ -113,6 +113,7 @@ def _failed_row(case: StudyCase, message: str, token: str) -> dict:
 
 
 def _connect(scheduler: str | None, workers: int | None):
+    import dask
     from dask.distributed import Client, LocalCluster
 
     if scheduler:
@@ -135,8 +136,9 @@ def _connect(scheduler: str | None, workers: int | None):
     cluster = None
     try:
         try:
-            cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
-                                   silence_logs=logging.ERROR, preload=[workers_module.PRELOAD])
+            with dask.config.set({"distributed.worker.multiprocessing-method": workers_module.start_method()}):
+                cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
+                                       silence_logs=logging.ERROR, preload=[workers_module.PRELOAD])
         finally:
             if blocked:
                 signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
@@ -274,30 +276,37 @@ def run_study(spec: StudySpec | StudyPlan, out_dir: str | Path, *, problem=None,
     ``study.json`` (what was run), and ``cases/<case_id>.json`` (one per finished case).
     """
     t0 = time.perf_counter()
-    plan = spec if isinstance(spec, StudyPlan) else plan_study(spec, problem)
-    spec = plan.spec
     out = Path(out_dir)
     store = CaseStore(out)
-    stored = store.ids()
-    if retry_failed:
-        for c in plan.cases:
-            if c.case_id in stored and (store.read(c.case_id) or {}).get("status") == "error":
-                store.remove(c.case_id)
-                stored.discard(c.case_id)
-    todo = [c for c in plan.cases if c.case_id not in stored]
-    reused = len(plan.cases) - len(todo)
     token = uuid.uuid4().hex[:12]
-    timings = {"plan_s": time.perf_counter() - t0}
+    timings: dict[str, float] = {}
     computed, n_workers = 0, 0
-    if todo:
+    own, cluster = client is None, None
+    interrupted = True  # until the outputs are written
+    try:
         t1 = time.perf_counter()
-        own = client is None
-        if own:
-            client, cluster = _connect(scheduler, workers)
-        interrupted = True  # until the dispatch returns
-        try:
+        plan = spec if isinstance(spec, StudyPlan) else plan_study(spec, problem)
+        spec = plan.spec
+        stored = store.ids()
+        if retry_failed:
+            for c in plan.cases:
+                if c.case_id in stored and (store.read(c.case_id) or {}).get("status") == "error":
+                    store.remove(c.case_id)
+                    stored.discard(c.case_id)
+        todo = [c for c in plan.cases if c.case_id not in stored]
+        reused = len(plan.cases) - len(todo)
+        timings["plan_s"] = time.perf_counter() - t1
+        if todo:
+            if own:
+                if scheduler is None and workers_module.start_method() == "fork":
+                    # the forked workers inherit what the client builds here: once, not once per worker
+                    t = time.perf_counter()
+                    prepare_worker(plan.problem, plan.setups)
+                    timings["prepare_s"] = time.perf_counter() - t
+                t = time.perf_counter()
+                client, cluster = _connect(scheduler, workers)
+                timings["cluster_s"] = time.perf_counter() - t
             n_workers = len(client.scheduler_info()["workers"])
-            timings["cluster_s"] = time.perf_counter() - t1
             bs = batch_size or spec.batch_size or auto_batch_size(len(todo), n_workers)
             bar = ProgressBar(len(plan.cases), reused, label=f"study {spec.name}") if progress else None
             t2 = time.perf_counter()
@@ -307,13 +316,17 @@ def run_study(spec: StudySpec | StudyPlan, out_dir: str | Path, *, problem=None,
                 if bar is not None:
                     bar.close()
             timings["compute_s"] = time.perf_counter() - t2
-            interrupted = False
-        finally:
-            if own:
-                _close_quietly(client, cluster, interrupted)
-    t3 = time.perf_counter()
-    result = write_outputs(plan, out, computed=computed, reused=reused, workers=n_workers)
-    timings["outputs_s"] = time.perf_counter() - t3
+        t3 = time.perf_counter()
+        result = write_outputs(plan, out, computed=computed, reused=reused, workers=n_workers, client=client,
+                               token=token)
+        timings.update(result.timings)
+        timings["outputs_s"] = time.perf_counter() - t3
+        interrupted = False
+    finally:
+        if own and client is not None:
+            t4 = time.perf_counter()
+            _close_quietly(client, cluster, interrupted)
+            timings["close_s"] = time.perf_counter() - t4
     result.seconds = time.perf_counter() - t0
     result.timings = timings
     _write_manifest(result)
@@ -336,12 +349,27 @@ def collect_rows(plan: StudyPlan, store: CaseStore) -> pd.DataFrame:
     return df
 
 
-def write_outputs(plan: StudyPlan, out: Path, computed: int = 0, reused: int = 0, workers: int = 0) -> StudyResult:
-    """Tables, text summary and figures from the stored cases of ``plan``."""
+def write_outputs(plan: StudyPlan, out: Path, computed: int = 0, reused: int = 0, workers: int = 0, client=None,
+                  token: str = "") -> StudyResult:
+    """Tables, text summary and figures from the stored cases of ``plan``.
+
+    With a Dask ``client`` the figures are drawn by its workers (PNG bytes sent back, written
+    here) while this process writes the tables; ``result.timings`` has the seconds of reading the
+    stored cases (``collect_s``), of the tables (``tables_s``), of the figures (``figures_s``, from
+    their submission to the last file written), the sum of their drawing times (``figures_draw_s``)
+    and the figures' count (``figures``) and how many were drawn by workers (``figures_on_workers``)."""
     spec = plan.spec
     store = CaseStore(out)
-    rows = with_benchmark_indices(collect_rows(plan, store), plan.without_reference)
+    timings: dict[str, float] = {}
+    t0 = time.perf_counter()
+    rows = collect_rows(plan, store)
+    timings["collect_s"] = time.perf_counter() - t0
     metrics, controllers = list(spec.metrics), plan.labels
+    t_fig = time.perf_counter()
+    figures = figure_list(rows, metrics) if spec.figures else []
+    drawing = _submit_figures(client, rows, figures, metrics, controllers, token) if client is not None else []
+    t1 = time.perf_counter()
+    rows = with_benchmark_indices(rows, plan.without_reference)
     if plan.bound_tasks:
         objective = next(iter(plan.bound_tasks.values())).objective
         rows = with_efficiency(rows, plan.bound_tasks, "peak_acc2_cm_s2" if objective == "peak" else "rms_acc2_cm_s2")
@@ -365,11 +393,49 @@ def write_outputs(plan: StudyPlan, out: Path, computed: int = 0, reused: int = 0
     text = format_summary(summary, title, plan.passive_reference, plan.without_reference)
     text += "\nby PGA\n" + format_summary(by_pga, "", plan.passive_reference, plan.without_reference).lstrip("\n")
     files["summary_txt"].write_text(text)
+    timings["tables_s"] = time.perf_counter() - t1
     if spec.figures:
-        for p in study_figures(rows, [m for m in metrics if m != "efficiency"], controllers, out / "figures"):
-            files[p.stem] = p
+        fig_dir = out / "figures"
+        fig_dir.mkdir(parents=True, exist_ok=True)
+        draw_s, on_workers = 0.0, 0
+        for i, (kind, m) in enumerate(figures):
+            png = _drawn(drawing[i]) if i < len(drawing) else None
+            if png is None:
+                png = figure_png(rows, kind, m, controllers)
+            else:
+                on_workers += 1
+            path = fig_dir / f"{kind}_{m}.png"
+            path.write_bytes(png[0])
+            draw_s += png[1]
+            files[path.stem] = path
+        timings.update(figures_s=time.perf_counter() - t_fig, figures_draw_s=draw_s, figures=float(len(figures)),
+                       figures_on_workers=float(on_workers))
     failed = int((rows["status"] != "ok").sum())
-    return StudyResult(plan, out, rows, summary, by_pga, computed, reused, failed, workers, 0.0, files=files)
+    return StudyResult(plan, out, rows, summary, by_pga, computed, reused, failed, workers, 0.0, timings=timings,
+                       files=files)
+
+
+def _submit_figures(client, rows: pd.DataFrame, figures: list[tuple[str, str]], metrics: list[str],
+                    controllers: list[str], token: str) -> list:
+    """One task per figure (:func:`~studio.study.figures.figure_png`) on the rows' columns it reads."""
+    if not figures:
+        return []
+    slim = rows[figure_columns(metrics)]
+    return [client.submit(figure_png, slim, kind, m, controllers, pure=False, key=f"studio-figure-{token}-{kind}-{m}")
+            for kind, m in figures]
+
+
+def _drawn(future) -> tuple[bytes, float] | None:
+    """A figure task's result, or ``None`` when its worker or the cluster was lost (the client
+    then draws it itself)."""
+    from distributed import KilledWorker
+    from distributed.client import FutureCancelledError
+    from distributed.comm.core import CommClosedError
+
+    try:
+        return future.result()
+    except (KilledWorker, FutureCancelledError, CommClosedError, OSError):
+        return None
 
 
 def _jsonable(x):

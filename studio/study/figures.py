@@ -7,6 +7,8 @@ controller, and the legend above the panels (it covers no data).
 
 from __future__ import annotations
 
+import io
+import time
 from pathlib import Path
 
 import numpy as np
@@ -26,8 +28,17 @@ def _title(metric: str) -> str:
     return METRICS.get(metric, ("", metric))[1]
 
 
+#: resolution of the study figures (dots per inch)
+DPI = 110
+
+
 def box_plot(rows: pd.DataFrame, metric: str, controllers: list[str], path: Path) -> Path:
     """Boxes of ``metric`` over records and samples, grouped by PGA, one box per controller."""
+    return save(box_figure(rows, metric, controllers), path, dpi=DPI)
+
+
+def box_figure(rows: pd.DataFrame, metric: str, controllers: list[str]):
+    """The figure of :func:`box_plot`."""
     from matplotlib.patches import Patch
 
     ok = rows[rows["status"] == "ok"]
@@ -63,12 +74,17 @@ def box_plot(rows: pd.DataFrame, metric: str, controllers: list[str], path: Path
     legend_above(fig, [Patch(color=style[c]["color"]) for c in controllers], [controller_name(c) for c in controllers],
                  ncol=min(4, len(controllers)), below=True)
     fig.suptitle(_title(metric)[:1].upper() + _title(metric)[1:] + ": boxes over records and samples", fontsize=10)
-    return save(fig, path, dpi=110)
+    return fig
 
 
 def pga_curves(rows: pd.DataFrame, metric: str, controllers: list[str], path: Path) -> Path:
     """Median of ``metric`` against PGA per controller, with the 25-75 % range as an error bar
     (controllers offset slightly along the PGA axis so that their bars do not overlap)."""
+    return save(pga_figure(rows, metric, controllers), path, dpi=DPI)
+
+
+def pga_figure(rows: pd.DataFrame, metric: str, controllers: list[str]):
+    """The figure of :func:`pga_curves`."""
     from matplotlib.lines import Line2D
 
     ok = rows[rows["status"] == "ok"]
@@ -102,18 +118,39 @@ def pga_curves(rows: pd.DataFrame, metric: str, controllers: list[str], path: Pa
     legend_above(fig, handles, [controller_name(c) for c in controllers], ncol=min(4, len(controllers)), below=True)
     fig.suptitle(_title(metric)[:1].upper() + _title(metric)[1:] + ": median, bars 25-75 % over records and samples",
                  fontsize=10)
-    return save(fig, path, dpi=110)
+    return fig
+
+
+#: the study's figures by kind: ``<kind>_<metric>.png``
+FIGURES = {"box": box_figure, "pga": pga_figure}
+
+
+def figure_list(rows: pd.DataFrame, metrics: list[str]) -> list[tuple[str, str]]:
+    """``(kind, metric)`` of every figure a study draws, in file order: for each metric with a
+    finite value in a successful row, its box plot and its PGA curves (none without such a row)."""
+    ok = rows["status"] == "ok"
+    if not ok.any():
+        return []
+    return [(kind, m) for m in metrics if np.isfinite(rows.loc[ok, m].to_numpy(dtype=float)).any() for kind in FIGURES]
+
+
+def figure_columns(metrics: list[str]) -> list[str]:
+    """The columns of the rows that the figures read."""
+    return ["status", "time_scale", "pga_g", "controller", *dict.fromkeys(metrics)]
+
+
+def figure_png(rows: pd.DataFrame, kind: str, metric: str, controllers: list[str]) -> tuple[bytes, float]:
+    """One figure of :data:`FIGURES` as PNG bytes (the bytes :func:`box_plot` or
+    :func:`pga_curves` write) and the seconds it took to draw; run by a Dask worker while the
+    client writes the tables."""
+    t0 = time.perf_counter()
+    buf = io.BytesIO()
+    FIGURES[kind](rows, metric, controllers).savefig(buf, format="png", dpi=DPI)
+    return buf.getvalue(), time.perf_counter() - t0
 
 
 def study_figures(rows: pd.DataFrame, metrics: list[str], controllers: list[str], out_dir: Path) -> list[Path]:
     """``box_<metric>.png`` and ``pga_<metric>.png`` for each metric, in ``out_dir``."""
     out_dir.mkdir(parents=True, exist_ok=True)
-    if not (rows["status"] == "ok").any():
-        return []
-    paths = []
-    for m in metrics:
-        if not np.isfinite(rows.loc[rows["status"] == "ok", m].to_numpy(dtype=float)).any():
-            continue
-        paths.append(box_plot(rows, m, controllers, out_dir / f"box_{m}.png"))
-        paths.append(pga_curves(rows, m, controllers, out_dir / f"pga_{m}.png"))
-    return paths
+    return [save(FIGURES[kind](rows, m, controllers), out_dir / f"{kind}_{m}.png", dpi=DPI)
+            for kind, m in figure_list(rows, metrics)]

@@ -22,6 +22,7 @@ from studio.controllers.registry import resolve
 from studio.errors import StudioError
 from studio.excitation import GroundMotion, ShakerLimits, check_shaker
 from studio.metrics import METRICS, OPTIONAL_METRICS, flat_floor_columns, floor_metrics
+from studio.models.sensors import SensorModel
 from studio.problem import Problem
 from studio.simulation.batch import BatchCase, simulate_batch
 from studio.simulation.case import case_checks, prepare_motion, run_case
@@ -46,6 +47,24 @@ def _resolved(spec: str, problem: Problem) -> Controller:
     if key not in cache:
         cache[key] = resolve(spec, problem)
     return cache[key]
+
+
+def prepare_worker(problem: Problem, setups: dict | None = None) -> float:
+    """Build in this process what the first batch of a study of ``problem`` builds first: the
+    sensor model with its filters (importing :mod:`scipy.signal`, most of a second) and, for each
+    compiled controller of ``setups``, its batched closed loop (one two-sample run). The client
+    calls it before it forks a local cluster, whose workers then inherit all of it. A controller
+    that cannot be simulated is skipped: its cases report the error. Returns the seconds."""
+    t0 = time.perf_counter()
+    SensorModel(problem.sensors).initial_state()
+    still = GroundMotion("prepare", problem.sensors.dt, np.zeros(2))
+    for ctl in (setups or {}).values():
+        if isinstance(ctl, CasadiController) and getattr(ctl, "scheduling", None) is None:
+            try:
+                simulate_batch(problem, [BatchCase(still, ctl)])
+            except StudioError:
+                continue
+    return time.perf_counter() - t0
 
 
 def case_row(case: StudyCase) -> dict:
@@ -182,10 +201,11 @@ def _run_compiled_cases(problem: Problem, motions: dict[str, GroundMotion], case
         return []
     t0 = time.perf_counter()
     dt = problem.sensors.dt
-    plants, prepared, batch = {}, {}, []
+    fingerprint = problem.fingerprint()
+    prepared, batch = {}, []
     for case in cases:
         ctl = resolved[case.controller]
-        pkey = (problem.fingerprint(), repr(case.variant), ctl.damper)
+        pkey = (fingerprint, repr(case.variant), ctl.damper)
         if pkey not in _PLANTS:  # a worker builds each plant variant once, whatever the batch
             _PLANTS[pkey] = variant_plant(problem, case.variant, damper=ctl.damper)
         mkey = (case.record, case.pga_g, case.time_scale)

@@ -17,30 +17,32 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from studio.metrics import BENCHMARK_INDICES, benchmark_indices
+from studio.metrics import BENCHMARK_INDICES, benchmark_index_columns
 from studio.frontier import efficiency_at_drift, frontier_from_rows, passive_frontier, passive_voltage
 
 PAIR_COLUMNS = ["record", "pga_g", "time_scale", "sample"]
 
 
 def with_benchmark_indices(rows: pd.DataFrame, without: str | None) -> pd.DataFrame:
-    """``rows`` with the benchmark indices J1-J9 (:func:`studio.metrics.benchmark_indices`) as
-    columns, each case paired with the structure without damper (the ``without`` controller) on
-    the same record, PGA, time scale and uncertainty sample; NaN where there is no such case."""
+    """``rows`` with the benchmark indices J1-J9 (:func:`studio.metrics.benchmark_index_columns`)
+    as columns, each case paired with the structure without damper (the ``without`` controller)
+    on the same record, PGA, time scale and uncertainty sample; NaN where there is no such case."""
     out = rows.copy()
     for name in BENCHMARK_INDICES:
         out[name] = np.nan
     if without is None or "controller" not in rows or not (rows["controller"] == without).any():
         return out
     needed = [m for m, _ in BENCHMARK_INDICES.values() if m is not None]
-    ref = {tuple(r[c] for c in PAIR_COLUMNS): r for _, r in rows[(rows["controller"] == without)
-                                                                  & (rows["status"] == "ok")].iterrows()}
-    for i, r in rows.iterrows():
-        w = ref.get(tuple(r[c] for c in PAIR_COLUMNS))
-        if w is None or r.get("status") != "ok" or not all(m in r for m in needed):
-            continue
-        for name, value in benchmark_indices(r.to_dict(), w.to_dict()).items():
-            out.at[i, name] = value
+    if not all(m in rows for m in needed):
+        return out
+    ref = rows[(rows["controller"] == without) & (rows["status"] == "ok")]
+    ref = ref.drop_duplicates(PAIR_COLUMNS, keep="last")[PAIR_COLUMNS + needed].assign(_paired=True)
+    paired = rows[PAIR_COLUMNS].merge(ref, on=PAIR_COLUMNS, how="left")  # keeps the order of rows
+    use = paired["_paired"].eq(True).to_numpy() & (rows["status"] == "ok").to_numpy()
+    own = {c: rows[c].to_numpy() for c in (*needed, "damper_force_ratio", "damper_energy_ratio")}
+    indices = benchmark_index_columns(own, {m: paired[m].to_numpy() for m in needed})
+    for name, values in indices.items():
+        out[name] = np.where(use, values, np.nan)
     return out
 
 
@@ -128,24 +130,27 @@ def summarise(rows: pd.DataFrame, metrics: list[str], controllers: list[str], pa
     below the passive frontier at equal drift; the study needs two passive voltages or more).
     """
     ratios = with_ratios(rows, metrics, passive, without)
+    columns = {c: ratios[c].to_numpy(dtype=float) for c in
+               dict.fromkeys([*metrics, *(f"{m}/passive" for m in metrics), *(f"{m}/without" for m in metrics),
+                              "peak_acc2_cm_s2/frontier"])}
+    status_ok = (rows["status"] == "ok").to_numpy()
     out = []
-    for keys, group in rows.groupby(["controller", *by], sort=False):
+    for keys, where in rows.groupby(["controller", *by], sort=False).indices.items():
         keys = keys if isinstance(keys, tuple) else (keys,)
-        ok = ratios.loc[ratios.index.intersection(group.index)]
+        at = ratios.index.get_indexer(rows.index[where])
+        at = at[at >= 0]  # the group's successful rows, in ``ratios``
         base = dict(zip(["controller", *by], keys))
-        n_failed = int((group["status"] != "ok").sum())
+        n_failed = int((~status_ok[where]).sum())
         for m in metrics:
-            vp, vw = ok[f"{m}/passive"].dropna(), ok[f"{m}/without"].dropna()
-            vf = ok["peak_acc2_cm_s2/frontier"].dropna() if m == "peak_acc2_cm_s2" else pd.Series(dtype=float)
-            out.append({**base, "metric": m, "n": int(ok[m].notna().sum()), "failed": n_failed,
-                        "median": float(ok[m].median()) if len(ok) else np.nan,
-                        "max": float(ok[m].max()) if len(ok) else np.nan,
-                        "median_vs_passive": float(vp.median()) if len(vp) else np.nan,
-                        "worst_vs_passive": float(vp.max()) if len(vp) else np.nan,
-                        "median_vs_without": float(vw.median()) if len(vw) else np.nan,
-                        "worst_vs_without": float(vw.max()) if len(vw) else np.nan,
-                        "median_vs_frontier": float(vf.median()) if len(vf) else np.nan,
-                        "better_than_frontier": float((vf < 1.0).mean()) if len(vf) else np.nan})
+            v = _present(columns[m][at])
+            vp, vw = _present(columns[f"{m}/passive"][at]), _present(columns[f"{m}/without"][at])
+            vf = _present(columns["peak_acc2_cm_s2/frontier"][at]) if m == "peak_acc2_cm_s2" else v[:0]
+            out.append({**base, "metric": m, "n": int(v.size), "failed": n_failed,
+                        "median": _median(v), "max": _max(v),
+                        "median_vs_passive": _median(vp), "worst_vs_passive": _max(vp),
+                        "median_vs_without": _median(vw), "worst_vs_without": _max(vw),
+                        "median_vs_frontier": _median(vf),
+                        "better_than_frontier": float((vf < 1.0).mean()) if vf.size else np.nan})
     table = pd.DataFrame(out)
     if table.empty:
         return table
@@ -153,6 +158,19 @@ def summarise(rows: pd.DataFrame, metrics: list[str], controllers: list[str], pa
     morder = {m: i for i, m in enumerate(metrics)}
     table["_c"], table["_m"] = table["controller"].map(order), table["metric"].map(morder)
     return table.sort_values(["_m", "_c", *by]).drop(columns=["_c", "_m"]).reset_index(drop=True)
+
+
+def _present(values: np.ndarray) -> np.ndarray:
+    """``values`` without their NaNs (what pandas' reductions skip)."""
+    return values[~np.isnan(values)]
+
+
+def _median(values: np.ndarray) -> float:
+    return float(np.median(values)) if values.size else np.nan
+
+
+def _max(values: np.ndarray) -> float:
+    return float(np.max(values)) if values.size else np.nan
 
 
 def format_summary(table: pd.DataFrame, title: str, passive: str | None, without: str | None) -> str:
