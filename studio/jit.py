@@ -14,6 +14,7 @@ from __future__ import annotations
 import ctypes
 import hashlib
 import os
+import re
 import shutil
 import subprocess
 import tempfile
@@ -25,7 +26,29 @@ import casadi as ca
 import numpy as np
 
 CFLAGS = ("-O2", "-fPIC", "-shared")
+#: flags of the roll-outs: -O3 lets gcc vectorise the statistics and schedule the long
+#: straight-line sample function; -fno-semantic-interposition lets it inline the sample function
+#: into the driver; -fno-math-errno only drops errno (sqrt inline), the same numbers; no
+#: -march=native, so that a shared cache serves any x86-64, and no -ffast-math
+BATCH_CFLAGS = ("-O3", "-fPIC", "-shared", "-fno-semantic-interposition", "-fno-math-errno", "-pthread")
 _loaded: dict[str, object] = {}
+
+#: part of every cache key: bump when the emitted C changes without the Function changing
+KERNEL_VERSION = "2"
+
+#: CasADi's scalar helpers as it emits them (global functions, ``fmin``/``fmax`` calls into libm)
+_HELPER = re.compile(r"^(casadi_real|casadi_int|void) (casadi_\w+)\(", re.M)
+
+
+def _inlined_helpers(src: str) -> str:
+    """CasADi's C with its helpers ``static inline`` (a global function in a shared library is
+    called through the PLT and never inlined) and ``fmin``/``fmax`` written out with the same
+    result as glibc's (``minsd``/``maxsd``, the other argument where one is NaN): the same
+    numbers, bit for bit, without a call per operation."""
+    src = _HELPER.sub(r"static inline \1 \2(", src)
+    return (src.replace("return fmin(x, y);", "return (x < y || y != y) ? x : y;")
+            .replace("return fmax(x, y);", "return (x > y || y != y) ? x : y;"))
+
 
 #: the work buffers of one FN evaluation (host-side drivers: allocated once per call)
 _WORK_BUFFERS = r"""  casadi_int sz_arg, sz_res, sz_iw, sz_w;
@@ -59,40 +82,77 @@ int studio_rollout(const casadi_real* carry0, const casadi_real* U, const casadi
 
 _BATCH_DRIVER = r"""
 #include <math.h>
+#include <pthread.h>
 #include <stdlib.h>
 #include <string.h>
 /* Roll FN over many cases in one call. Case c starts from carry0[c*NC], reads the samples
    offsets[c] .. offsets[c+1]-1 of U (NU each) and its parameters P[c*NP]; per output channel j
    it keeps stats[c*3*NO + j] = max |out_j| (NaN once a NaN appears), [NO + j] = sum out_j,
-   [2*NO + j] = sum out_j^2, and its final carry in carry_end[c*NC]. */
-int studio_batch(long long n_cases, const long long* offsets, const casadi_real* carry0, const casadi_real* U,
-                 const casadi_real* P, casadi_real* stats, casadi_real* carry_end) {
+   [2*NO + j] = sum out_j^2, and its final carry in carry_end[c*NC]. n_threads threads take the
+   cases one at a time (each case is computed by one thread alone: the same numbers for any
+   number of threads). */
+typedef struct {
+  long long n_cases;
+  const long long* offsets;
+  const casadi_real *carry0, *U, *P;
+  casadi_real *stats, *carry_end;
+  long long next;
+  int flag;
+} studio_job;
+
+static void* studio_worker(void* job_) {
+  studio_job* job = (studio_job*) job_;
 """ + _WORK_BUFFERS + r"""  casadi_real* a = (casadi_real*) malloc(sizeof(casadi_real) * (NC > 0 ? NC : 1));
   casadi_real* b = (casadi_real*) malloc(sizeof(casadi_real) * (NC > 0 ? NC : 1));
   casadi_real out[NO > 0 ? NO : 1];
-  int flag = 0;
-  for (long long c = 0; c < n_cases && !flag; ++c) {
+  for (;;) {
+    long long c = __atomic_fetch_add(&job->next, 1, __ATOMIC_RELAXED);
+    if (c >= job->n_cases || __atomic_load_n(&job->flag, __ATOMIC_RELAXED)) break;
     casadi_real *cur = a, *nxt = b, *tmp;
-    casadi_real *pk = stats + c * 3 * NO, *sm = pk + NO, *sq = sm + NO;
-    memcpy(cur, carry0 + c * NC, sizeof(casadi_real) * NC);
+    casadi_real *pk = job->stats + c * 3 * NO, *sm = pk + NO, *sq = sm + NO;
+    int failed = 0;
+    memcpy(cur, job->carry0 + c * NC, sizeof(casadi_real) * NC);
     for (int j = 0; j < NO; ++j) { pk[j] = 0; sm[j] = 0; sq[j] = 0; }
-    for (long long k = offsets[c]; k < offsets[c + 1]; ++k) {
-      arg[0] = cur; arg[1] = U + k * NU; arg[2] = P + c * NP;
+    for (long long k = job->offsets[c]; k < job->offsets[c + 1]; ++k) {
+      arg[0] = cur; arg[1] = job->U + k * NU; arg[2] = job->P + c * NP;
       res[0] = nxt; res[1] = out;
-      if (FN(arg, res, iw, w, 0)) { flag = 1; break; }
+      if (FN(arg, res, iw, w, 0)) { failed = 1; break; }
       for (int j = 0; j < NO; ++j) {
-        casadi_real v = out[j], m = fabs(v);
-        if (m > pk[j] || m != m) pk[j] = m;
+        casadi_real v = out[j], m = fabs(v), p = pk[j];
+        pk[j] = (m > p || m != m) ? m : p;   /* branch-free: vectorises */
         sm[j] += v; sq[j] += v * v;
       }
       tmp = cur; cur = nxt; nxt = tmp;
     }
-    memcpy(carry_end + c * NC, cur, sizeof(casadi_real) * NC);
+    if (failed) { __atomic_store_n(&job->flag, 1, __ATOMIC_RELAXED); break; }
+    memcpy(job->carry_end + c * NC, cur, sizeof(casadi_real) * NC);
   }
   free(arg); free(res); free(iw); free(w); free(a); free(b);
-  return flag;
+  return 0;
+}
+
+int studio_batch_threads(long long n_cases, const long long* offsets, const casadi_real* carry0, const casadi_real* U,
+                         const casadi_real* P, casadi_real* stats, casadi_real* carry_end, int n_threads) {
+  studio_job job = {n_cases, offsets, carry0, U, P, stats, carry_end, 0, 0};
+  pthread_t threads[STUDIO_MAX_THREADS];
+  int started = 0;
+  if (n_threads > n_cases) n_threads = (int) n_cases;
+  if (n_threads > STUDIO_MAX_THREADS) n_threads = STUDIO_MAX_THREADS;
+  for (int t = 1; t < n_threads; ++t)
+    if (pthread_create(&threads[started], 0, studio_worker, &job) == 0) ++started;
+  studio_worker(&job);  /* this thread works too; a thread that could not start leaves its share to the others */
+  for (int t = 0; t < started; ++t) pthread_join(threads[t], 0);
+  return job.flag;
+}
+
+int studio_batch(long long n_cases, const long long* offsets, const casadi_real* carry0, const casadi_real* U,
+                 const casadi_real* P, casadi_real* stats, casadi_real* carry_end) {
+  return studio_batch_threads(n_cases, offsets, carry0, U, P, stats, carry_end, 1);
 }
 """
+
+#: the most threads one batched call starts
+MAX_THREADS = 64
 
 
 def cache_dir() -> Path:
@@ -112,7 +172,8 @@ def _build(fun: ca.Function, extra_c: str, tag: str, flags: tuple[str, ...] = CF
     cc = c_compiler()
     if cc is None:
         return None
-    key = hashlib.sha256((fun.serialize() + extra_c + " ".join(flags) + cc + ca.__version__).encode()).hexdigest()[:20]
+    key = hashlib.sha256((fun.serialize() + extra_c + " ".join(flags) + cc + ca.__version__
+                          + KERNEL_VERSION).encode()).hexdigest()[:20]
     lib = cache_dir() / f"{fun.name()}_{tag}_{key}.so"
     if lib.exists():
         return lib
@@ -121,8 +182,7 @@ def _build(fun: ca.Function, extra_c: str, tag: str, flags: tuple[str, ...] = CF
         gen = ca.CodeGenerator(src.name, {"with_header": False})
         gen.add(fun)
         gen.generate(tmp + os.sep)
-        if extra_c:
-            src.write_text(src.read_text() + extra_c)
+        src.write_text(_inlined_helpers(src.read_text()) + extra_c)
         tmp_lib = Path(tmp) / lib.name
         proc = subprocess.run([cc, *flags, str(src), "-o", str(tmp_lib), "-lm"], capture_output=True, text=True)
         if proc.returncode != 0:
@@ -151,7 +211,7 @@ def rollout(fun: ca.Function) -> Callable[[np.ndarray, np.ndarray, np.ndarray], 
     nc, nu, no = fun.size1_in(0), fun.size1_in(1), fun.size1_out(1)
     name = fun.name()
     driver = _DRIVER.replace("FN", name).replace("NC", str(nc)).replace("NU", str(nu)).replace("NO", str(no))
-    lib = _build(fun, driver, "roll")
+    lib = _build(fun, driver, "roll", BATCH_CFLAGS)
     if lib is None:
         warnings.warn("no C compiler found: the closed loop runs in CasADi's virtual machine (slower)",
                       RuntimeWarning, stacklevel=2)
@@ -187,28 +247,25 @@ def rollout(fun: ca.Function) -> Callable[[np.ndarray, np.ndarray, np.ndarray], 
     return run
 
 
-#: flags of the batched roll-out: -O3 lets gcc vectorise the statistics and schedule the long
-#: straight-line sample function; no -march=native, so that a shared cache serves any x86-64
-BATCH_CFLAGS = ("-O3", "-fPIC", "-shared")
-
-
 def batch_rollout(fun: ca.Function) -> Callable:
     """A fast roll-out of a sample function ``(carry, u, p) -> (carry_next, out)`` over many cases
     in one call: ``run(offsets, carry0[n x nc], U[N_total x nu], P[n x np]) -> (stats[n x 3 x no],
     carry_end[n x nc])`` with, per case and output channel, ``max |out|``, ``sum out`` and
     ``sum out^2`` over the case's samples ``offsets[c]:offsets[c+1]`` (no time histories are
-    kept). Compiled C driver; ``mapaccum`` per case without a compiler."""
+    kept). Compiled C driver, ``run(..., threads=n)`` with ``n`` threads inside the call taking
+    the cases one at a time (the same numbers for any ``n``); ``mapaccum`` per case without a
+    compiler."""
     nc, nu, npar, no = fun.size1_in(0), fun.size1_in(1), fun.size1_in(2), fun.size1_out(1)
     name = fun.name()
     driver = (_BATCH_DRIVER.replace("FN", name).replace("NC", str(nc)).replace("NU", str(nu))
-              .replace("NO", str(no)).replace("NP", str(npar)))
+              .replace("NO", str(no)).replace("NP", str(npar)).replace("STUDIO_MAX_THREADS", str(MAX_THREADS)))
     lib = _build(fun, driver, "batch", BATCH_CFLAGS)
 
     if lib is None:
         warnings.warn("no C compiler found: the closed loop runs in CasADi's virtual machine (slower)",
                       RuntimeWarning, stacklevel=2)
 
-        def vm(offsets, carry0, U, P):
+        def vm(offsets, carry0, U, P, threads: int = 1):
             n = len(offsets) - 1
             stats, ends = np.empty((n, 3, no)), np.empty((n, nc))
             for c in range(n):
@@ -224,13 +281,14 @@ def batch_rollout(fun: ca.Function) -> Callable:
     key = str(lib)
     if key not in _loaded:
         dll = ctypes.CDLL(key)
-        dll.studio_batch.restype = ctypes.c_int
+        dll.studio_batch_threads.restype = ctypes.c_int
         ptr = ctypes.POINTER(ctypes.c_double)
-        dll.studio_batch.argtypes = [ctypes.c_longlong, ctypes.POINTER(ctypes.c_longlong), ptr, ptr, ptr, ptr, ptr]
+        dll.studio_batch_threads.argtypes = [ctypes.c_longlong, ctypes.POINTER(ctypes.c_longlong), ptr, ptr, ptr, ptr,
+                                             ptr, ctypes.c_int]
         _loaded[key] = dll
     dll = _loaded[key]
 
-    def run(offsets, carry0, U, P):
+    def run(offsets, carry0, U, P, threads: int = 1):
         off = np.ascontiguousarray(offsets, dtype=np.int64)
         n = off.size - 1
         c0 = np.ascontiguousarray(np.reshape(carry0, (n, nc)), dtype=float)
@@ -240,8 +298,8 @@ def batch_rollout(fun: ca.Function) -> Callable:
             raise ValueError(f"{name}: U is {Uc.shape}, expected ({int(off[-1])}, {nu})")
         stats, ends = np.empty((n, 3, no)), np.empty((n, nc))
         ptr_ = lambda a: a.ctypes.data_as(ctypes.POINTER(ctypes.c_double))  # noqa: E731
-        if dll.studio_batch(n, off.ctypes.data_as(ctypes.POINTER(ctypes.c_longlong)), ptr_(c0), ptr_(Uc), ptr_(Pc),
-                            ptr_(stats), ptr_(ends)):
+        if dll.studio_batch_threads(n, off.ctypes.data_as(ctypes.POINTER(ctypes.c_longlong)), ptr_(c0), ptr_(Uc),
+                                    ptr_(Pc), ptr_(stats), ptr_(ends), int(max(1, min(threads, MAX_THREADS)))):
             raise RuntimeError(f"{name}: evaluation failed in the compiled batch roll-out")
         return stats, ends
 

@@ -20,6 +20,7 @@ come from :func:`studio.metrics.case_metrics_from_summaries`, the same definitio
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
@@ -123,8 +124,21 @@ def _inputs(motion: "GroundMotion", dt: float, sensors: SensorModel, noise_seed:
     return U
 
 
+def default_threads() -> int:
+    """Threads per batched call: ``$STUDIO_THREADS`` (default 1: studies and tunings already run
+    one worker per core)."""
+    text = os.environ.get("STUDIO_THREADS", "1")
+    try:
+        n = int(text)
+    except ValueError:
+        raise StudioInputError(f"STUDIO_THREADS={text!r} is not a whole number of threads") from None
+    if n < 1:
+        raise StudioInputError(f"STUDIO_THREADS={text!r}: at least 1 thread")
+    return n
+
+
 def simulate_batch(problem: Problem, cases: list[BatchCase], substeps: int | None = None,
-                   per_floor: bool = False) -> list[dict]:
+                   per_floor: bool = False, threads: int | None = None) -> list[dict]:
     """The metrics (:data:`studio.metrics.METRICS`) of every case, in order, each with
     ``samples``, ``controller_faults`` (samples whose command was not finite) and
     ``damper_peak_disp_m`` (each damper's peak displacement, m) beside them,
@@ -134,23 +148,43 @@ def simulate_batch(problem: Problem, cases: list[BatchCase], substeps: int | Non
     Cases whose controller is not a :class:`~studio.controllers.base.CasadiController` (Python
     controllers, generated C) cannot be compiled into the loop: a :class:`StudioInputError`
     says so (run them with :func:`studio.simulation.simulate`).
+
+    ``threads``: threads inside each compiled call (default :func:`default_threads`); each case
+    is computed by one thread, so the numbers do not depend on it.
     """
+    threads = default_threads() if threads is None else int(threads)
+    if threads < 1:
+        raise StudioInputError(f"simulate_batch: threads={threads}, at least 1")
     sensors = SensorModel(problem.sensors)
     dt = problem.sensors.dt
     substeps = substeps or problem.simulation.substeps
     groups: dict[int, list[int]] = {}
     prepared = []
+    # per call: the problem's own plants (with and without dampers), each plant checked and its
+    # numbers taken once, each controller's twin made once (thousands of cases share a few)
+    nominal: dict[bool, CoupledPlant] = {}
+    plants: dict[int, tuple] = {}
+    twins: dict[int, Controller] = {}
     for i, case in enumerate(cases):
-        ctl = parametric(case.controller)
+        if id(case.controller) not in twins:
+            twins[id(case.controller)] = parametric(case.controller)
+        ctl = twins[id(case.controller)]
         if not isinstance(ctl, CasadiController):
             raise StudioInputError(f"simulate_batch: controller {case.controller.name!r} is not compiled into the "
                                    "loop (a Python or generated-C controller); simulate it with studio.simulate")
         _check_commands(ctl, problem.n_dampers)
-        plant = case.plant if case.plant is not None else build_plant(problem, damper=ctl.damper)
-        if plant.n_v != problem.n_dampers:
-            raise StudioInputError(f"simulate_batch: the plant has {plant.n_v} damper(s), the problem "
-                                   f"{problem.n_dampers}")
-        check_resolved(plant, problem.sensors.sample_rate_hz, plant.substeps_for(substeps), problem.source)
+        if case.plant is not None:
+            plant = case.plant
+        else:
+            if ctl.damper not in nominal:
+                nominal[ctl.damper] = build_plant(problem, damper=ctl.damper)
+            plant = nominal[ctl.damper]
+        if id(plant) not in plants:
+            if plant.n_v != problem.n_dampers:
+                raise StudioInputError(f"simulate_batch: the plant has {plant.n_v} damper(s), the problem "
+                                       f"{problem.n_dampers}")
+            check_resolved(plant, problem.sensors.sample_rate_hz, plant.substeps_for(substeps), problem.source)
+            plants[id(plant)] = (plant.initial_state(), plant.parameter_vector())
         run = _loop(problem, plant, sensors, ctl, dt, substeps)
         groups.setdefault(id(run), []).append(i)
         prepared.append((ctl, plant, run))
@@ -162,14 +196,13 @@ def simulate_batch(problem: Problem, cases: list[BatchCase], substeps: int | Non
         run = prepared[idx[0]][2]
         Us = [_inputs(cases[i].motion, dt, sensors, cases[i].noise_seed) for i in idx]
         offsets = np.concatenate([[0], np.cumsum([U.shape[0] for U in Us])])
-        carry0 = np.stack([np.concatenate([p.initial_state(), s0, c.x0, np.zeros(p.n_v)])
+        carry0 = np.stack([np.concatenate([plants[id(p)][0], s0, c.x0, np.zeros(p.n_v)])
                            for c, p, _ in (prepared[i] for i in idx)])
-        P = np.stack([np.concatenate([p.parameter_vector(), getattr(c, "parameters", np.zeros(0))])
+        P = np.stack([np.concatenate([plants[id(p)][1], getattr(c, "parameters", np.zeros(0))])
                       for c, p, _ in (prepared[i] for i in idx)])
-        stats, _ = run(offsets, carry0, np.concatenate(Us), P)
+        stats, _ = run(offsets, carry0, np.concatenate(Us), P, threads=threads)
+        names = summary_names(prepared[idx[0]][1], dampers)  # one loop: one plant structure
         for j, i in enumerate(idx):
-            plant = prepared[i][1]
-            names = summary_names(plant, dampers)
             summ = {nm: stats[j][:, k] for k, nm in enumerate(names)}
             with np.errstate(over="ignore", invalid="ignore"):
                 metrics, per = case_metrics_from_summaries(summ, Us[j].shape[0], dt, Us[j][:, 0], st.levels,
