@@ -1,6 +1,7 @@
 """Batched roll-outs (studio.simulation.batch): the same closed loop as simulate(), case by case,
 for every controller family, plant variant and sensor noise; parametric twins equal the originals."""
 
+import casadi as ca
 import numpy as np
 import pytest
 
@@ -160,3 +161,93 @@ def test_two_dampers_batch_as_one_case_at_a_time():
         _close(g, ref, rtol=1e-9)
         _close_floors(g, ref, rtol=1e-9)
     assert got[0]["per_damper"]["peak_voltage_v"] == [1.0, 5.0]
+
+
+def _batch_inputs(problem, motions, plants, controller, rng):
+    """offsets, carry0, U, P of the summarised LPV loop for cases of different lengths and plants
+    (one case without samples, one whose record turns NaN half way)."""
+    from studio.models.sensors import SensorModel
+    from studio.simulation.batch import _inputs
+
+    sensors = SensorModel(problem.sensors)
+    dt = problem.sensors.dt
+    Us, c0, P = [], [], []
+    for j in range(7):
+        plant, m = plants[j % len(plants)], motions[j % len(motions)]
+        U = _inputs(m, dt, sensors, noise_seed=j)[: [None, 0, 777, None, 1500, None, 2001][j]]
+        if j == 5:
+            U = U.copy()
+            U[U.shape[0] // 2:, 0] = np.nan
+        Us.append(U)
+        c0.append(np.concatenate([plant.initial_state(), sensors.initial_state(), controller.x0, np.zeros(1)]))
+        P.append(np.concatenate([plant.parameter_vector(), controller.parameters]))
+    offsets = np.concatenate([[0], np.cumsum([U.shape[0] for U in Us])])
+    return offsets, np.stack(c0), np.concatenate(Us), np.stack(P)
+
+
+def test_lane_kernel_is_the_scalar_kernel_bit_for_bit(problem, motions, lpv):
+    """The lane kernel (cases side by side) against CasADi's own C one case at a time: the same
+    statistics and final carries, exactly, for any number of threads, cases of any length
+    (none, NaN part way), plant variants and LPV tables."""
+    from studio import jit
+    from studio.models.sensors import SensorModel
+    from studio.simulation.batch import _summarised
+    from studio.simulation.simulate import _sample_function
+
+    twin = parametric(lpv)
+    nominal = build_plant(problem)
+    plants = [nominal, variant_plant(problem, PlantVariant((1.2, 1.0, 0.8), (0.9, 1.1, 1.0), (("f_a", 1.3),)))]
+    F = _sample_function(nominal, SensorModel(problem.sensors), twin, problem.sensors.dt,
+                         problem.simulation.substeps, problem.v_max)
+    G = _summarised(F, nominal, problem)
+    assert jit._lane_kernel(jit.shared_subexpressions(G)) is not None  # this loop runs in lanes
+    args = _batch_inputs(problem, motions, plants, twin, np.random.default_rng(1))
+    ref_stats, ref_end = jit.batch_rollout(G, lanes=False)(*args)
+    lanes = jit.batch_rollout(G)
+    for threads in (1, 2, 3):
+        stats, end = lanes(*args, threads=threads)
+        assert np.array_equal(stats, ref_stats, equal_nan=True), threads
+        assert np.array_equal(end, ref_end, equal_nan=True), threads
+    # the NaN record: NaN peaks from then on; the others finite
+    assert np.isnan(ref_stats[5, 0, 0]) and not np.isnan(ref_stats[4]).any()
+    assert np.all(ref_stats[1] == 0) and np.array_equal(ref_end[1], args[1][1])  # no samples: no change
+
+
+@pytest.mark.parametrize("lookup", ["binary", "linear"])
+def test_lane_look_up_is_casadis_interpolant(lookup):
+    """The lane kernel's table look-up against CasADi's linear interpolant: grid points, midpoints,
+    beyond both ends, repeated values, NaN; the same numbers exactly."""
+    from studio import jit
+
+    g, m = 9, 3
+    x = ca.SX.sym("x", 1)
+    u = ca.SX.sym("u", 1)
+    theta = ca.SX.sym("theta", g + g * m + 1)
+    lut = ca.interpolant("lut", "linear", [g], m, {"lookup_mode": [lookup]})
+    y = lut(u * theta[-1], theta[:g], theta[g:g + g * m])
+    f = ca.Function("lut_sample", [x, u, theta], [x + ca.sum1(y), y])
+    assert jit._lane_kernel(f) is not None
+    rng = np.random.default_rng(3)
+    grid = np.cumsum(rng.uniform(0.1, 1.0, g)) - 2.0
+    points = np.concatenate([grid, 0.5 * (grid[1:] + grid[:-1]), [grid[0] - 1, grid[-1] + 1, np.nan, 0.0, -0.0],
+                             rng.uniform(grid[0] - 0.5, grid[-1] + 0.5, 40)])
+    cases = 5
+    U = np.tile(points, cases)[:, None]
+    offsets = np.arange(cases + 1) * points.size
+    P = np.stack([np.concatenate([grid, rng.standard_normal(g * m), [1.0 + c]]) for c in range(cases)])
+    carry0 = np.zeros((cases, 1))
+    ref = jit.batch_rollout(f, lanes=False)(offsets, carry0, U, P)
+    got = jit.batch_rollout(f)(offsets, carry0, U, P, threads=2)
+    for a, b in zip(got, ref):
+        assert np.array_equal(a, b, equal_nan=True)
+
+
+def test_lane_kernel_falls_back_for_operations_it_does_not_emit():
+    from studio import jit
+
+    x, u, theta = ca.SX.sym("x", 1), ca.SX.sym("u", 1), ca.SX.sym("theta", 1)
+    f = ca.Function("atanh_sample", [x, u, theta], [x + ca.arctanh(u * theta), x])
+    assert jit._lane_kernel(f) is None
+    run = jit.batch_rollout(f)  # one case at a time through CasADi's C
+    stats, end = run(np.array([0, 3]), np.zeros((1, 1)), np.full((3, 1), 0.5), np.ones((1, 1)))
+    assert end[0, 0] == pytest.approx(3 * np.arctanh(0.5), rel=1e-15)

@@ -71,7 +71,9 @@ def lpv_family_step(n_states: int, n_grid: int, n_inputs: int = N_INPUTS) -> ca.
         r = ca.if_else(mirrored > 0, ca.fabs(rho), rho)
         flat = lut(ca.fmin(ca.fmax(r, r_lo), r_hi), grid, table)
         flip = (rho < 0) * (mirrored > 0)
-        flat = ca.vertcat(*[ca.if_else(flip * (signs[i] < 0), -flat[i], flat[i]) for i in range(m)])
+        # the factor 1 + flip (s - 1) is 1 or s exactly, and x * (-1) is -x: the original's
+        # numbers in four operations an entry
+        flat = ca.vertcat(*[flat[i] * (1 + flip * (signs[i] - 1)) for i in range(m)])
         parts, k = [], 0
         for rows, cols in ((n, n), (n, 1), (1, n), (1, 1), (n, 1)):
             parts.append(ca.reshape(flat[k:k + rows * cols], rows, cols))
