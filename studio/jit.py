@@ -51,7 +51,7 @@ LANE_CFLAGS = BATCH_CFLAGS + (("-mavx2",) if "avx2" in _cpu_flags() else ())
 _loaded: dict[str, object] = {}
 
 #: part of every cache key: bump when the emitted C changes without the Function changing
-KERNEL_VERSION = "2"
+KERNEL_VERSION = "3"
 
 #: CasADi's scalar helpers as it emits them (global functions, ``fmin``/``fmax`` calls into libm)
 _HELPER = re.compile(r"^(casadi_real|casadi_int|void) (casadi_\w+)\(", re.M)
@@ -102,8 +102,8 @@ _BATCH_DRIVER = r"""
 #include <pthread.h>
 #include <stdlib.h>
 #include <string.h>
-/* Roll FN over many cases in one call. Case c starts from carry0[c*NC], reads the samples
-   offsets[c] .. offsets[c+1]-1 of U (NU each) and its parameters P[c*NP]; per output channel j
+/* Roll FN over many cases in one call. Case c starts from carry0[c*NC], reads its
+   offsets[c+1] - offsets[c] samples from U[c] (NU each, one row a sample) and its parameters P[c*NP]; per output channel j
    it keeps stats[c*3*NO + j] = max |out_j| (NaN once a NaN appears), [NO + j] = sum out_j,
    [2*NO + j] = sum out_j^2, and its final carry in carry_end[c*NC]. n_threads threads take the
    cases one at a time (each case is computed by one thread alone: the same numbers for any
@@ -111,7 +111,7 @@ _BATCH_DRIVER = r"""
 typedef struct {
   long long n_cases;
   const long long* offsets;
-  const casadi_real *carry0, *U, *P;
+  const casadi_real *carry0, *const *U, *P;
   casadi_real *stats, *carry_end;
   long long next;
   int flag;
@@ -131,7 +131,7 @@ static void* studio_worker(void* job_) {
     memcpy(cur, job->carry0 + c * NC, sizeof(casadi_real) * NC);
     for (int j = 0; j < NO; ++j) { pk[j] = 0; sm[j] = 0; sq[j] = 0; }
     for (long long k = job->offsets[c]; k < job->offsets[c + 1]; ++k) {
-      arg[0] = cur; arg[1] = job->U + k * NU; arg[2] = job->P + c * NP;
+      arg[0] = cur; arg[1] = job->U[c] + (k - job->offsets[c]) * NU; arg[2] = job->P + c * NP;
       res[0] = nxt; res[1] = out;
       if (FN(arg, res, iw, w, 0)) { failed = 1; break; }
       for (int j = 0; j < NO; ++j) {
@@ -148,8 +148,9 @@ static void* studio_worker(void* job_) {
   return 0;
 }
 
-int studio_batch_threads(long long n_cases, const long long* offsets, const casadi_real* carry0, const casadi_real* U,
-                         const casadi_real* P, casadi_real* stats, casadi_real* carry_end, int n_threads) {
+int studio_batch_threads(long long n_cases, const long long* offsets, const casadi_real* carry0,
+                         const casadi_real* const* U, const casadi_real* P, casadi_real* stats, casadi_real* carry_end,
+                         int n_threads) {
   studio_job job = {n_cases, offsets, carry0, U, P, stats, carry_end, 0, 0};
   pthread_t threads[STUDIO_MAX_THREADS];
   int started = 0;
@@ -162,7 +163,7 @@ int studio_batch_threads(long long n_cases, const long long* offsets, const casa
   return job.flag;
 }
 
-int studio_batch(long long n_cases, const long long* offsets, const casadi_real* carry0, const casadi_real* U,
+int studio_batch(long long n_cases, const long long* offsets, const casadi_real* carry0, const casadi_real* const* U,
                  const casadi_real* P, casadi_real* stats, casadi_real* carry_end) {
   return studio_batch_threads(n_cases, offsets, carry0, U, P, stats, carry_end, 1);
 }
@@ -280,9 +281,29 @@ def rollout(fun: ca.Function) -> Callable[[np.ndarray, np.ndarray, np.ndarray], 
     return run
 
 
+def _case_inputs(name: str, offsets: np.ndarray, U, nu: int) -> list[np.ndarray]:
+    """Each case's input rows as a C-contiguous float array: ``U`` is one array of all the
+    cases' rows (``offsets`` cut it) or a list with one array per case (no copy then)."""
+    n = offsets.size - 1
+    if isinstance(U, (list, tuple)):
+        if len(U) != n:
+            raise ValueError(f"{name}: {len(U)} input arrays for {n} cases")
+        parts = [np.ascontiguousarray(u, dtype=float) for u in U]
+    else:
+        Uc = np.ascontiguousarray(U, dtype=float)
+        if Uc.shape != (int(offsets[-1]), nu):
+            raise ValueError(f"{name}: U is {Uc.shape}, expected ({int(offsets[-1])}, {nu})")
+        parts = [Uc[offsets[c]:offsets[c + 1]] for c in range(n)]
+    for c, u in enumerate(parts):
+        if u.shape != (int(offsets[c + 1] - offsets[c]), nu):
+            raise ValueError(f"{name}: case {c} has inputs {u.shape}, expected ({int(offsets[c + 1] - offsets[c])}, {nu})")
+    return parts
+
+
 def batch_rollout(fun: ca.Function, lanes: bool = True) -> Callable:
     """A fast roll-out of a sample function ``(carry, u, p) -> (carry_next, out)`` over many cases
-    in one call: ``run(offsets, carry0[n x nc], U[N_total x nu], P[n x np]) -> (stats[n x 3 x no],
+    in one call: ``run(offsets, carry0[n x nc], U[N_total x nu] (or a list of the cases' U), P[n x np])
+    -> (stats[n x 3 x no],
     carry_end[n x nc])`` with, per case and output channel, ``max |out|``, ``sum out`` and
     ``sum out^2`` over the case's samples ``offsets[c]:offsets[c+1]`` (no time histories are
     kept). Compiled C driver, ``run(..., threads=n)`` with ``n`` threads inside the call taking
@@ -311,11 +332,13 @@ def batch_rollout(fun: ca.Function, lanes: bool = True) -> Callable:
                       RuntimeWarning, stacklevel=2)
 
         def vm(offsets, carry0, U, P, threads: int = 1):
-            n = len(offsets) - 1
+            off = np.asarray(offsets, dtype=np.int64)
+            n = off.size - 1
+            parts = _case_inputs(name, off, U, nu)
             stats, ends = np.empty((n, 3, no)), np.empty((n, nc))
             for c in range(n):
-                k0, k1 = int(offsets[c]), int(offsets[c + 1])
-                carries, outs = fun.mapaccum("rollout", k1 - k0)(carry0[c], U[k0:k1].T,
+                k0, k1 = int(off[c]), int(off[c + 1])
+                carries, outs = fun.mapaccum("rollout", k1 - k0)(carry0[c], parts[c].T,
                                                                  np.repeat(np.reshape(P[c], (-1, 1)), k1 - k0, axis=1))
                 outs = np.asarray(outs)
                 stats[c] = [np.max(np.abs(outs), axis=1), outs.sum(axis=1), np.square(outs).sum(axis=1)]
@@ -328,8 +351,8 @@ def batch_rollout(fun: ca.Function, lanes: bool = True) -> Callable:
         dll = ctypes.CDLL(key)
         dll.studio_batch_threads.restype = ctypes.c_int
         ptr = ctypes.POINTER(ctypes.c_double)
-        dll.studio_batch_threads.argtypes = [ctypes.c_longlong, ctypes.POINTER(ctypes.c_longlong), ptr, ptr, ptr, ptr,
-                                             ptr, ctypes.c_int]
+        dll.studio_batch_threads.argtypes = [ctypes.c_longlong, ctypes.POINTER(ctypes.c_longlong), ptr,
+                                             ctypes.POINTER(ctypes.c_void_p), ptr, ptr, ptr, ctypes.c_int]
         _loaded[key] = dll
     dll = _loaded[key]
 
@@ -337,13 +360,12 @@ def batch_rollout(fun: ca.Function, lanes: bool = True) -> Callable:
         off = np.ascontiguousarray(offsets, dtype=np.int64)
         n = off.size - 1
         c0 = np.ascontiguousarray(np.reshape(carry0, (n, nc)), dtype=float)
-        Uc = np.ascontiguousarray(U, dtype=float)
         Pc = np.ascontiguousarray(np.reshape(P, (n, npar)), dtype=float)
-        if Uc.shape != (int(off[-1]), nu):
-            raise ValueError(f"{name}: U is {Uc.shape}, expected ({int(off[-1])}, {nu})")
+        parts = _case_inputs(name, off, U, nu)
+        rows = (ctypes.c_void_p * max(n, 1))(*[a.ctypes.data for a in parts])
         stats, ends = np.empty((n, 3, no)), np.empty((n, nc))
         ptr_ = lambda a: a.ctypes.data_as(ctypes.POINTER(ctypes.c_double))  # noqa: E731
-        if dll.studio_batch_threads(n, off.ctypes.data_as(ctypes.POINTER(ctypes.c_longlong)), ptr_(c0), ptr_(Uc),
+        if dll.studio_batch_threads(n, off.ctypes.data_as(ctypes.POINTER(ctypes.c_longlong)), ptr_(c0), rows,
                                     ptr_(Pc), ptr_(stats), ptr_(ends), int(max(1, min(threads, MAX_THREADS)))):
             raise RuntimeError(f"{name}: evaluation failed in the compiled batch roll-out")
         return stats, ends
@@ -516,7 +538,7 @@ _LANE_DRIVER = r"""
 typedef struct {
   long long n_cases;
   const long long* offsets;
-  const casadi_real *carry0, *U, *P;
+  const casadi_real *carry0, *const *U, *P;
   casadi_real *stats, *carry_end;
   long long next;
   int flag;
@@ -573,7 +595,8 @@ static void* studio_worker(void* job_) {
           s->copy_of[l] = donor;
         }
       }
-      const casadi_real* row = job->U + (s->live[l] ? s->k[l] : s->k[donor]) * NU;
+      int from = s->live[l] ? l : donor;
+      const casadi_real* row = job->U[s->c[from]] + (s->k[from] - job->offsets[s->c[from]]) * NU;
       for (int j = 0; j < NU; ++j) s->u[j][l] = row[j];
     }
     studio_lanes((const casadi_real (*)[LANES]) s->x, (const casadi_real (*)[LANES]) s->u,
@@ -596,8 +619,9 @@ static void* studio_worker(void* job_) {
   return 0;
 }
 
-int studio_batch_threads(long long n_cases, const long long* offsets, const casadi_real* carry0, const casadi_real* U,
-                         const casadi_real* P, casadi_real* stats, casadi_real* carry_end, int n_threads) {
+int studio_batch_threads(long long n_cases, const long long* offsets, const casadi_real* carry0,
+                         const casadi_real* const* U, const casadi_real* P, casadi_real* stats, casadi_real* carry_end,
+                         int n_threads) {
   studio_job job = {n_cases, offsets, carry0, U, P, stats, carry_end, 0, 0};
   pthread_t threads[STUDIO_MAX_THREADS];
   int started = 0;
@@ -611,7 +635,7 @@ int studio_batch_threads(long long n_cases, const long long* offsets, const casa
   return job.flag;
 }
 
-int studio_batch(long long n_cases, const long long* offsets, const casadi_real* carry0, const casadi_real* U,
+int studio_batch(long long n_cases, const long long* offsets, const casadi_real* carry0, const casadi_real* const* U,
                  const casadi_real* P, casadi_real* stats, casadi_real* carry_end) {
   return studio_batch_threads(n_cases, offsets, carry0, U, P, stats, carry_end, 1);
 }

@@ -200,7 +200,7 @@ def simulate_batch(problem: Problem, cases: list[BatchCase], substeps: int | Non
                            for c, p, _ in (prepared[i] for i in idx)])
         P = np.stack([np.concatenate([plants[id(p)][1], getattr(c, "parameters", np.zeros(0))])
                       for c, p, _ in (prepared[i] for i in idx)])
-        stats, _ = run(offsets, carry0, np.concatenate(Us), P, threads=threads)
+        stats, _ = run(offsets, carry0, Us, P, threads=threads)  # each case's inputs in place: no copy
         names = summary_names(prepared[idx[0]][1], dampers)  # one loop: one plant structure
         for j, i in enumerate(idx):
             summ = {nm: stats[j][:, k] for k, nm in enumerate(names)}
