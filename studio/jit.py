@@ -186,12 +186,13 @@ def c_compiler() -> str | None:
     return None
 
 
-def _build(fun: ca.Function, extra_c: str, tag: str, flags: tuple[str, ...] = CFLAGS, casadi_c: bool = True) -> Path | None:
+def _build(fun: ca.Function, extra_c: str, tag: str, flags: tuple[str, ...] = CFLAGS, casadi_c: bool = True,
+           inline_helpers: bool = True) -> Path | None:
     cc = c_compiler()
     if cc is None:
         return None
-    key = hashlib.sha256((fun.serialize() + extra_c + " ".join(flags) + cc + ca.__version__
-                          + KERNEL_VERSION).encode()).hexdigest()[:20]
+    key = hashlib.sha256((fun.serialize() + extra_c + " ".join(flags) + cc + ca.__version__ + KERNEL_VERSION
+                          + ("" if inline_helpers else "as-emitted")).encode()).hexdigest()[:20]
     lib = cache_dir() / f"{fun.name()}_{tag}_{key}.so"
     if lib.exists():
         return lib
@@ -201,7 +202,8 @@ def _build(fun: ca.Function, extra_c: str, tag: str, flags: tuple[str, ...] = CF
             gen = ca.CodeGenerator(src.name, {"with_header": False})
             gen.add(fun)
             gen.generate(tmp + os.sep)
-            src.write_text(_inlined_helpers(src.read_text()) + extra_c)
+            text = src.read_text()
+            src.write_text((_inlined_helpers(text) if inline_helpers else text) + extra_c)
         else:
             src.write_text("#include <math.h>\n#define casadi_real double\n" + extra_c)
         tmp_lib = Path(tmp) / lib.name
@@ -370,6 +372,7 @@ def batch_rollout(fun: ca.Function, lanes: bool = True) -> Callable:
             raise RuntimeError(f"{name}: evaluation failed in the compiled batch roll-out")
         return stats, ends
 
+    run.library = key  # the shared library (for benchmarks that count its instructions)
     return run
 
 

@@ -189,12 +189,19 @@ def simulate_batch(problem: Problem, cases: list[BatchCase], substeps: int | Non
         groups.setdefault(id(run), []).append(i)
         prepared.append((ctl, plant, run))
     results: list[dict | None] = [None] * len(cases)
+    inputs: dict[tuple, np.ndarray] = {}
+    for case in cases:
+        key = (id(case.motion), case.noise_seed)
+        if key not in inputs:
+            inputs[key] = _inputs(case.motion, dt, sensors, case.noise_seed)
     s0 = sensors.initial_state()
     st = problem.structure
     dampers = tuple(d.name for d in problem.dampers)
     for idx in groups.values():
         run = prepared[idx[0]][2]
-        Us = [_inputs(cases[i].motion, dt, sensors, cases[i].noise_seed) for i in idx]
+        # cases of one motion and noise seed (the candidates of a tuning, a study's controllers)
+        # read the same input rows
+        Us = [inputs[(id(cases[i].motion), cases[i].noise_seed)] for i in idx]
         offsets = np.concatenate([[0], np.cumsum([U.shape[0] for U in Us])])
         carry0 = np.stack([np.concatenate([plants[id(p)][0], s0, c.x0, np.zeros(p.n_v)])
                            for c, p, _ in (prepared[i] for i in idx)])
