@@ -47,7 +47,7 @@ def _cpu_flags() -> set[str]:
 #: the lane kernels' vector width: 256-bit AVX2 where this CPU has it (the flag is part of the
 #: cache key, so a shared cache never serves it to a CPU without); never -mfma, so no fused
 #: multiply-add: each lane's operations round as the scalar code's do
-LANE_CFLAGS = BATCH_CFLAGS + (("-mavx2",) if "avx2" in _cpu_flags() else ())
+LANE_CFLAGS = BATCH_CFLAGS + ("-ffp-contract=off",) + (("-mavx2",) if "avx2" in _cpu_flags() else ())
 _loaded: dict[str, object] = {}
 
 #: part of every cache key: bump when the emitted C changes without the Function changing
@@ -391,21 +391,49 @@ def batch_rollout(fun: ca.Function, lanes: bool = True) -> Callable:
 #: cases side by side in one lane kernel (two SSE2 vectors of doubles per operation)
 LANES = 4
 
+#: each operation on whole vectors of LANES doubles (GCC/clang vector extensions): comparisons
+#: give all-ones masks, turned into CasADi's 1.0/0.0 or used to select bit for bit
 _BINARY = {ca.OP_ADD: "{0} + {1}", ca.OP_SUB: "{0} - {1}", ca.OP_MUL: "{0} * {1}", ca.OP_DIV: "{0} / {1}",
-           ca.OP_LT: "(casadi_real) ({0} < {1})", ca.OP_LE: "(casadi_real) ({0} <= {1})",
-           ca.OP_EQ: "(casadi_real) ({0} == {1})", ca.OP_NE: "(casadi_real) ({0} != {1})",
-           ca.OP_AND: "(casadi_real) ({0} && {1})", ca.OP_OR: "(casadi_real) ({0} || {1})",
-           ca.OP_IF_ELSE_ZERO: "{0} ? {1} : 0", ca.OP_FMIN: "({0} < {1} || {1} != {1}) ? {0} : {1}",
-           ca.OP_FMAX: "({0} > {1} || {1} != {1}) ? {0} : {1}", ca.OP_POW: "pow({0}, {1})",
-           ca.OP_CONSTPOW: "pow({0}, {1})", ca.OP_ATAN2: "atan2({0}, {1})", ca.OP_COPYSIGN: "copysign({0}, {1})",
-           ca.OP_FMOD: "fmod({0}, {1})", ca.OP_HYPOT: "hypot({0}, {1})"}
-_UNARY = {ca.OP_ASSIGN: "{0}", ca.OP_NEG: "- {0}", ca.OP_TWICE: "2. * {0}", ca.OP_SQ: "{0} * {0}",
-          ca.OP_INV: "1. / {0}", ca.OP_NOT: "(casadi_real) (!{0})", ca.OP_FABS: "fabs({0})",
-          ca.OP_SIGN: "{0} < 0 ? -1 : {0} > 0 ? 1 : {0}", ca.OP_SQRT: "sqrt({0})", ca.OP_EXP: "exp({0})",
-          ca.OP_LOG: "log({0})", ca.OP_SIN: "sin({0})", ca.OP_COS: "cos({0})", ca.OP_TAN: "tan({0})",
-          ca.OP_TANH: "tanh({0})", ca.OP_SINH: "sinh({0})", ca.OP_COSH: "cosh({0})", ca.OP_ATAN: "atan({0})",
-          ca.OP_ASIN: "asin({0})", ca.OP_ACOS: "acos({0})", ca.OP_FLOOR: "floor({0})", ca.OP_CEIL: "ceil({0})",
-          ca.OP_ERF: "erf({0})", ca.OP_EXPM1: "expm1({0})", ca.OP_LOG1P: "log1p({0})"}
+           ca.OP_LT: "SV_BOOL({0} < {1})", ca.OP_LE: "SV_BOOL({0} <= {1})", ca.OP_EQ: "SV_BOOL({0} == {1})",
+           ca.OP_NE: "SV_BOOL({0} != {1})", ca.OP_AND: "SV_BOOL(({0} != SV_ZERO) & ({1} != SV_ZERO))",
+           ca.OP_OR: "SV_BOOL(({0} != SV_ZERO) | ({1} != SV_ZERO))",
+           ca.OP_IF_ELSE_ZERO: "SV_AND({0} != SV_ZERO, {1})",  # a ? b : 0 (NaN is true, as in C)
+           ca.OP_FMIN: "SV_SEL(({0} < {1}) | ({1} != {1}), {0}, {1})",  # glibc's fmin: minsd, NaN-aware
+           ca.OP_FMAX: "SV_SEL(({0} > {1}) | ({1} != {1}), {0}, {1})",
+           ca.OP_POW: "sv2_pow({0}, {1})", ca.OP_CONSTPOW: "sv2_pow({0}, {1})", ca.OP_ATAN2: "sv2_atan2({0}, {1})",
+           ca.OP_COPYSIGN: "sv2_copysign({0}, {1})", ca.OP_FMOD: "sv2_fmod({0}, {1})",
+           ca.OP_HYPOT: "sv2_hypot({0}, {1})"}
+_UNARY = {ca.OP_ASSIGN: "{0}", ca.OP_NEG: "-{0}", ca.OP_TWICE: "SV_TWO * {0}", ca.OP_SQ: "{0} * {0}",
+          ca.OP_INV: "SV_ONE / {0}", ca.OP_NOT: "SV_BOOL({0} == SV_ZERO)",
+          ca.OP_FABS: "((studio_v) ((studio_m) {0} & SV_ABSMASK))",
+          ca.OP_SIGN: "SV_SEL({0} < SV_ZERO, -SV_ONE, SV_SEL({0} > SV_ZERO, SV_ONE, {0}))",
+          **{op: f"sv1_{fn}({{0}})" for op, fn in (
+              (ca.OP_SQRT, "sqrt"), (ca.OP_EXP, "exp"), (ca.OP_LOG, "log"), (ca.OP_SIN, "sin"), (ca.OP_COS, "cos"),
+              (ca.OP_TAN, "tan"), (ca.OP_TANH, "tanh"), (ca.OP_SINH, "sinh"), (ca.OP_COSH, "cosh"),
+              (ca.OP_ATAN, "atan"), (ca.OP_ASIN, "asin"), (ca.OP_ACOS, "acos"), (ca.OP_FLOOR, "floor"),
+              (ca.OP_CEIL, "ceil"), (ca.OP_ERF, "erf"), (ca.OP_EXPM1, "expm1"), (ca.OP_LOG1P, "log1p"))}}
+
+_VECTOR_PRELUDE = r"""
+#include <math.h>
+#include <string.h>
+#define LANES @LANES@
+typedef casadi_real studio_v __attribute__((vector_size(LANES * sizeof(casadi_real))));
+typedef long long studio_m __attribute__((vector_size(LANES * sizeof(casadi_real))));
+static inline studio_v sv_c(casadi_real c) { studio_v r; int l; for (l = 0; l < LANES; ++l) r[l] = c; return r; }
+static inline studio_v sv_load(const casadi_real* p) { studio_v v; memcpy(&v, p, sizeof v); return v; }
+static inline void sv_store(casadi_real* p, studio_v v) { memcpy(p, &v, sizeof v); }
+#define SV_ZERO sv_c(0.)
+#define SV_ONE sv_c(1.)
+#define SV_TWO sv_c(2.)
+#define SV_ABSMASK ((studio_m) sv_c(0.) | 0x7fffffffffffffffLL)
+#define SV_BOOL(m) ((studio_v) ((m) & (studio_m) SV_ONE))
+#define SV_AND(m, a) ((studio_v) ((m) & (studio_m) (a)))
+#define SV_SEL(m, a, b) ((studio_v) (((m) & (studio_m) (a)) | (~(m) & (studio_m) (b))))
+#define SV1(f) static inline studio_v sv1_##f(studio_v a) { \
+    studio_v r; int l; for (l = 0; l < LANES; ++l) r[l] = f(a[l]); return r; }
+#define SV2(f) static inline studio_v sv2_##f(studio_v a, studio_v b) { \
+    studio_v r; int l; for (l = 0; l < LANES; ++l) r[l] = f(a[l], b[l]); return r; }
+"""
 
 
 def _literal(v: float) -> str:
@@ -464,7 +492,6 @@ def _lane_kernel(fun: ca.Function) -> str | None:
             pending[slot] = True
     origin: dict[int, tuple[int, int]] = {}
     lines, slots, n_table = [], set(), 1
-    L = "for (l = 0; l < LANES; ++l) "
     for k in range(n):
         op, i, o = ops[k], ins[k], outs[k]
         if op == ca.OP_INPUT:
@@ -472,21 +499,19 @@ def _lane_kernel(fun: ca.Function) -> str | None:
             if not needed[k]:
                 continue
             slots.add(o[0])
-            src = ("x", "u", "PT")[i[0]]
-            lines.append(f"{L}w{o[0]}[l] = {src}[{i[1]}][l];")
+            lines.append(f"w{o[0]} = sv_load({('x', 'u', 'PT')[i[0]]}[{i[1]}]);")
             continue
         if op == ca.OP_OUTPUT:
-            dst = ("xn", "y")[o[0]]
-            lines.append(f"{L}{dst}[{o[1]}][l] = w{i[0]}[l];")
+            lines.append(f"sv_store({('xn', 'y')[o[0]]}[{o[1]}], w{i[0]});")
         elif op == ca.OP_CONST:
             slots.add(o[0])
-            lines.append(f"{L}w{o[0]}[l] = {_literal(fun.instruction_constant(k))};")
+            lines.append(f"w{o[0]} = sv_c({_literal(fun.instruction_constant(k))});")
         elif op in _BINARY:
             slots.add(o[0])
-            lines.append(f"{L}w{o[0]}[l] = " + _BINARY[op].format(f"w{i[0]}[l]", f"w{i[1]}[l]") + ";")
+            lines.append(f"w{o[0]} = " + _BINARY[op].format(f"w{i[0]}", f"w{i[1]}") + ";")
         elif op in _UNARY:
             slots.add(o[0])
-            lines.append(f"{L}w{o[0]}[l] = " + _UNARY[op].format(f"w{i[0]}[l]") + ";")
+            lines.append(f"w{o[0]} = " + _UNARY[op].format(f"w{i[0]}") + ";")
         elif op == ca.OP_CALL:
             call = calls[0]
             g, m = call.size1_in(1), call.size1_out(0)
@@ -514,19 +539,21 @@ def _lane_kernel(fun: ca.Function) -> str | None:
                          f"  }}")
             n_table = max(n_table, m)
             for e, s in enumerate(o):
-                lines.append(f"{L}w{s}[l] = tv[{e}][l];")
+                lines.append(f"w{s} = sv_load(tv[{e}]);")
         else:
             return None
         for s in o if op != ca.OP_OUTPUT else []:  # written: no longer an input element
             origin.pop(s, None)
-    decl = "".join(f"  casadi_real w{s}[LANES];\n" for s in sorted(slots))
     body = "\n".join("  " + ln for ln in lines)
-    return (f"\n#define LANES {LANES}\n"
+    maps = "".join(f"SV1({fn})\n" for fn in sorted(set(re.findall(r"sv1_(\w+)\(", body))))
+    maps += "".join(f"SV2({fn})\n" for fn in sorted(set(re.findall(r"sv2_(\w+)\(", body))))
+    decl = "".join(f"  studio_v w{s};\n" for s in sorted(slots))
+    return (_VECTOR_PRELUDE.replace("@LANES@", str(LANES)) + maps +
             "static void studio_lanes(const casadi_real (*x)[LANES], const casadi_real (*u)[LANES],\n"
             "                         const casadi_real (*PT)[LANES], const casadi_real* const* par,\n"
             "                         casadi_real (*xn)[LANES], casadi_real (*y)[LANES]) {\n"
             f"  int l;\n  casadi_real tv[{n_table}][LANES];\n"
-            "  (void) par; (void) tv;\n"
+            "  (void) par; (void) tv; (void) l;\n"
             f"{decl}{body}\n}}\n")
 
 
