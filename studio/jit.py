@@ -2,11 +2,16 @@
 
 The closed-loop sample function (plant substeps, sensors, controller) is generated to C by
 CasADi, together with a small driver that rolls it over a whole record, compiled with the
-system C compiler (``-O2``) into ``$STUDIO_CACHE`` (default ``~/.cache/studio``) and keyed by a
-hash of the serialised Function, the flags and the CasADi version. The driver is called through
-ctypes, so one compiled library serves records of any length. Where no compiler is found the
-roll-out runs in CasADi's virtual machine with ``mapaccum``, with a warning (same numbers,
-about 10x slower).
+system C compiler into ``$STUDIO_CACHE`` (default ``~/.cache/studio``) and keyed by a hash of
+the serialised Function, the emitted driver, the flags and the CasADi version. The driver is
+called through ctypes, so one compiled library serves records of any length. Where no compiler
+is found the roll-out runs in CasADi's virtual machine with ``mapaccum``, with a warning (same
+numbers, about 10x slower).
+
+Many cases per call (:func:`batch_rollout`): the sample function's SX operations are emitted
+again as a *lane kernel* over :data:`LANES` cases side by side (vector types, SIMD over cases),
+each lane the same operations in the same order as CasADi's C, so the same numbers bit for bit;
+threads inside the call take the cases one at a time.
 """
 
 from __future__ import annotations
