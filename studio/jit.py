@@ -528,14 +528,16 @@ def _lane_kernel(fun: ca.Function) -> str | None:
                 return None
             slots.update(o)
             first = src[0][1]
-            # CasADi's look-up (the interval: the last grid point <= x, at most the last but one,
-            # else the first; found here by a branch-free bisection) and its sums, in its order
-            lines.append(f"for (l = 0; l < LANES; ++l) {{\n"
+            # CasADi's look-up, the interval: the last grid point <= x, at most the last but one,
+            # else the first (found here by counting the interior grid points <= x, all lanes at
+            # once from the lane-by-lane parameters), then its weights and sums in its order
+            lines.append(f"jm = zm;\n"
+                         f"  for (q = 1; q < {g - 1}; ++q) jm -= sv_load(PT[{first} + q]) <= w{i[0]};\n"
+                         f"  for (l = 0; l < LANES; ++l) {{\n"
                          f"    const casadi_real* grid = par[l] + {first};\n"
                          f"    const casadi_real *v0, *v1;\n"
                          f"    casadi_real xq = w{i[0]}[l], alpha, c0;\n"
-                         f"    int j = 0, len = {g - 1}, e;\n"
-                         f"    while (len > 1) {{ int half = len / 2; j = grid[j + half] <= xq ? j + half : j; len -= half; }}\n"
+                         f"    int j = (int) jm[l], e;\n"
                          f"    alpha = (xq - grid[j]) / (grid[j + 1] - grid[j]);\n"
                          f"    c0 = 1 - alpha;\n"
                          f"    v0 = grid + {g} + j * {m};\n"
@@ -557,8 +559,8 @@ def _lane_kernel(fun: ca.Function) -> str | None:
             "static void studio_lanes(const casadi_real (*x)[LANES], const casadi_real (*u)[LANES],\n"
             "                         const casadi_real (*PT)[LANES], const casadi_real* const* par,\n"
             "                         casadi_real (*xn)[LANES], casadi_real (*y)[LANES]) {\n"
-            f"  int l;\n  casadi_real tv[{n_table}][LANES];\n"
-            "  (void) par; (void) tv; (void) l;\n"
+            f"  int l, q;\n  casadi_real tv[{n_table}][LANES];\n  studio_m jm, zm = {{0}};\n"
+            "  (void) par; (void) tv; (void) l; (void) q; (void) jm; (void) zm;\n"
             f"{decl}{body}\n}}\n")
 
 
