@@ -434,6 +434,11 @@ static inline void sv_store(casadi_real* p, studio_v v) { memcpy(p, &v, sizeof v
 #define SV_BOOL(m) ((studio_v) ((m) & (studio_m) SV_ONE))
 #define SV_AND(m, a) ((studio_v) ((m) & (studio_m) (a)))
 #define SV_SEL(m, a, b) ((studio_v) (((m) & (studio_m) (a)) | (~(m) & (studio_m) (b))))
+#if defined(__clang__)
+#define SV_SHUF(a, b, i, j, k, l) __builtin_shufflevector(a, b, i, j, k, l)
+#else
+#define SV_SHUF(a, b, i, j, k, l) __builtin_shuffle(a, b, (studio_m) {i, j, k, l})
+#endif
 #define SV1(f) static inline studio_v sv1_##f(studio_v a) { \
     studio_v r; int l; for (l = 0; l < LANES; ++l) r[l] = f(a[l]); return r; }
 #define SV2(f) static inline studio_v sv2_##f(studio_v a, studio_v b) { \
@@ -496,7 +501,7 @@ def _lane_kernel(fun: ca.Function) -> str | None:
         for slot in reads:
             pending[slot] = True
     origin: dict[int, tuple[int, int]] = {}
-    lines, slots, n_table = [], set(), 1
+    lines, slots = [], set()
     for k in range(n):
         op, i, o = ops[k], ins[k], outs[k]
         if op == ca.OP_INPUT:
@@ -535,18 +540,30 @@ def _lane_kernel(fun: ca.Function) -> str | None:
                          f"  for (q = 1; q < {g - 1}; ++q) jm -= sv_load(PT[{first} + q]) <= w{i[0]};\n"
                          f"  for (l = 0; l < LANES; ++l) {{\n"
                          f"    const casadi_real* grid = par[l] + {first};\n"
-                         f"    const casadi_real *v0, *v1;\n"
-                         f"    casadi_real xq = w{i[0]}[l], alpha, c0;\n"
-                         f"    int j = (int) jm[l], e;\n"
+                         f"    casadi_real xq = w{i[0]}[l], alpha;\n"
+                         f"    int j = (int) jm[l];\n"
                          f"    alpha = (xq - grid[j]) / (grid[j + 1] - grid[j]);\n"
-                         f"    c0 = 1 - alpha;\n"
-                         f"    v0 = grid + {g} + j * {m};\n"
-                         f"    v1 = v0 + {m};\n"
-                         f"    for (e = 0; e < {m}; ++e) tv[e][l] = (0. + c0 * v0[e]) + alpha * v1[e];\n"
+                         f"    ta[l] = 1 - alpha;\n"
+                         f"    tb[l] = alpha;\n"
+                         f"    t0[l] = grid + {g} + j * {m};\n"
+                         f"    t1[l] = t0[l] + {m};\n"
                          f"  }}")
-            n_table = max(n_table, m)
-            for e, s in enumerate(o):
-                lines.append(f"w{s} = sv_load(tv[{e}]);")
+            # the sums (0 + (1 - alpha) v0) + alpha v1, each lane its own rows: blocks of 4 entries
+            # of 4 lanes, vectors along the rows, transposed into the entries' vectors (LANES 4)
+            done = 0
+            if LANES == 4:
+                lines.append("for (l = 0; l < LANES; ++l) { ca_[l] = sv_c(ta[l]); cb_[l] = sv_c(tb[l]); }")
+                for e in range(0, m - 3, 4):
+                    rows = [f"r{q}" for q in range(4)]
+                    for q in range(4):
+                        lines.append(f"{rows[q]} = (SV_ZERO + ca_[{q}] * sv_load(t0[{q}] + {e})) + cb_[{q}] * sv_load(t1[{q}] + {e});")
+                    lines.append("p0 = SV_SHUF(r0, r1, 0, 4, 2, 6); p1 = SV_SHUF(r0, r1, 1, 5, 3, 7);")
+                    lines.append("p2 = SV_SHUF(r2, r3, 0, 4, 2, 6); p3 = SV_SHUF(r2, r3, 1, 5, 3, 7);")
+                    lines.append(f"w{o[e]} = SV_SHUF(p0, p2, 0, 1, 4, 5); w{o[e + 1]} = SV_SHUF(p1, p3, 0, 1, 4, 5);")
+                    lines.append(f"w{o[e + 2]} = SV_SHUF(p0, p2, 2, 3, 6, 7); w{o[e + 3]} = SV_SHUF(p1, p3, 2, 3, 6, 7);")
+                    done = e + 4
+            for e in range(done, m):
+                lines.append(f"for (l = 0; l < LANES; ++l) w{o[e]}[l] = (0. + ta[l] * t0[l][{e}]) + tb[l] * t1[l][{e}];")
         else:
             return None
         for s in o if op != ca.OP_OUTPUT else []:  # written: no longer an input element
@@ -559,8 +576,11 @@ def _lane_kernel(fun: ca.Function) -> str | None:
             "static void studio_lanes(const casadi_real (*x)[LANES], const casadi_real (*u)[LANES],\n"
             "                         const casadi_real (*PT)[LANES], const casadi_real* const* par,\n"
             "                         casadi_real (*xn)[LANES], casadi_real (*y)[LANES]) {\n"
-            f"  int l, q;\n  casadi_real tv[{n_table}][LANES];\n  studio_m jm, zm = {{0}};\n"
-            "  (void) par; (void) tv; (void) l; (void) q; (void) jm; (void) zm;\n"
+            "  int l, q;\n  studio_m jm, zm = {0};\n  casadi_real ta[LANES], tb[LANES];\n"
+            "  const casadi_real *t0[LANES], *t1[LANES];\n  studio_v ca_[LANES], cb_[LANES], r0, r1, r2, r3, p0, p1, p2, p3;\n"
+            "  (void) par; (void) l; (void) q; (void) jm; (void) zm; (void) ta; (void) tb; (void) t0; (void) t1;\n"
+            "  (void) ca_; (void) cb_; (void) r0; (void) r1; (void) r2; (void) r3; (void) p0; (void) p1; (void) p2;\n"
+            "  (void) p3;\n"
             f"{decl}{body}\n}}\n")
 
 

@@ -219,7 +219,7 @@ def test_lane_look_up_is_casadis_interpolant(lookup):
     beyond both ends, repeated values, NaN; the same numbers exactly."""
     from studio import jit
 
-    g, m = 9, 3
+    g, m = 9, 6  # one block of 4 entries and two more
     x = ca.SX.sym("x", 1)
     u = ca.SX.sym("u", 1)
     theta = ca.SX.sym("theta", g + g * m + 1)
