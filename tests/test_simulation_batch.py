@@ -251,3 +251,22 @@ def test_lane_kernel_falls_back_for_operations_it_does_not_emit():
     run = jit.batch_rollout(f)  # one case at a time through CasADi's C
     stats, end = run(np.array([0, 3]), np.zeros((1, 1)), np.full((3, 1), 0.5), np.ones((1, 1)))
     assert end[0, 0] == pytest.approx(3 * np.arctanh(0.5), rel=1e-15)
+
+
+def test_threads_give_the_same_metrics_and_bad_thread_counts_are_refused(problem, motions, monkeypatch):
+    from studio.errors import StudioInputError
+    from studio.simulation.batch import default_threads
+
+    cases = [BatchCase(m, Passive(v)) for m in motions for v in (0.0, 5.0)]
+    one = simulate_batch(problem, cases, threads=1)
+    monkeypatch.setenv("STUDIO_THREADS", "2")
+    assert default_threads() == 2
+    assert simulate_batch(problem, cases) == one  # two threads from the environment: the same numbers
+    monkeypatch.setenv("STUDIO_THREADS", "two")
+    with pytest.raises(StudioInputError, match="STUDIO_THREADS='two'"):
+        simulate_batch(problem, cases)
+    monkeypatch.setenv("STUDIO_THREADS", "0")
+    with pytest.raises(StudioInputError, match="at least 1"):
+        default_threads()
+    with pytest.raises(StudioInputError, match="threads=0"):
+        simulate_batch(problem, cases, threads=0)
