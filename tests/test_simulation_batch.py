@@ -185,21 +185,27 @@ def _batch_inputs(problem, motions, plants, controller, rng):
     return offsets, np.stack(c0), np.concatenate(Us), np.stack(P)
 
 
-def test_lane_kernel_is_the_scalar_kernel_bit_for_bit(problem, motions, lpv):
+@pytest.mark.parametrize("setup", ["lpv", "bouc-wen"])
+def test_lane_kernel_is_the_scalar_kernel_bit_for_bit(problem, motions, lpv, setup):
     """The lane kernel (cases side by side) against CasADi's own C one case at a time: the same
     statistics and final carries, exactly, for any number of threads, cases of any length
-    (none, NaN part way), plant variants and LPV tables."""
+    (none, NaN part way), plant variants, LPV tables and Spencer's Bouc-Wen damper as the truth."""
     from studio import jit
     from studio.models.sensors import SensorModel
     from studio.simulation.batch import _summarised
     from studio.simulation.simulate import _sample_function
 
-    twin = parametric(lpv)
-    nominal = build_plant(problem)
-    plants = [nominal, variant_plant(problem, PlantVariant((1.2, 1.0, 0.8), (0.9, 1.1, 1.0), (("f_a", 1.3),)))]
-    F = _sample_function(nominal, SensorModel(problem.sensors), twin, problem.sensors.dt,
+    if setup == "lpv":
+        twin = parametric(lpv)
+        plants = [build_plant(problem),
+                  variant_plant(problem, PlantVariant((1.2, 1.0, 0.8), (0.9, 1.1, 1.0), (("f_a", 1.3),)))]
+    else:
+        twin = parametric(Passive(3.0))
+        plants = [variant_plant(problem, PlantVariant(damper_model="bouc-wen")),
+                  variant_plant(problem, PlantVariant((1.1, 1.0, 1.0), damper_model="bouc-wen"))]
+    F = _sample_function(plants[0], SensorModel(problem.sensors), twin, problem.sensors.dt,
                          problem.simulation.substeps, problem.v_max)
-    G = _summarised(F, nominal, problem)
+    G = _summarised(F, plants[0], problem)
     assert jit._lane_kernel(jit.shared_subexpressions(G)) is not None  # this loop runs in lanes
     args = _batch_inputs(problem, motions, plants, twin, np.random.default_rng(1))
     ref_stats, ref_end = jit.batch_rollout(G, lanes=False)(*args)
