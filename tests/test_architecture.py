@@ -11,7 +11,7 @@ STUDIO = Path(__file__).resolve().parent.parent / "studio"
 
 #: the layers, bottom first; a module may import from its own layer or the ones before it
 LAYERS = [
-    {"errors", "fileio", "interrupts", "jit"},
+    {"errors", "fileio", "interrupts", "jit", "parallel"},
     {"models"},
     {"settings"},
     {"problem"},

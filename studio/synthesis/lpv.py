@@ -664,11 +664,17 @@ def _usable(res) -> bool:
 #: Solver tolerances per stage: the minimum and the second objective are figures of the design;
 #: the centring stage only has to land inside the set (its result is verified anyway).
 STAGE_TOL = {"stage1": 1e-7, "stage2": 1e-7, "stage3": 1e-5}
+#: Clarabel's static regularisation per stage, tried in order after a numerical breakdown. Stage 1
+#: (the paper's plant alone) is degenerate at its minimum: at the default 1e-7 Clarabel breaks down
+#: a few iterations short of it on the 21-point grid and the retry at 1e-6 solves it again from the
+#: start (62 iterations in all, against 34 when it starts at 1e-6, with the same ``gamma_opt``).
+STAGE_REGULARISATION = {"stage1": (1e-6, 1e-5)}
 
 
 def _solve(prob, objective, solver, label, stats):
     # no SCS fallback: on these problems it takes minutes and ends inaccurate
-    res = prob.solve(objective, solver=solver, check=False, fallback=False, tol=STAGE_TOL.get(label, 1e-8))
+    extra = {"regularisation": STAGE_REGULARISATION[label]} if label in STAGE_REGULARISATION else {}
+    res = prob.solve(objective, solver=solver, check=False, fallback=False, tol=STAGE_TOL.get(label, 1e-8), **extra)
     stats[label] = res.stats()
     if res.status in ("infeasible", "infeasible_inaccurate") or res.optimal or _usable(res):
         return res

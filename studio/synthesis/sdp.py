@@ -240,11 +240,14 @@ class LMIProblem:
         return A, np.concatenate(b), n_lin, sizes
 
     def solve(self, objective: dict, solver: str = "CLARABEL", check: bool = True,
-              tol: float = 1e-8, max_iter: int = 200, fallback: bool = True) -> SolveResult:
+              tol: float = 1e-8, max_iter: int = 200, fallback: bool = True,
+              regularisation: tuple[float, ...] = CLARABEL_REGULARISATION) -> SolveResult:
         """Minimise ``sum_v objective[v] * v`` (scalar variables) or, for a SymVar key, its
         coefficient times ``trace(v)``; returns the solution or raises :class:`SolverError`.
 
-        ``fallback=True`` retries a failed Clarabel solve with SCS.
+        ``fallback=True`` retries a failed Clarabel solve with SCS. ``regularisation``: the
+        static regularisation constants Clarabel is tried with, in order, after a numerical
+        breakdown.
         """
         solver = solver.upper()
         if solver not in SOLVERS:
@@ -256,7 +259,7 @@ class LMIProblem:
             else:
                 q[v.offset] += c
         try:
-            res = self._solve_with(solver, q, tol, max_iter)
+            res = self._solve_with(solver, q, tol, max_iter, regularisation)
         except SolverError as exc:
             if not (fallback and solver == "CLARABEL"):
                 raise
@@ -267,7 +270,7 @@ class LMIProblem:
                 and "infeasible" not in res.status:
             res = None
         if res is None:
-            res = self._solve_with("SCS", q, tol, max_iter)
+            res = self._solve_with("SCS", q, tol, max_iter, regularisation)
             res.fallback_from = f"CLARABEL: {first_status}"
         if check and not res.optimal:
             first_note = f" ({res.fallback_from} first)" if res.fallback_from else ""
@@ -276,7 +279,8 @@ class LMIProblem:
                               f"{first_note}")
         return res
 
-    def _solve_with(self, solver: str, q: np.ndarray, tol: float, max_iter: int) -> SolveResult:
+    def _solve_with(self, solver: str, q: np.ndarray, tol: float, max_iter: int,
+                    regularisation: tuple[float, ...] = CLARABEL_REGULARISATION) -> SolveResult:
         t0 = time.perf_counter()
         A, b, n_lin, sizes = self._assemble(solver)
         P = sp.csc_matrix((self.nvar, self.nvar))
@@ -289,7 +293,7 @@ class LMIProblem:
             # a numerical breakdown is retried with a stronger static regularisation of the KKT
             # system: the synthesis LMIs are degenerate near their optimum, and 1e-7 (Clarabel's
             # default is 1e-8) turns most such breakdowns into solved problems
-            for reg in CLARABEL_REGULARISATION:
+            for reg in regularisation:
                 settings = clarabel.DefaultSettings()
                 settings.verbose = False
                 settings.max_iter = max_iter

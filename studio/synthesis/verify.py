@@ -38,6 +38,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.linalg import null_space
 
+from studio.parallel import fork_map
 from studio.synthesis import reconstruct as rc
 from studio.synthesis.sampled import hinf_norm, sampled_closed_loop
 
@@ -243,17 +244,92 @@ def _certified_rate(L0: np.ndarray, L1: np.ndarray, requested: float, cap: float
     return float(lo)
 
 
+@dataclass(frozen=True)
+class _PointContext:
+    """What every check point needs besides the design."""
+
+    raw: object  # PlantFamily of the raw plant (for the sampled loop)
+    dt: float
+    filt: tuple
+    paper_rows: list
+    modal_rows: list
+    has_modal: bool
+    sampled: bool
+    requested: float
+
+
+@dataclass
+class _PointCheck:
+    """The checks at one frozen ``rho`` (see :func:`_check_point`)."""
+
+    kpole: float = 0.0
+    max_re: float = np.inf
+    stable: bool = False
+    norm: float = np.inf
+    modal: float = np.inf
+    mbound: float = np.nan
+    s_stable: bool = False
+    s_norm: float = np.inf
+    pratio: float = 0.0
+    brl: float = np.inf
+    synth: float = np.inf
+    #: ``(L0, L1)`` of the normalised bounded-real inequality per kink side (empty: P not > 0)
+    brl_sides: list = field(default_factory=list)
+    #: ``(L0, L1)`` of the Y-side synthesis LMI per kink side
+    y_sides: list = field(default_factory=list)
+
+
+def _check_point(design, r: float, ctx: _PointContext) -> _PointCheck:
+    """Items 1, 2, 4, 5 and 6 of the module docstring at one frozen ``rho = r``."""
+    pc = _PointCheck()
+    Ks = design.controller_matrices_scaled(r)
+    K = design.scaling.controller_to_physical(*Ks)
+    pc.kpole = float(np.abs(np.linalg.eigvals(K[0])).max()) if K[0].size else 0.0
+    Acl, Bcl, Ccl, Dcl = design.analysis_family.at(r).closed_loop(*K)
+    pc.max_re = float(np.linalg.eigvals(Acl).real.max())
+    pc.stable = pc.max_re < 0
+    rows = ctx.paper_rows
+    if pc.stable:
+        pc.norm = hinf_norm(Acl, Bcl[:, [0]], Ccl[rows], Dcl[np.ix_(rows, [0])])
+    if ctx.has_modal:
+        A2, B2_, C2_, D2_ = design.plant_at(r).closed_loop(*K)
+        pc.modal = hinf_norm(A2, B2_, C2_[ctx.modal_rows], D2_[ctx.modal_rows])
+        Gw, Gz = design.bounds_at(r)
+        pc.mbound = float(np.sqrt(Gz[ctx.modal_rows[0], ctx.modal_rows[0]] * Gw[0, 0]))
+    if ctx.sampled:
+        Ad, Bd, Cd, Dd = sampled_closed_loop(ctx.raw.at(r), K, ctx.dt, ctx.filt)
+        pc.s_stable = bool(np.abs(np.linalg.eigvals(Ad)).max() < 1.0)
+        if pc.s_stable:
+            pc.s_norm = hinf_norm(Ad, Bd, Cd[rows], Dd[rows], discrete=True)
+    cases, pc.pratio = _normalised_brl(design, r, Ks)
+    LX, ysides, coupling = _synthesis_lmis(design, r)
+    lc = np.linalg.eigvalsh(coupling)
+    nu = ctx.requested
+    worst_s = max(_worst_relative(LX[None]), -lc.min() / np.abs(lc).max())
+    for a, b in ysides:
+        worst_s = max(worst_s, _worst_relative(np.stack([a + nu * b, a - nu * b])))
+    pc.synth, pc.y_sides = float(worst_s), list(ysides)
+    if cases is not None:
+        pc.brl = max(_worst_relative(np.stack([a + nu * b, a - nu * b])) for a, b in cases)
+        pc.brl_sides = list(cases)
+    return pc
+
+
 def verify_design(design, density: int = 10, norm_tol: float = NORM_TOL, lmi_tol: float = LMI_TOL,
-                  use_symmetry: bool | None = None, sampled: bool = True) -> Verification:
+                  use_symmetry: bool | None = None, sampled: bool = True,
+                  workers: int | None = None) -> Verification:
     """Verify ``design`` (an :class:`studio.synthesis.lpv.LPVDesign`) as the module docstring says.
 
     ``use_symmetry`` (default: ``design.symmetric``) evaluates only ``rho >= 0`` and mirrors:
     for a mirror-symmetric design the frozen closed loop at ``-rho`` is a state-space
     transformation of the one at ``rho``, and the LMI at ``(-rho, rho')`` that at ``(rho, -rho')``
     (``tests/test_synthesis_lpv.py`` checks the equality).
+
+    The check points are independent: ``workers`` (default :func:`studio.parallel.usable_workers`)
+    splits them over forked copies of this process, with results equal to one worker's.
     """
     with single_threaded_blas():
-        return _verify(design, density, norm_tol, lmi_tol, use_symmetry, sampled)
+        return _verify(design, density, norm_tol, lmi_tol, use_symmetry, sampled, workers)
 
 
 def single_threaded_blas():
@@ -264,7 +340,7 @@ def single_threaded_blas():
     return threadpool_limits(1, user_api="blas")
 
 
-def _verify(design, density, norm_tol, lmi_tol, use_symmetry, sampled) -> Verification:
+def _verify(design, density, norm_tol, lmi_tol, use_symmetry, sampled, workers) -> Verification:
     from studio.models.sensors import lowpass_ss
     from studio.synthesis.lpv import PlantFamily, analysis_weights
 
@@ -287,60 +363,24 @@ def _verify(design, density, norm_tol, lmi_tol, use_symmetry, sampled) -> Verifi
     gp_d = design.plant_at(float(rho[0]))
     modal_rows = list(gp_d.z_groups[1]) if has_modal else []
 
-    stable, max_re = np.zeros(n, dtype=bool), np.zeros(n)
-    norms = np.full(n, np.inf)
-    modal = np.full(n, np.inf) if has_modal else None
-    mbounds = np.full(n, np.nan) if has_modal else None
-    s_stable, s_norms = np.zeros(n, dtype=bool), np.full(n, np.inf)
-    brl, synth, pratio, kpole = np.full(n, np.inf), np.full(n, np.inf), np.zeros(n), np.zeros(n)
-    L0s, L1s, Y0s, Y1s, fixed = [], [], [], [], []
-    for i, r in enumerate(rho):
-        if i in mirror:
-            continue
-        r = float(r)
-        Ks = design.controller_matrices_scaled(r)
-        K = design.scaling.controller_to_physical(*Ks)
-        kpole[i] = np.abs(np.linalg.eigvals(K[0])).max() if K[0].size else 0.0
-        Acl, Bcl, Ccl, Dcl = design.analysis_family.at(r).closed_loop(*K)
-        max_re[i] = np.linalg.eigvals(Acl).real.max()
-        stable[i] = max_re[i] < 0
-        if stable[i]:
-            norms[i] = hinf_norm(Acl, Bcl[:, [0]], Ccl[paper_rows], Dcl[np.ix_(paper_rows, [0])])
-        if has_modal:
-            A2, B2_, C2_, D2_ = design.plant_at(r).closed_loop(*K)
-            modal[i] = hinf_norm(A2, B2_, C2_[modal_rows], D2_[modal_rows])
-            Gw, Gz = design.bounds_at(r)
-            mbounds[i] = float(np.sqrt(Gz[modal_rows[0], modal_rows[0]] * Gw[0, 0]))
-        if sampled:
-            Ad, Bd, Cd, Dd = sampled_closed_loop(raw.at(r), K, dt, filt)
-            s_stable[i] = np.abs(np.linalg.eigvals(Ad)).max() < 1.0
-            if s_stable[i]:
-                s_norms[i] = hinf_norm(Ad, Bd, Cd[paper_rows], Dd[paper_rows], discrete=True)
-        cases, pratio[i] = _normalised_brl(design, r, Ks)
-        LX, ysides, coupling = _synthesis_lmis(design, r)
-        lc = np.linalg.eigvalsh(coupling)
-        fixed.append(LX)
-        worst_s = max(_worst_relative(LX[None]), -lc.min() / np.abs(lc).max())
-        for a, b in ysides:
-            Y0s.append(a)
-            Y1s.append(b)
-            worst_s = max(worst_s, _worst_relative(np.stack([a + requested * b, a - requested * b])))
-        synth[i] = worst_s
-        if cases is None:
-            brl[i] = np.inf
-            continue
-        worst = -np.inf
-        for a, b in cases:
-            L0s.append(a)
-            L1s.append(b)
-            worst = max(worst, _worst_relative(np.stack([a + requested * b, a - requested * b])))
-        brl[i] = worst
+    ctx = _PointContext(raw=raw, dt=dt, filt=filt, paper_rows=paper_rows, modal_rows=modal_rows,
+                        has_modal=has_modal, sampled=sampled, requested=requested)
+    own = [i for i in range(n) if i not in mirror]
+    checks = dict(zip(own, fork_map(lambda i: _check_point(design, float(rho[i]), ctx), own, workers)))
     for i, j in mirror.items():
-        stable[i], max_re[i], norms[i], brl[i], synth[i], pratio[i], kpole[i] = \
-            stable[j], max_re[j], norms[j], brl[j], synth[j], pratio[j], kpole[j]
-        s_stable[i], s_norms[i] = s_stable[j], s_norms[j]
-        if has_modal:
-            modal[i], mbounds[i] = modal[j], mbounds[j]
+        checks[i] = checks[j]
+    pts = [checks[i] for i in range(n)]
+    stable = np.array([p.stable for p in pts], dtype=bool)
+    max_re, norms, kpole = (np.array([getattr(p, k) for p in pts]) for k in ("max_re", "norm", "kpole"))
+    brl, synth, pratio = (np.array([getattr(p, k) for p in pts]) for k in ("brl", "synth", "pratio"))
+    s_stable = np.array([p.s_stable for p in pts], dtype=bool)
+    s_norms = np.array([p.s_norm for p in pts])
+    modal = np.array([p.modal for p in pts]) if has_modal else None
+    mbounds = np.array([p.mbound for p in pts]) if has_modal else None
+    L0s = [a for i in own for a, _ in checks[i].brl_sides]
+    L1s = [b for i in own for _, b in checks[i].brl_sides]
+    Y0s = [a for i in own for a, _ in checks[i].y_sides]
+    Y1s = [b for i in own for _, b in checks[i].y_sides]
 
     positive = bool(np.all(pratio > P_TOL))
     if positive and L0s:
