@@ -12,14 +12,17 @@ Runs, in one process:
    balanced and scaled plant, at fewer grid points (``--direct-points``, default 5) to bound
    its time: the baseline measured in the same run.
 
-Timings are medians (the machine is shared); iteration counts, LMI counts and cone rows are the
-deterministic figures beside them. Prints a JSON object of the figures as its last line.
+Timings are medians (the machine is shared; the 1-minute load average before and after is
+recorded); iteration counts, LMI counts and cone rows are the deterministic figures beside them.
+The verification's check points are split over the processors (:mod:`studio.parallel`); the
+same verification on one worker is timed once for the ratio. Prints a JSON object of the figures as its last line.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import resource
 import statistics
 import sys
@@ -105,6 +108,7 @@ def figures(seconds, design) -> dict:
         "certified_rate_bound": v.certified_rate_bound, "worst_frozen_norm": v.worst_frozen_norm,
         "sampled_worst_norm": v.sampled_worst_norm, "controller_max_pole_rad_s": v.controller_max_pole_rad_s,
         "verification_points": v.points, "verification_seconds": round(v.seconds, 3),
+        "solver_seconds": round(sum(s["solve_seconds"] for s in stats.values()), 3),
         "stage_solve_seconds": {k: round(s["solve_seconds"], 3) for k, s in stats.items()},
         "stage_iterations": {k: s["iterations"] for k, s in stats.items()},
         "stage_lmis": {k: s["n_lmis"] for k, s in stats.items()},
@@ -125,6 +129,10 @@ def main(argv=None) -> int:
     from studio.problem import default_problem
     from studio.synthesis import design_lpv
 
+    from studio.parallel import usable_workers
+    from studio.synthesis.verify import verify_design
+
+    load_before = os.getloadavg()[0]
     problem = default_problem()
     design_lpv(problem, grid_points=5, verify=False)  # warm-up: imports, caches
     s21, d21 = timed_designs(problem, 21, args.repeat)
@@ -134,6 +142,7 @@ def main(argv=None) -> int:
     small_seconds = time.perf_counter() - t0
     small_stage1 = small.solver_stats["stage1"]["solve_seconds"] + small.solver_stats["stage1"]["setup_seconds"]
     dg, dstatus, dsec, dsolve = direct_transcription(problem, args.direct_points)
+    serial = verify_design(d21, workers=1)  # the verification on one worker, for the ratio
     f21, f41 = figures(s21, d21), figures(s41, d41)
     print(f"studio lpv, 21 points: median {f21['seconds_median']:.2f} s over {len(s21)} runs (verified {d21.verified}); "
           f"41 points: median {f41['seconds_median']:.2f} s over {len(s41)} runs (verified {d41.verified})", file=sys.stderr)
@@ -151,6 +160,10 @@ def main(argv=None) -> int:
         "ratio_21_to_direct": round(f21["seconds_median"] / dsec, 3),
         "note": "ratio_21_to_direct compares studio's full design (three solves and the verification) on 21 "
                 "points with the direct transcription's phase 1 alone on direct_grid_points, both in this run",
+        "verification_workers": usable_workers(),
+        "verification_serial_seconds_21": round(serial.seconds, 3),
+        "verification_speedup_21": round(serial.seconds / d21.verification.seconds, 2),
+        "load_average_1min": [round(load_before, 2), round(os.getloadavg()[0], 2)],
         "peak_rss_mb": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0, 1),
     }
     print(json.dumps(out))
