@@ -301,6 +301,10 @@ class LMIProblem:
                 settings.tol_gap_rel = tol
                 settings.tol_feas = tol
                 settings.static_regularization_constant = reg
+                # one thread: the KKT blocks are small, and when the other processors are busy
+                # (a shared machine, a Dask study) the factorisation's worker threads cost half
+                # again (2.0 s against 3.1 s for the three stages of the 21-point design)
+                settings.max_threads = 1
                 try:
                     sol = clarabel.DefaultSolver(P, q, A, b, cones, settings).solve()
                 except (Exception, *_rust_panics()) as exc:  # a numerical breakdown; never KeyboardInterrupt
