@@ -2,6 +2,8 @@
 
 import numpy as np
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
 import studio
 from studio.metrics import BENCHMARK_INDICES, benchmark_indices, flat_floor_columns, j_indices
@@ -51,3 +53,20 @@ def test_flat_columns_name_each_level(runs):
     assert cols["peak_interstory_drift_cm[base]"] == runs["passive:4"].row["peak_drift_cm"]
     assert cols["damper_peak_force_n[damper]"] == runs["passive:4"].row["peak_force_n"]
     assert np.isfinite(list(cols.values())).all()
+
+
+@given(st.lists(st.tuples(st.floats(-1e3, 1e3), st.sampled_from([0.0, -1.0, float("nan"), 2.5, 1e-3])),
+                min_size=1, max_size=12))
+def test_benchmark_index_columns_are_benchmark_indices_elementwise(pairs):
+    """The vectorised J1-J9 (a study's columns) equal the scalar ones case by case, NaN where the
+    case without damper has no positive value."""
+    from studio.metrics import benchmark_index_columns
+
+    names = [m for m, _ in BENCHMARK_INDICES.values() if m is not None]
+    own = {m: np.array([a for a, _ in pairs]) for m in names}
+    own.update(damper_force_ratio=np.array([a / 7 for a, _ in pairs]), damper_energy_ratio=np.full(len(pairs), 0.3))
+    ref = {m: np.array([b for _, b in pairs]) for m in names}
+    cols = benchmark_index_columns(own, ref)
+    for i in range(len(pairs)):
+        one = benchmark_indices({k: v[i] for k, v in own.items()}, {k: v[i] for k, v in ref.items()})
+        assert {k: cols[k][i] for k in one} == pytest.approx(one, rel=0, abs=0, nan_ok=True)

@@ -325,3 +325,29 @@ def test_a_study_with_two_dampers_and_plant_uncertainty(client, tmp_path):
     assert on["damper_peak_voltage_v[mid]"].eq(6.0).all()
     # the two uncertainty samples drew different damper parameters: different forces
     assert on["damper_peak_force_n[low]"].nunique() == 2
+
+
+def test_figures_drawn_by_the_workers_are_the_clients_and_the_indices_pair_each_case(reference, tmp_path):
+    """The reference study drew its figures on the workers: the same PNG bytes as drawing them in
+    this process from the stored cases; the J1-J9 columns equal the scalar benchmark_indices of
+    each case against its own "without" case (same record, PGA, time scale and sample)."""
+    import shutil
+
+    from studio.metrics import benchmark_indices
+    from studio.study import write_outputs
+
+    t = reference.timings
+    assert t["figures"] == 4 and t["figures_on_workers"] == 4 and t["figures_draw_s"] > 0
+    shutil.copytree(reference.out_dir / "cases", tmp_path / "cases")
+    local = write_outputs(reference.plan, tmp_path)
+    assert local.timings["figures_on_workers"] == 0
+    for name in ("box_peak_acc2_cm_s2", "pga_peak_drift_cm"):
+        assert local.files[name].read_bytes() == reference.files[name].read_bytes()
+    assert (tmp_path / "summary.csv").read_bytes() == reference.files["summary_csv"].read_bytes()
+    rows = reference.rows
+    without = rows[rows["controller"] == "without"].set_index(["record", "pga_g", "time_scale", "sample"])
+    for _, r in rows[rows["controller"] == "passive:4"].iterrows():
+        w = without.loc[(r["record"], r["pga_g"], r["time_scale"], r["sample"])]
+        expected = benchmark_indices(r.to_dict(), w.to_dict())
+        assert {k: r[k] for k in expected} == pytest.approx(expected, rel=0, abs=0, nan_ok=True)
+        assert 0 < r["J1"] < 1.5  # a damper changes the base shear by a bounded factor

@@ -178,13 +178,6 @@ def _references(spec: StudySpec, setups: dict[str, Controller]) -> tuple[str | N
     return passive, without
 
 
-def study_problem(spec: StudySpec, problem: Problem | None = None) -> Problem:
-    """The problem of a study: ``problem`` if given, else the spec's, else the paper's testbed."""
-    if problem is not None:
-        return problem
-    return load_problem(spec.problem) if spec.problem is not None else default_problem()
-
-
 def plan_study(spec: StudySpec, problem: Problem | None = None) -> StudyPlan:
     """Load the records, resolve the controllers and expand the cases of ``spec``.
 
@@ -193,7 +186,8 @@ def plan_study(spec: StudySpec, problem: Problem | None = None) -> StudyPlan:
     spec : the study
     problem : overrides ``spec.problem`` (default: the spec's problem, else the paper's testbed)
     """
-    problem = study_problem(spec, problem)
+    if problem is None:
+        problem = load_problem(spec.problem) if spec.problem is not None else default_problem()
     unc = spec.uncertainty
     for name in unc.damper_pct:
         if name != "*" and name not in problem.damper.params:

@@ -33,12 +33,12 @@ import numpy as np
 import pandas as pd
 
 from studio import interrupts
-from studio.errors import StudioInputError
+from studio.errors import StudioError, StudioInputError
 from studio.study.cases import StudyCase, StudyPlan, plan_study
 from studio.study.figures import figure_columns, figure_list, figure_png
 from studio.metrics import METRICS
 from studio.study.progress import ProgressBar
-from studio.study.runner import case_row, check_columns, prepare_worker, run_batch
+from studio.study.runner import case_row, check_columns, run_batch
 from studio.study import workers as workers_module
 from studio.study.spec import StudySpec
 from studio.study.store import CaseStore
@@ -46,6 +46,8 @@ from studio.study.summary import format_summary, summarise, with_benchmark_indic
 
 #: cases per task never exceed this (so progress, load balance and lost work stay fine-grained)
 MAX_BATCH = 32
+#: seconds the workers of a local cluster may take to start
+WORKER_START_S = 120.0
 #: a single case is given up (stored as failed) after this many KilledWorker errors: a case
 #: queued on a worker dies with whatever kills it, so one KilledWorker does not convict it
 SINGLE_ATTEMPTS = 3
@@ -112,8 +114,7 @@ def _failed_row(case: StudyCase, message: str, token: str) -> dict:
     return row
 
 
-def _connect(scheduler: str | None, workers: int | None):
-    import dask
+def _connect(scheduler: str | None, workers: int | None, wait: bool = True):
     from dask.distributed import Client, LocalCluster
 
     if scheduler:
@@ -136,13 +137,16 @@ def _connect(scheduler: str | None, workers: int | None):
     cluster = None
     try:
         try:
-            with dask.config.set({"distributed.worker.multiprocessing-method": workers_module.start_method()}):
-                cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
-                                       silence_logs=logging.ERROR, preload=[workers_module.PRELOAD])
+            cluster = LocalCluster(n_workers=n if wait else 0, threads_per_worker=1, processes=True,
+                                   dashboard_address=":0", silence_logs=logging.ERROR,
+                                   preload=[workers_module.PRELOAD])
+            client = Client(cluster)
+            if not wait:  # the workers start in the background (a client made after this would wait for them)
+                cluster.scale(n)
         finally:
             if blocked:
                 signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
-        return Client(cluster), cluster
+        return client, cluster
     except KeyboardInterrupt:
         if cluster is not None:
             _close_quietly(None, cluster, interrupted=True)
@@ -282,8 +286,15 @@ def run_study(spec: StudySpec | StudyPlan, out_dir: str | Path, *, problem=None,
     timings: dict[str, float] = {}
     computed, n_workers = 0, 0
     own, cluster = client is None, None
+    # A fresh folder computes every case: then the local cluster starts first, and its worker
+    # processes start (and import the studio) while this process loads the records and plans.
+    early = own and not isinstance(spec, StudyPlan) and not store.ids()
     interrupted = True  # until the outputs are written
     try:
+        if early:
+            t = time.perf_counter()
+            client, cluster = _connect(scheduler, workers, wait=False)
+            timings["cluster_s"] = time.perf_counter() - t
         t1 = time.perf_counter()
         plan = spec if isinstance(spec, StudyPlan) else plan_study(spec, problem)
         spec = plan.spec
@@ -297,15 +308,14 @@ def run_study(spec: StudySpec | StudyPlan, out_dir: str | Path, *, problem=None,
         reused = len(plan.cases) - len(todo)
         timings["plan_s"] = time.perf_counter() - t1
         if todo:
-            if own:
-                if scheduler is None and workers_module.start_method() == "fork":
-                    # the forked workers inherit what the client builds here: once, not once per worker
-                    t = time.perf_counter()
-                    prepare_worker(plan.problem, plan.setups)
-                    timings["prepare_s"] = time.perf_counter() - t
+            if client is None:
                 t = time.perf_counter()
                 client, cluster = _connect(scheduler, workers)
                 timings["cluster_s"] = time.perf_counter() - t
+            if cluster is not None:
+                t = time.perf_counter()
+                _wait_for_workers(client, len(cluster.worker_spec))
+                timings["workers_s"] = time.perf_counter() - t
             n_workers = len(client.scheduler_info()["workers"])
             bs = batch_size or spec.batch_size or auto_batch_size(len(todo), n_workers)
             bar = ProgressBar(len(plan.cases), reused, label=f"study {spec.name}") if progress else None
@@ -331,6 +341,15 @@ def run_study(spec: StudySpec | StudyPlan, out_dir: str | Path, *, problem=None,
     result.timings = timings
     _write_manifest(result)
     return result
+
+
+def _wait_for_workers(client, n: int) -> None:
+    """Wait until the local cluster's ``n`` workers have started (a StudioError after
+    :data:`WORKER_START_S` s)."""
+    try:
+        client.wait_for_workers(n, timeout=WORKER_START_S)
+    except TimeoutError:
+        raise StudioError(f"the local Dask cluster's {n} worker(s) did not start within {WORKER_START_S:g} s") from None
 
 
 def collect_rows(plan: StudyPlan, store: CaseStore) -> pd.DataFrame:

@@ -22,7 +22,6 @@ from studio.controllers.registry import resolve
 from studio.errors import StudioError
 from studio.excitation import GroundMotion, ShakerLimits, check_shaker
 from studio.metrics import METRICS, OPTIONAL_METRICS, flat_floor_columns, floor_metrics
-from studio.models.sensors import SensorModel
 from studio.problem import Problem
 from studio.simulation.batch import BatchCase, simulate_batch
 from studio.simulation.case import case_checks, prepare_motion, run_case
@@ -47,24 +46,6 @@ def _resolved(spec: str, problem: Problem) -> Controller:
     if key not in cache:
         cache[key] = resolve(spec, problem)
     return cache[key]
-
-
-def prepare_worker(problem: Problem, setups: dict | None = None) -> float:
-    """Build in this process what the first batch of a study of ``problem`` builds first: the
-    sensor model with its filters (importing :mod:`scipy.signal`, most of a second) and, for each
-    compiled controller of ``setups``, its batched closed loop (one two-sample run). The client
-    calls it before it forks a local cluster, whose workers then inherit all of it. A controller
-    that cannot be simulated is skipped: its cases report the error. Returns the seconds."""
-    t0 = time.perf_counter()
-    SensorModel(problem.sensors).initial_state()
-    still = GroundMotion("prepare", problem.sensors.dt, np.zeros(2))
-    for ctl in (setups or {}).values():
-        if isinstance(ctl, CasadiController) and getattr(ctl, "scheduling", None) is None:
-            try:
-                simulate_batch(problem, [BatchCase(still, ctl)])
-            except StudioError:
-                continue
-    return time.perf_counter() - t0
 
 
 def case_row(case: StudyCase) -> dict:

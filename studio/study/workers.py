@@ -7,30 +7,21 @@ the cluster (:func:`studio.study.execute.run_study`), and the stored cases are t
 :data:`PRELOAD` names this module for ``LocalCluster(preload=...)``; it also covers workers
 that the nanny restarts after a crash.
 
-On Linux the local workers are forked from the client (:func:`start_method`) instead of
-spawned: a spawned worker starts a new interpreter and imports NumPy, SciPy, CasADi, pandas
-and the studio again (about 2 s of CPU each on the first task, on top of Dask's own start);
-a forked one starts with the client's modules already imported, in about 0.2 s. The client
-forks from its Dask thread while its main thread waits for the cluster, so no import is in
-progress in the parent at the fork. A worker the nanny restarts later is spawned (Dask's
-default outside the cluster's start).
+A worker imports the study package with this module and, in :func:`dask_setup`, SciPy's signal
+module (the sensors' filters; most of a second), so that a local worker is ready for its
+first task when it joins: its start overlaps the client's planning
+(:func:`~studio.study.execute.run_study` starts the cluster first in a fresh folder). The
+workers are spawned (Dask's default), never forked: a fork of the client, whose Dask threads
+may hold a lock at that moment, can hang.
 """
 
 from __future__ import annotations
 
 import signal
-import sys
 import threading
 
 #: the module Dask imports in every worker process of a local cluster
 PRELOAD = __name__
-
-
-def start_method() -> str:
-    """How the local cluster starts its worker processes: ``"fork"`` on Linux, where forking
-    the client is safe and fast, else ``"spawn"`` (macOS system libraries do not survive a fork;
-    Windows has no fork)."""
-    return "fork" if sys.platform.startswith("linux") else "spawn"
 
 
 def ignore_interrupts() -> None:
@@ -39,6 +30,13 @@ def ignore_interrupts() -> None:
         signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
+def warm_up() -> None:
+    """Import what a worker's first study task would import beyond the study package: SciPy's
+    signal module, for the sensors' Butterworth filters."""
+    import scipy.signal  # noqa: F401
+
+
 def dask_setup(worker) -> None:
     """Dask calls this in each worker process when it starts."""
     ignore_interrupts()
+    warm_up()
