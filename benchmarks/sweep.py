@@ -11,8 +11,9 @@ warm one (issue 13).
                                [--warm-cache] [--repeat 1]
 
 The last line printed is a JSON object: runs, seconds (the whole run_study), runs_per_second,
-workers, peak_rss_mb (this process), worker_peak_rss_mb (largest worker), cluster_seconds,
-plan_seconds, compute_seconds, outputs_seconds (collect_seconds: reading the stored cases,
+workers, peak_rss_mb (this process), worker_peak_rss_mb (largest worker), cluster_seconds
+(the local cluster's scheduler; its workers start in the background), plan_seconds,
+workers_seconds (waiting after the plan for the workers to finish starting), compute_seconds, outputs_seconds (collect_seconds: reading the stored cases,
 tables_seconds, figures_seconds: from the figures' submission to their files,
 figures_draw_seconds: their drawing time summed, figures_on_workers of figures), close_seconds,
 client_cpu_seconds and worker_cpu_seconds (CPU time of this process during the run and of each
@@ -67,6 +68,7 @@ def _once(spec, out: str, workers: int) -> dict:
     return {
         "runs": runs, "seconds": seconds, "workers": len(seen["rss"]), "worker_peak_rss_mb": max(seen["rss"].values()),
         "cluster_seconds": t.get("cluster_s", 0.0), "plan_seconds": t.get("plan_s", 0.0),
+        "workers_seconds": t.get("workers_s", 0.0),
         "compute_seconds": t.get("compute_s", 0.0), "outputs_seconds": t.get("outputs_s", 0.0),
         "collect_seconds": t.get("collect_s", 0.0), "tables_seconds": t.get("tables_s", 0.0),
         "figures_seconds": t.get("figures_s", 0.0), "figures_draw_seconds": t.get("figures_draw_s", 0.0),
@@ -118,7 +120,7 @@ def main(argv=None) -> dict:
         "workers": first["workers"],
         "peak_rss_mb": round(_rss_mb(), 1),
         "worker_peak_rss_mb": round(max(r["worker_peak_rss_mb"] for r in runs), 1),
-        **{k: round(med(k), 2) for k in ("cluster_seconds", "plan_seconds", "compute_seconds", "outputs_seconds",
+        **{k: round(med(k), 2) for k in ("cluster_seconds", "plan_seconds", "workers_seconds", "compute_seconds", "outputs_seconds",
                                          "collect_seconds", "tables_seconds", "figures_seconds",
                                          "figures_draw_seconds", "close_seconds", "client_cpu_seconds")},
         "figures": first["figures"],
