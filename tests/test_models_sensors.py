@@ -4,6 +4,9 @@ paper's layout as the default."""
 import dataclasses
 
 import numpy as np
+import pytest
+from hypothesis import assume, given, settings
+from hypothesis import strategies as st
 from scipy import signal
 
 from studio.models.sensors import MEASUREMENT_NAMES, RAW_NAMES, ChannelSpec, SensorModel, SensorSpec, resolve_layout
@@ -82,3 +85,27 @@ def test_unfiltered_layout_keeps_only_the_velocity_state():
     meas = _run(model, raw)
     np.testing.assert_array_equal(meas[:4], raw)
     np.testing.assert_allclose(meas[4], [0.5, 0.5])  # (1e-3 - 0) * 500, (2e-3 - 1e-3) * 500
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(1, 4), st.floats(0.5, 240.0), st.sampled_from([500.0, 1000.0, 600.0]))
+def test_lowpass_is_scipys_butterworth_bit_for_bit(order, cutoff_hz, fs_hz):
+    """The numpy filter design (no scipy.signal import in the workers) equals SciPy's."""
+    from studio.models.sensors import lowpass_ss
+
+    assume(cutoff_hz < 0.45 * fs_hz)
+    want = signal.tf2ss(*signal.butter(order, cutoff_hz, fs=fs_hz))
+    for got, ref in zip(lowpass_ss(cutoff_hz, fs_hz, order), want):
+        assert got.shape == ref.shape
+        assert np.array_equal(got, ref)
+
+
+def test_lowpass_has_unit_dc_gain_and_refuses_a_cutoff_above_nyquist():
+    from studio.models.sensors import lowpass_ss
+
+    A, B, C, D = lowpass_ss(18.0, 500.0)
+    dc = (C @ np.linalg.solve(np.eye(2) - A, B) + D).item()
+    assert dc == pytest.approx(1.0, rel=1e-12)
+    assert np.abs(np.linalg.eigvals(A)).max() < 1.0
+    with pytest.raises(ValueError, match="half the sample rate"):
+        lowpass_ss(250.0, 500.0)

@@ -225,11 +225,31 @@ def resolve_layout(spec: SensorSpec, levels, damper_names, damper_between, where
 
 
 def lowpass_ss(cutoff_hz: float, fs_hz: float, order: int = 2):
-    """Discrete state space (A, B, C, D) of a Butterworth low-pass (bilinear, pre-warped)."""
-    from scipy import signal  # imported here: scipy.signal costs about a second at start-up
+    """Discrete state space ``(A, B, C, D)`` of a Butterworth low-pass (bilinear, pre-warped).
 
-    b, a = signal.butter(order, cutoff_hz, fs=fs_hz)
-    return signal.tf2ss(b, a)
+    The steps of SciPy's ``signal.butter(order, cutoff_hz, fs=fs_hz)`` and ``signal.tf2ss``
+    (analogue prototype poles, pre-warped cutoff, bilinear map, controller canonical form), in
+    numpy: importing ``scipy.signal`` costs most of a second in every process that builds a sensor
+    model (each worker of a study). ``tests/test_sensors.py`` checks the result against SciPy's.
+    """
+    if not (0.0 < cutoff_hz < fs_hz / 2.0):
+        raise ValueError(f"low-pass cutoff {cutoff_hz!r} Hz must lie between 0 and half the sample rate "
+                         f"{fs_hz!r} Hz")
+    fs = 2.0  # SciPy normalises the frequencies to a sample rate of 2
+    warped = 2 * fs * np.tan(np.pi * (cutoff_hz / (fs_hz / 2)) / fs)
+    m = np.arange(-order + 1, order, 2, dtype=np.float64)
+    poles = warped * -np.exp(1j * np.pi * m / (2 * order))  # the prototype's, moved to the cutoff
+    gain = warped ** order
+    fs2 = 2.0 * fs
+    poles_z = (fs2 + poles) / (fs2 - poles)
+    gain_z = gain * np.real(1.0 / np.prod(fs2 - poles))
+    b = gain_z * np.poly(-np.ones(order))
+    a = np.poly(poles_z)
+    A = np.r_[-np.array([a[1:]]), np.eye(order - 1, order)]
+    B = np.eye(order, 1)
+    C = b[None, 1:] - np.outer(b[:1], a[1:])
+    D = np.array([[b[0]]])
+    return A, B, C, D
 
 
 @dataclass(frozen=True)

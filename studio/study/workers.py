@@ -7,10 +7,10 @@ the cluster (:func:`studio.study.execute.run_study`), and the stored cases are t
 :data:`PRELOAD` names this module for ``LocalCluster(preload=...)``; it also covers workers
 that the nanny restarts after a crash.
 
-A worker imports the study package with this module and, in :func:`dask_setup`, SciPy's signal
-module (the sensors' filters; most of a second), so that a local worker is ready for its
-first task when it joins: its start overlaps the client's planning
-(:func:`~studio.study.execute.run_study` starts the cluster first in a fresh folder). The
+A worker imports the study package (the simulator, the metrics, the figures) with this module,
+so that a local worker is ready for its first task when it joins: its start overlaps the
+client's planning (:func:`~studio.study.execute.run_study` starts the cluster first in a fresh
+folder). The
 workers are spawned (Dask's default), never forked: a fork of the client, whose Dask threads
 may hold a lock at that moment, can hang.
 """
@@ -30,13 +30,6 @@ def ignore_interrupts() -> None:
         signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
-def warm_up() -> None:
-    """Import what a worker's first study task would import beyond the study package: SciPy's
-    signal module, for the sensors' Butterworth filters."""
-    import scipy.signal  # noqa: F401
-
-
 def dask_setup(worker) -> None:
     """Dask calls this in each worker process when it starts."""
     ignore_interrupts()
-    warm_up()
