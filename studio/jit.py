@@ -102,6 +102,46 @@ int studio_rollout(const casadi_real* carry0, const casadi_real* U, const casadi
 """
 
 
+#: the batch drivers' shared job: the cases, where the next one starts, the failure flag
+_JOB = r"""typedef struct {
+  long long n_cases;
+  const long long* offsets;
+  const casadi_real *carry0, *const *U, *P;
+  casadi_real *stats, *carry_end;
+  long long next;
+  int flag;
+} studio_job;
+"""
+
+
+def _threads_driver(units: str) -> str:
+    """C of ``studio_batch_threads`` and ``studio_batch`` for a driver whose ``studio_worker``
+    takes ``units`` (a C expression of ``n_cases``) pieces of work from the shared job: at most
+    one thread a piece; this thread works too, and a thread that could not start leaves its
+    share to the others."""
+    return r"""int studio_batch_threads(long long n_cases, const long long* offsets, const casadi_real* carry0,
+                         const casadi_real* const* U, const casadi_real* P, casadi_real* stats, casadi_real* carry_end,
+                         int n_threads) {
+  studio_job job = {n_cases, offsets, carry0, U, P, stats, carry_end, 0, 0};
+  pthread_t threads[STUDIO_MAX_THREADS];
+  int started = 0;
+  long long units = """ + units + r""";
+  if (n_threads > units) n_threads = (int) (units > 0 ? units : 1);
+  if (n_threads > STUDIO_MAX_THREADS) n_threads = STUDIO_MAX_THREADS;
+  for (int t = 1; t < n_threads; ++t)
+    if (pthread_create(&threads[started], 0, studio_worker, &job) == 0) ++started;
+  studio_worker(&job);
+  for (int t = 0; t < started; ++t) pthread_join(threads[t], 0);
+  return job.flag;
+}
+
+int studio_batch(long long n_cases, const long long* offsets, const casadi_real* carry0, const casadi_real* const* U,
+                 const casadi_real* P, casadi_real* stats, casadi_real* carry_end) {
+  return studio_batch_threads(n_cases, offsets, carry0, U, P, stats, carry_end, 1);
+}
+"""
+
+
 _BATCH_DRIVER = r"""
 #include <math.h>
 #include <pthread.h>
@@ -113,15 +153,7 @@ _BATCH_DRIVER = r"""
    [2*NO + j] = sum out_j^2, and its final carry in carry_end[c*NC]. n_threads threads take the
    cases one at a time (each case is computed by one thread alone: the same numbers for any
    number of threads). */
-typedef struct {
-  long long n_cases;
-  const long long* offsets;
-  const casadi_real *carry0, *const *U, *P;
-  casadi_real *stats, *carry_end;
-  long long next;
-  int flag;
-} studio_job;
-
+""" + _JOB + r"""
 static void* studio_worker(void* job_) {
   studio_job* job = (studio_job*) job_;
 """ + _WORK_BUFFERS + r"""  casadi_real* a = (casadi_real*) malloc(sizeof(casadi_real) * (NC > 0 ? NC : 1));
@@ -153,26 +185,7 @@ static void* studio_worker(void* job_) {
   return 0;
 }
 
-int studio_batch_threads(long long n_cases, const long long* offsets, const casadi_real* carry0,
-                         const casadi_real* const* U, const casadi_real* P, casadi_real* stats, casadi_real* carry_end,
-                         int n_threads) {
-  studio_job job = {n_cases, offsets, carry0, U, P, stats, carry_end, 0, 0};
-  pthread_t threads[STUDIO_MAX_THREADS];
-  int started = 0;
-  if (n_threads > n_cases) n_threads = (int) n_cases;
-  if (n_threads > STUDIO_MAX_THREADS) n_threads = STUDIO_MAX_THREADS;
-  for (int t = 1; t < n_threads; ++t)
-    if (pthread_create(&threads[started], 0, studio_worker, &job) == 0) ++started;
-  studio_worker(&job);  /* this thread works too; a thread that could not start leaves its share to the others */
-  for (int t = 0; t < started; ++t) pthread_join(threads[t], 0);
-  return job.flag;
-}
-
-int studio_batch(long long n_cases, const long long* offsets, const casadi_real* carry0, const casadi_real* const* U,
-                 const casadi_real* P, casadi_real* stats, casadi_real* carry_end) {
-  return studio_batch_threads(n_cases, offsets, carry0, U, P, stats, carry_end, 1);
-}
-"""
+""" + _threads_driver("n_cases")
 
 #: the most threads one batched call starts
 MAX_THREADS = 64
@@ -592,15 +605,7 @@ _LANE_DRIVER = r"""
 /* The batched roll-out (the same contract as the one-case-at-a-time driver) with LANES cases in
    lock-step through studio_lanes: a lane whose case ends writes its statistics and final carry
    and takes the next case; a lane without a case left computes a copy of a working lane. */
-typedef struct {
-  long long n_cases;
-  const long long* offsets;
-  const casadi_real *carry0, *const *U, *P;
-  casadi_real *stats, *carry_end;
-  long long next;
-  int flag;
-} studio_job;
-
+""" + _JOB + r"""
 typedef struct {
   casadi_real x[NC1][LANES], xn[NC1][LANES], u[NU1][LANES], y[NO1][LANES];
   casadi_real pk[NO1][LANES], sm[NO1][LANES], sq[NO1][LANES];
@@ -676,24 +681,4 @@ static void* studio_worker(void* job_) {
   return 0;
 }
 
-int studio_batch_threads(long long n_cases, const long long* offsets, const casadi_real* carry0,
-                         const casadi_real* const* U, const casadi_real* P, casadi_real* stats, casadi_real* carry_end,
-                         int n_threads) {
-  studio_job job = {n_cases, offsets, carry0, U, P, stats, carry_end, 0, 0};
-  pthread_t threads[STUDIO_MAX_THREADS];
-  int started = 0;
-  long long groups = (n_cases + LANES - 1) / LANES;
-  if (n_threads > groups) n_threads = (int) (groups > 0 ? groups : 1);
-  if (n_threads > STUDIO_MAX_THREADS) n_threads = STUDIO_MAX_THREADS;
-  for (int t = 1; t < n_threads; ++t)
-    if (pthread_create(&threads[started], 0, studio_worker, &job) == 0) ++started;
-  studio_worker(&job);
-  for (int t = 0; t < started; ++t) pthread_join(threads[t], 0);
-  return job.flag;
-}
-
-int studio_batch(long long n_cases, const long long* offsets, const casadi_real* carry0, const casadi_real* const* U,
-                 const casadi_real* P, casadi_real* stats, casadi_real* carry_end) {
-  return studio_batch_threads(n_cases, offsets, carry0, U, P, stats, carry_end, 1);
-}
-"""
+""" + _threads_driver("(n_cases + LANES - 1) / LANES")
