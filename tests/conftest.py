@@ -1,7 +1,14 @@
 import os
+import signal
 import tempfile
 
 import pytest
+
+# A test run started in the background of a non-interactive shell (``cmd &``) inherits SIGINT
+# ignored, and so would every ``studio`` process the Ctrl-C tests start: give the tests the
+# terminal's default instead.
+if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
 # compiled simulators are cached per test session unless the user points STUDIO_CACHE elsewhere
 os.environ.setdefault("STUDIO_CACHE", os.path.join(tempfile.gettempdir(), "studio-test-cache"))

@@ -15,12 +15,32 @@ from studio.errors import StudioInputError
 from studio.parallel import WORKERS_ENV, fork_map, usable_workers
 
 
-def _no_children_left():
-    try:
-        os.waitpid(-1, os.WNOHANG)
-    except ChildProcessError:  # no child at all, running or ended
-        return True
-    return False
+@pytest.fixture
+def forked(monkeypatch):
+    """The pids of the children ``fork_map`` starts during the test."""
+    import studio.parallel as parallel
+
+    pids = []
+    fork_child = parallel._fork_child
+
+    def recording(fn, chunk):
+        pid, fd = fork_child(fn, chunk)
+        pids.append(pid)
+        return pid, fd
+
+    monkeypatch.setattr(parallel, "_fork_child", recording)
+    return pids
+
+
+def _all_reaped(pids) -> bool:
+    """Every one of ``pids`` has ended and been waited for (none is left as a child of ours)."""
+    for pid in pids:
+        try:
+            os.waitpid(pid, os.WNOHANG)
+        except ChildProcessError:
+            continue
+        return False
+    return True
 
 
 @settings(max_examples=15, deadline=None)
@@ -30,20 +50,20 @@ def test_results_are_the_serial_loops_in_order(items, workers):
     assert got == [x * x - 3 for x in items]
 
 
-def test_work_really_runs_in_other_processes():
+def test_work_really_runs_in_other_processes(forked):
     pids = fork_map(lambda _: os.getpid(), range(4), workers=2)
     assert pids[0] == pids[1] == os.getpid()
-    assert pids[2] == pids[3] != os.getpid()
-    assert _no_children_left()
+    assert pids[2] == pids[3] == forked[0] != os.getpid()
+    assert _all_reaped(forked)
 
 
-def test_large_numpy_results_travel_back_whole():
+def test_large_numpy_results_travel_back_whole(forked):
     out = fork_map(lambda k: np.full((300, 300), float(k)), range(6), workers=3)
     assert [a[-1, -1] for a in out] == [0.0, 1.0, 2.0, 3.0, 4.0, 5.0]
-    assert _no_children_left()
+    assert len(forked) == 2 and _all_reaped(forked)
 
 
-def test_an_error_in_a_child_is_raised_here_as_itself():
+def test_an_error_in_a_child_is_raised_here_as_itself(forked):
     def f(x):
         if x == 5:
             raise StudioInputError(f"item {x} is bad")
@@ -51,10 +71,10 @@ def test_an_error_in_a_child_is_raised_here_as_itself():
 
     with pytest.raises(StudioInputError, match="item 5 is bad"):
         fork_map(f, range(8), workers=3)
-    assert _no_children_left()
+    assert len(forked) == 2 and _all_reaped(forked)
 
 
-def test_an_error_here_ends_the_children_at_once():
+def test_an_error_here_ends_the_children_at_once(forked):
     def f(x):
         if x == 0:
             raise ValueError("the parent's chunk fails first")
@@ -65,7 +85,7 @@ def test_an_error_here_ends_the_children_at_once():
     with pytest.raises(ValueError, match="parent's chunk"):
         fork_map(f, range(4), workers=2)
     assert time.perf_counter() - t0 < 10
-    assert _no_children_left()
+    assert len(forked) == 1 and _all_reaped(forked)
 
 
 def test_worker_count_follows_affinity_environment_and_daemons(monkeypatch):
