@@ -9,13 +9,12 @@ from __future__ import annotations
 
 import io
 import time
-from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
 from studio.metrics import METRICS
-from studio.report.figures import legend_above, new_figure, palette, save
+from studio.report.figures import legend_above, new_figure, palette
 from studio.report.labels import axis_label, controller_name
 
 
@@ -32,13 +31,8 @@ def _title(metric: str) -> str:
 DPI = 110
 
 
-def box_plot(rows: pd.DataFrame, metric: str, controllers: list[str], path: Path) -> Path:
-    """Boxes of ``metric`` over records and samples, grouped by PGA, one box per controller."""
-    return save(box_figure(rows, metric, controllers), path, dpi=DPI)
-
-
 def box_figure(rows: pd.DataFrame, metric: str, controllers: list[str]):
-    """The figure of :func:`box_plot`."""
+    """Boxes of ``metric`` over records and samples, grouped by PGA, one box per controller."""
     from matplotlib.patches import Patch
 
     ok = rows[rows["status"] == "ok"]
@@ -77,14 +71,9 @@ def box_figure(rows: pd.DataFrame, metric: str, controllers: list[str]):
     return fig
 
 
-def pga_curves(rows: pd.DataFrame, metric: str, controllers: list[str], path: Path) -> Path:
+def pga_figure(rows: pd.DataFrame, metric: str, controllers: list[str]):
     """Median of ``metric`` against PGA per controller, with the 25-75 % range as an error bar
     (controllers offset slightly along the PGA axis so that their bars do not overlap)."""
-    return save(pga_figure(rows, metric, controllers), path, dpi=DPI)
-
-
-def pga_figure(rows: pd.DataFrame, metric: str, controllers: list[str]):
-    """The figure of :func:`pga_curves`."""
     from matplotlib.lines import Line2D
 
     ok = rows[rows["status"] == "ok"]
@@ -140,17 +129,10 @@ def figure_columns(metrics: list[str]) -> list[str]:
 
 
 def figure_png(rows: pd.DataFrame, kind: str, metric: str, controllers: list[str]) -> tuple[bytes, float]:
-    """One figure of :data:`FIGURES` as PNG bytes (the bytes :func:`box_plot` or
-    :func:`pga_curves` write) and the seconds it took to draw; run by a Dask worker while the
-    client writes the tables."""
+    """One figure of :data:`FIGURES` as PNG bytes (``<kind>_<metric>.png`` of the study's
+    ``figures/``) and the seconds it took to draw; run by a Dask worker while the client writes
+    the tables, or by the client when the worker was lost."""
     t0 = time.perf_counter()
     buf = io.BytesIO()
     FIGURES[kind](rows, metric, controllers).savefig(buf, format="png", dpi=DPI)
     return buf.getvalue(), time.perf_counter() - t0
-
-
-def study_figures(rows: pd.DataFrame, metrics: list[str], controllers: list[str], out_dir: Path) -> list[Path]:
-    """``box_<metric>.png`` and ``pga_<metric>.png`` for each metric, in ``out_dir``."""
-    out_dir.mkdir(parents=True, exist_ok=True)
-    return [save(FIGURES[kind](rows, m, controllers), out_dir / f"{kind}_{m}.png", dpi=DPI)
-            for kind, m in figure_list(rows, metrics)]
