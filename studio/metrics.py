@@ -311,21 +311,14 @@ def benchmark_indices(metrics: dict, uncontrolled: dict) -> dict[str, float]:
     """J1-J9 of the smart base-isolation benchmark (:data:`BENCHMARK_INDICES`): the ratios of a
     case's metrics to those of the same case without the damper (``uncontrolled``), and J6, J9
     within the run."""
-    out = {}
-    for name, (metric, _) in BENCHMARK_INDICES.items():
-        if metric is None:
-            out[name] = float(metrics["damper_force_ratio" if name == "J6" else "damper_energy_ratio"])
-            continue
-        den = uncontrolled.get(metric, float("nan"))
-        out[name] = float(metrics[metric] / den) if den > 0 else float("nan")
-    return out
+    return {name: float(v) for name, v in benchmark_index_columns(metrics, uncontrolled).items()}
 
 
 def benchmark_index_columns(metrics, uncontrolled) -> dict[str, np.ndarray]:
     """:func:`benchmark_indices` of many cases at once: ``metrics`` and ``uncontrolled`` map each
     metric to an array over the cases (case ``i`` of ``uncontrolled`` is the structure without
-    damper on case ``i``; NaN where there is none); the same ratios, elementwise (a table's
-    columns, e.g. a study's rows)."""
+    damper on case ``i``; NaN where there is none, or a metric missing) or, for one case, to a
+    number; the same ratios, elementwise (a table's columns, e.g. a study's rows)."""
     out = {}
     for name, (metric, _) in BENCHMARK_INDICES.items():
         if metric is None:

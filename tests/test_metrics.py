@@ -70,3 +70,10 @@ def test_benchmark_index_columns_are_benchmark_indices_elementwise(pairs):
     for i in range(len(pairs)):
         one = benchmark_indices({k: v[i] for k, v in own.items()}, {k: v[i] for k, v in ref.items()})
         assert {k: cols[k][i] for k in one} == pytest.approx(one, rel=0, abs=0, nan_ok=True)
+    # and the definition itself: the ratio to the case without damper where that is positive
+    for name, (metric, _) in BENCHMARK_INDICES.items():
+        if metric is None:
+            want = own["damper_force_ratio" if name == "J6" else "damper_energy_ratio"]
+        else:
+            want = np.array([a / b if b > 0 else np.nan for a, b in pairs])
+        assert cols[name] == pytest.approx(want, rel=0, abs=0, nan_ok=True), name
