@@ -257,6 +257,17 @@ def shared_subexpressions(fun: ca.Function) -> ca.Function:
     return ca.Function(fun.name(), ins, outs, fun.name_in(), fun.name_out())
 
 
+def _driver_library(lib: Path, entry: str, argtypes: list) -> ctypes.CDLL:
+    """The compiled driver ``lib`` loaded once per process, its ``int entry(...)`` typed."""
+    key = str(lib)
+    if key not in _loaded:
+        dll = ctypes.CDLL(key)
+        getattr(dll, entry).restype = ctypes.c_int
+        getattr(dll, entry).argtypes = argtypes
+        _loaded[key] = dll
+    return _loaded[key]
+
+
 def rollout(fun: ca.Function) -> Callable[[np.ndarray, np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]:
     """A fast ``(carry0, U[nu x N], p) -> (carries[nc x N], outs[no x N])`` for a sample function
     ``(carry, u, p) -> (carry_next, out)`` with ``p`` constant over the roll-out (the plant's
@@ -276,14 +287,8 @@ def rollout(fun: ca.Function) -> Callable[[np.ndarray, np.ndarray, np.ndarray], 
             return np.asarray(carries), np.asarray(outs)
 
         return vm
-    key = str(lib)
-    if key not in _loaded:
-        dll = ctypes.CDLL(key)
-        dll.studio_rollout.restype = ctypes.c_int
-        ptr = ctypes.POINTER(ctypes.c_double)
-        dll.studio_rollout.argtypes = [ptr, ptr, ptr, ctypes.c_longlong, ptr, ptr]
-        _loaded[key] = dll
-    dll = _loaded[key]
+    ptr = ctypes.POINTER(ctypes.c_double)
+    dll = _driver_library(lib, "studio_rollout", [ptr, ptr, ptr, ctypes.c_longlong, ptr, ptr])
 
     def run(carry0, U, p):
         c0 = np.ascontiguousarray(carry0, dtype=float)
@@ -366,15 +371,9 @@ def batch_rollout(fun: ca.Function, lanes: bool = True) -> Callable:
             return stats, ends
 
         return vm
-    key = str(lib)
-    if key not in _loaded:
-        dll = ctypes.CDLL(key)
-        dll.studio_batch_threads.restype = ctypes.c_int
-        ptr = ctypes.POINTER(ctypes.c_double)
-        dll.studio_batch_threads.argtypes = [ctypes.c_longlong, ctypes.POINTER(ctypes.c_longlong), ptr,
-                                             ctypes.POINTER(ctypes.c_void_p), ptr, ptr, ptr, ctypes.c_int]
-        _loaded[key] = dll
-    dll = _loaded[key]
+    ptr = ctypes.POINTER(ctypes.c_double)
+    dll = _driver_library(lib, "studio_batch_threads", [ctypes.c_longlong, ctypes.POINTER(ctypes.c_longlong), ptr,
+                                                        ctypes.POINTER(ctypes.c_void_p), ptr, ptr, ptr, ctypes.c_int])
 
     def run(offsets, carry0, U, P, threads: int = 1):
         off = np.ascontiguousarray(offsets, dtype=np.int64)
@@ -390,7 +389,7 @@ def batch_rollout(fun: ca.Function, lanes: bool = True) -> Callable:
             raise RuntimeError(f"{name}: evaluation failed in the compiled batch roll-out")
         return stats, ends
 
-    run.library = key  # the shared library (for benchmarks that count its instructions)
+    run.library = str(lib)  # the shared library (for benchmarks that count its instructions)
     return run
 
 

@@ -10,9 +10,8 @@ that the nanny restarts after a crash.
 A worker imports the study package (the simulator, the metrics, the figures) with this module,
 so that a local worker is ready for its first task when it joins: its start overlaps the
 client's planning (:func:`~studio.study.execute.run_study` starts the cluster first in a fresh
-folder). The
-workers are spawned (Dask's default), never forked: a fork of the client, whose Dask threads
-may hold a lock at that moment, can hang.
+folder). The workers are spawned (Dask's default), never forked: a fork of the client, whose
+Dask threads may hold a lock at that moment, can hang.
 """
 
 from __future__ import annotations
