@@ -112,9 +112,14 @@ def interrupted_run(spec: Path, out: Path, workers: int, n_cases: int, env: dict
         at_worker = stored(out)
         os.kill(victim, signal.SIGKILL)
         wait_for(lambda: stored(out) >= 0.5 * n_cases, proc, 600, "50 % of the cases")
-        family = [proc.pid] + worker_pids(proc.pid)
+        # freeze the whole study (its own session) the moment it passes 50 %, so that on a loaded
+        # host the rest does not finish while the workers are listed; then kill the scheduler and
+        # client process, and let the workers run on to notice it
+        os.killpg(proc.pid, signal.SIGSTOP)
         at_scheduler = stored(out)
+        family = [proc.pid] + worker_pids(proc.pid)
         os.kill(proc.pid, signal.SIGKILL)
+        os.killpg(proc.pid, signal.SIGCONT)
         proc.wait(30)
     finally:
         if proc.poll() is None:

@@ -38,7 +38,7 @@ def check_keys(table: dict, known, where: str, what: str = "field") -> None:
 
 def _coerce(value, annotation, name: str, where: str):
     """``value`` as the field's type (``int``, ``float``, ``bool``, ``str``, ``tuple[float, ...]``,
-    optionally ``| None``), or a :class:`StudioInputError` naming the field."""
+    ``tuple[str, ...]``, optionally ``| None``), or a :class:`StudioInputError` naming the field."""
     args = typing.get_args(annotation)
     if type(None) in args:
         annotation = next(a for a in args if a is not type(None))
@@ -64,9 +64,10 @@ def _coerce(value, annotation, name: str, where: str):
             raise bad("a string")
         return value
     if origin is tuple:
+        item = typing.get_args(annotation)[0]
         if not isinstance(value, (list, tuple)):
-            raise bad("a list of numbers")
-        return tuple(_coerce(v, float, f"{name}[{i}]", where) for i, v in enumerate(value))
+            raise bad("a list of strings" if item is str else "a list of numbers")
+        return tuple(_coerce(v, item, f"{name}[{i}]", where) for i, v in enumerate(value))
     raise TypeError(f"settings field {name}: unsupported type {annotation!r}")
 
 
@@ -358,6 +359,7 @@ class IdentificationSettings(_Settings):
 
 CLIPPED_VELOCITY_SOURCES = ("measured", "estimated")
 CLIPPED_FORCE_ESTIMATES = ("model", "corrected")
+CLIPPED_VOLTAGE_LAWS = ("switched", "continuous")
 
 
 @dataclass(frozen=True)
@@ -371,6 +373,10 @@ class ClippedOptimalSettings(_Settings):
     ground_band_hz : corner (Hz) of the Gauss-Markov model of the ground acceleration
     velocity_source : base velocity in the force model, ``"measured"`` or ``"estimated"``
     force_estimate : ``"model"`` or ``"corrected"`` force in the switching law
+    voltage_law : ``"switched"`` (Dyke et al.: 0 or ``v_max``) or ``"continuous"`` (the voltage
+        whose model force is the desired force, clipped to ``[0, v_max]``)
+    estimator_channels : the channels the Kalman filter reads (names of the problem's
+        displacement, acceleration and damper-displacement channels); empty: all of them
     """
 
     acc_weight: float = 1.0
@@ -380,6 +386,8 @@ class ClippedOptimalSettings(_Settings):
     ground_band_hz: float = 20.0
     velocity_source: str = "measured"
     force_estimate: str = "model"
+    voltage_law: str = "switched"
+    estimator_channels: tuple[str, ...] = ()
 
     def validate(self, where: str = "clipped-optimal settings") -> "ClippedOptimalSettings":
         _check_numbers(self, where, positive=("acc_weight", "force_weight", "ground_band_hz", "design_pga_g"),
@@ -387,6 +395,12 @@ class ClippedOptimalSettings(_Settings):
                        nonneg=("drift_weight",))
         _check_choice(self, "velocity_source", CLIPPED_VELOCITY_SOURCES, where)
         _check_choice(self, "force_estimate", CLIPPED_FORCE_ESTIMATES, where)
+        _check_choice(self, "voltage_law", CLIPPED_VOLTAGE_LAWS, where)
+        names = self.estimator_channels
+        if not isinstance(names, tuple) or not all(isinstance(n, str) and n for n in names):
+            raise StudioInputError(f"{where}: field 'estimator_channels' must be a list of channel names, got {names!r}")
+        if len(set(names)) != len(names):
+            raise StudioInputError(f"{where}: field 'estimator_channels' names a channel twice: {list(names)}")
         return self
 
 

@@ -262,3 +262,16 @@ def test_lpv_controller_generates_fits_8kb_and_equals_python(problem, tmp_path):
     r = closed_loop_comparison(problem, lpv, tmp_path, "el-centro", 0.6, noise_seed=3)
     assert r["max_abs_dv_loop_v"] <= 1e-9 and r["max_abs_dv_replay_v"] <= 1e-9
     assert np.max(r["voltage_c"]) > 0 and not r["c_fault"]
+
+
+def test_the_continuous_voltage_law_in_c_equals_python(problem, tmp_path):
+    """The clipped-optimal step with the continuous law (the model's inverse, a division and
+    two clips) in generated C: the closed-loop voltages equal Python's on El Centro."""
+    ctl = ClippedOptimal(design_clipped_optimal(problem, voltage_law="continuous"))
+    generate(ctl, problem, tmp_path / "c")
+    r = closed_loop_comparison(problem, ctl, tmp_path / "c", "el-centro", 0.6, noise_seed=7)
+    v_c = r["voltage_c"]
+    assert r["samples"] == v_c.size > 5000
+    assert np.mean((v_c > 0) & (v_c < 8.0)) > 0.05  # many levels, not a switch
+    assert r["max_abs_dv_loop_v"] <= 1e-9 and r["max_abs_dv_replay_v"] <= 1e-9
+    assert not r["c_fault"] and not r["twin_fault"]

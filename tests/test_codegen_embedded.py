@@ -131,7 +131,7 @@ def test_lpv_tables_use_the_mirror_symmetry_and_a_binary_lookup(problem, lpv, ge
     # one table, a side: grid and packed matrices, float values (4 bytes each in either precision)
     m = rt.n_states ** 2 + 3 * rt.n_states + 1
     assert rt.table_entries == rt.rho_grid.size * (1 + m)
-    assert f"static const float lpv_table[LPV_G * LPV_M]" in src
+    assert "static const float lpv_table[LPV_G * LPV_M]" in src
     table_bytes = 4 * rt.rho_grid.size * m + 8 * rt.rho_grid.size
     assert table_bytes <= 32 * 1024, table_bytes
     assert np.array_equal(rt.Ad.astype(np.float32).astype(float), rt.Ad)

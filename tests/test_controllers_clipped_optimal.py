@@ -212,3 +212,100 @@ def test_bad_design_input(problem):
     with pytest.raises(StudioInputError, match="velocity of damper 'damper'.*velocity_source"):
         design_clipped_optimal(no_velocity)
     assert design_clipped_optimal(no_velocity, velocity_source="estimated").velocity_inputs == ("",)
+
+
+# -- the continuous voltage law and the estimator's channels -----------------------------------
+@pytest.fixture(scope="module")
+def continuous(problem):
+    """The continuous law on El Centro 0.6 g, replayed on its own measurements."""
+    ctl = ClippedOptimal(design_clipped_optimal(problem, voltage_law="continuous"))
+    result = simulate(problem, _motion(problem, "el-centro", 0.6), ctl)
+    return ctl, result, ctl.replay(result.measurements)
+
+
+def test_continuous_law_sets_the_voltage_whose_model_force_is_the_desired_one(problem, continuous):
+    ctl, result, rep = continuous
+    design = ctl.design
+    assert design.voltage_law == "continuous"
+    v = result.voltage
+    np.testing.assert_array_equal(rep["voltage"], v)
+    # the damper model at the measured base velocity (velocity_source = "measured")
+    vel = result.measurements[list(result.measurement_names).index(design.velocity_inputs[0])]
+    damper = design.damper()
+    f0, f1 = damper.force(vel, 0.0), damper.force(vel, 1.0)
+    expected = np.where(f1 == f0, 0.0, np.clip((rep["f_c"] - f0) / np.where(f1 == f0, 1.0, f1 - f0), 0.0, 8.0))
+    np.testing.assert_allclose(v, expected, rtol=1e-9, atol=1e-9)
+    # a law of many levels, not a switch: most of the voltages lie strictly between 0 and 8 V
+    middle = (v > 1e-6) & (v < 8.0 - 1e-6)
+    assert 0.05 < middle.mean() and 0.05 < (v < 1e-6).mean() < 0.95, (middle.mean(), (v < 1e-6).mean())
+    # where it sets a voltage inside the range, the model force is the desired force
+    k = np.flatnonzero(middle)
+    np.testing.assert_allclose(damper.force(vel[k], v[k]), rep["f_c"][k], rtol=1e-7, atol=1e-6)
+
+
+def test_continuous_law_lowers_its_own_objective_below_any_constant_voltage(problem, continuous):
+    ctl, result, _ = continuous
+    w = ctl.design.weights
+    J = lambda r: float(np.mean(w["q_acc"] * r["acc_floor2"] ** 2 + w["q_drift"] * r["drift_base"] ** 2))  # noqa: E731
+    m = _motion(problem, "el-centro", 0.6)
+    passive = {v: J(simulate(problem, m, Passive(v))) for v in (0.0, 2.0, 4.0, 8.0)}
+    print(f"El Centro 0.6 g objective: continuous law {J(result):.4f}, passive {passive}")
+    assert J(result) < min(passive.values())
+
+
+def test_continuous_law_design_file_and_batched_twin(problem, continuous, tmp_path):
+    from studio.simulation.batch import BatchCase, simulate_batch
+
+    ctl, result, _ = continuous
+    back = ClippedOptimalDesign.load(ctl.design.save(tmp_path / "co.json"))
+    assert back.voltage_law == "continuous"
+    resolved = registry.resolve(f"clipped_optimal:{tmp_path / 'co.json'}", problem)
+    m = _motion(problem, "el-centro", 0.6)
+    again = simulate(problem, m, resolved)
+    np.testing.assert_array_equal(again.voltage, result.voltage)
+    # the batched roll-out (the parametric twin, its own family) gives the same peaks
+    batched = simulate_batch(problem, [BatchCase(m, resolved), BatchCase(m, ClippedOptimal(design_clipped_optimal(problem)))])
+    peak = float(np.abs(result["acc_floor2"]).max()) * 100.0
+    assert batched[0]["peak_acc2_cm_s2"] == pytest.approx(peak, rel=1e-9)
+    assert batched[1]["peak_acc2_cm_s2"] != pytest.approx(peak, rel=1e-3)  # the switched law is another family
+    # a design file from before the option loads as the switched law
+    data = ctl.design.to_dict()
+    del data["voltage_law"]
+    assert ClippedOptimalDesign.from_dict(data).voltage_law == "switched"
+    data["voltage_law"] = "smooth"
+    with pytest.raises(StudioInputError, match="'voltage_law' is 'smooth'"):
+        ClippedOptimalDesign.from_dict(data)
+
+
+def test_estimator_channels_choose_what_the_filter_reads(problem):
+    d = design_clipped_optimal(problem, estimator_channels=("floor2_acc_m_s2", "base_disp_m"))
+    assert d.estimator_inputs == ("base_disp_m", "floor2_acc_m_s2")  # in the problem's order
+    assert d.H.shape[0] == 2 and d.inputs == ("base_disp_m", "floor2_acc_m_s2", "base_vel_m_s")
+    assert np.max(np.abs(d.estimator_eigenvalues())) < 1
+    ctl = ClippedOptimal(d, measurements=problem.sensors.measurement_names)
+    r = simulate(problem, _motion(problem, "el-centro", 0.4), ctl)
+    without = simulate(problem, _motion(problem, "el-centro", 0.4), Passive(0.0), plant=build_plant(problem, damper=False))
+    assert np.abs(r["acc_floor2"]).max() < 0.8 * np.abs(without["acc_floor2"]).max()
+    with pytest.raises(StudioInputError, match="estimator_channels names 'floor3_acc_m_s2'.*base_disp_m"):
+        design_clipped_optimal(problem, estimator_channels=("floor3_acc_m_s2",))
+    with pytest.raises(StudioInputError, match="names a channel twice"):
+        design_clipped_optimal(problem, estimator_channels=("base_disp_m", "base_disp_m"))
+    # accelerations alone do not fix the drift: the filter has no stabilising solution, and says so
+    from studio.errors import SolverError
+
+    with pytest.raises(SolverError, match="Kalman filter"):
+        design_clipped_optimal(problem, estimator_channels=("base_acc_m_s2", "floor2_acc_m_s2"))
+
+
+def test_new_settings_parse_strictly_and_refuse_a_dynamic_damper_model(problem):
+    from studio.settings import ClippedOptimalSettings, settings_from_table
+
+    s = settings_from_table(ClippedOptimalSettings, {"voltage_law": "continuous", "estimator_channels": ["base_disp_m"]},
+                            "p.toml [design.clipped_optimal]")
+    assert s.voltage_law == "continuous" and s.estimator_channels == ("base_disp_m",)
+    with pytest.raises(StudioInputError, match=r"estimator_channels\[1\]' must be a string, got 3"):
+        settings_from_table(ClippedOptimalSettings, {"estimator_channels": ["base_disp_m", 3]}, "p.toml")
+    with pytest.raises(StudioInputError, match="'voltage_law' is 'linear'; known: switched, continuous"):
+        settings_from_table(ClippedOptimalSettings, {"voltage_law": "linear"}, "p.toml")
+    with pytest.raises(StudioInputError, match="internal states.*voltage_law = 'switched'"):
+        design_clipped_optimal(problem.with_damper("bouc-wen"), voltage_law="continuous")

@@ -27,7 +27,6 @@ from studio.identification import (
 )
 from studio.models.dampers import make_damper
 from studio.problem import default_problem
-from studio.problem import default_problem
 
 TRUTH = dict(default_problem().damper.params)  # the paper's device
 

@@ -239,3 +239,44 @@ def test_cli_tune_writes_the_tuned_table_and_the_validation(problem, tmp_path, c
     assert "vs frontier at equal drift" in text and "clipped_optimal (tuned)" in text and "passive 4 V" in text
     assert (tmp_path / "d" / "pareto.png").stat().st_size > 10_000
     assert main(["tune", "lpv", "--budget", "0"]) == 2
+
+
+def test_fixed_choices_are_held_and_the_rest_searched(problem, toy_suite, tmp_path, capsys):
+    from studio.cli import main
+    from studio.tuning import tune
+
+    cont = dataclasses.replace(problem, design=dataclasses.replace(
+        problem.design, clipped_optimal=problem.design.clipped_optimal.replace(voltage_law="continuous")))
+    res = tune("clipped_optimal", cont, toy_suite, budget=6, out_dir=tmp_path / "a", seed=1, population=5, workers=0,
+               progress=False, fixed=("voltage_law", "velocity_source"))
+    laws = {r["values"]["voltage_law"] for r in res.history}
+    sources = {r["values"]["velocity_source"] for r in res.history}
+    assert laws == {"continuous"} and sources == {cont.design.clipped_optimal.velocity_source}
+    # the others moved: five new candidates, five different LQR acceleration weights
+    assert len({r["values"]["acc_weight"] for r in res.history}) == 6
+    assert res.table["voltage_law"] == "continuous"
+    # without --fix the law is one of the free choices: a generation tries both
+    free = tune("clipped_optimal", problem, toy_suite, budget=9, out_dir=tmp_path / "b", seed=1, population=8,
+                workers=0, progress=False)
+    assert {r["values"]["voltage_law"] for r in free.history} == {"switched", "continuous"}
+    with pytest.raises(Exception, match="--fix names 'voltage'.*voltage_law"):
+        tune("clipped_optimal", problem, toy_suite, budget=2, out_dir=tmp_path / "c", workers=0, progress=False,
+             fixed=("voltage",))
+    assert main(["tune", "clipped_optimal", "--fix", "voltag_law", "--budget", "2", "--workers", "0",
+                 "--train", "n=2,seed=7,duration=4", "--dir", str(tmp_path / "d")]) == 2
+    assert "--fix names 'voltag_law'" in capsys.readouterr().err
+    # the written table is the whole [design.clipped_optimal]: a field the tuner does not search
+    # (the estimator's channels) stays the problem's, so the table designs what the candidates ran
+    import tomllib
+    from importlib.resources import files
+
+    text = (files("studio.data.problems") / "paper_testbed.toml").read_text()
+    text = text.replace("[design.clipped_optimal]\n", '[design.clipped_optimal]\nvoltage_law = "continuous"\n'
+                        'estimator_channels = ["base_disp_m", "floor2_acc_m_s2"]\n', 1)
+    (tmp_path / "p.toml").write_text(text)
+    out = tmp_path / "co.toml"
+    assert main(["tune", "clipped_optimal", "--problem", str(tmp_path / "p.toml"), "--fix", "voltage_law",
+                 "--budget", "2", "--workers", "0", "--train", "n=2,seed=7,duration=4", "--validation", "none",
+                 "--dir", str(tmp_path / "e"), "--out", str(out), "--no-progress"]) == 0
+    table = tomllib.loads(out.read_text())["design"]["clipped_optimal"]
+    assert table["estimator_channels"] == ["base_disp_m", "floor2_acc_m_s2"] and table["voltage_law"] == "continuous"

@@ -36,6 +36,8 @@ def register(sub) -> None:
     p.add_argument("--workers", type=int, default=None, metavar="N",
                    help="local Dask workers (default: one per core; 0: in this process)")
     p.add_argument("--scheduler", metavar="ADDRESS", default=None, help="Dask scheduler address")
+    p.add_argument("--fix", metavar="NAMES", default="",
+                   help="free choices held at the problem's own values, comma-separated (e.g. voltage_law)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     p.set_defaults(handler=cmd_tune)
 
@@ -85,6 +87,7 @@ def toml_table(name: str, table: dict) -> str:
 
 def cmd_tune(args) -> int:
     from studio.problem import default_problem, load_problem
+    from studio.settings import settings_as_table
     from studio.tuning import tunable, tune
     from studio.tuning.validate import validate_result
 
@@ -97,12 +100,16 @@ def cmd_tune(args) -> int:
     out_dir = Path(args.dir) if args.dir else Path(f"tune-{t.kind}")
     result = tune(t.kind, problem, train=args.train, budget=args.budget, out_dir=out_dir, seed=args.seed,
                   population=args.population, statistic=args.statistic, workers=args.workers,
-                  scheduler=args.scheduler, progress=not args.no_progress)
+                  scheduler=args.scheduler, progress=not args.no_progress,
+                  fixed=tuple(n.strip() for n in args.fix.split(",") if n.strip()))
     if (args.validation or "").strip().lower() != "none":
         validate_result(result, problem, args.validation, args.statistic)
     out = Path(args.out) if args.out else out_dir / f"design_{t.table}.toml"
+    # the whole table: the tuned fields over the problem's own (fields the tuner does not search,
+    # such as estimator_channels, stay what the candidates were designed with)
+    table = {**settings_as_table(getattr(problem.design, t.table)), **result.table}
     out.write_text(f"# studio tune {t.kind}: best of {len(result.history)} candidates on "
-                   f"{result.train.n_cases} training cases ({result.train.spec.text})\n" + toml_table(t.table, result.table))
+                   f"{result.train.n_cases} training cases ({result.train.spec.text})\n" + toml_table(t.table, table))
     b, s = result.best, result.start
     print(f"tune {t.kind}: {len(result.history)} candidates ({result.evaluated} evaluated, {result.reused} stored), "
           f"{result.seconds:.0f} s wall, {result.cpu_seconds:.0f} s CPU")

@@ -5,7 +5,11 @@ damper's voltage is switched between 0 and its ``v_max``::
 
     v = v_max * H((f_c - f) f)
 
-with ``f`` the damper force now (``H`` the unit step, ``H(0) = 0``). Where the problem measures
+with ``f`` the damper force now (``H`` the unit step, ``H(0) = 0``). The ``"continuous"``
+voltage law (``voltage_law``) sets instead the voltage whose model force is the desired one,
+``v = clip((f_c - F(0 V)) / (F(1 V) - F(0 V)), 0, v_max)`` (the force affine in the voltage,
+as the Bingham-type models are; ``v = 0`` where the force does not depend on it): a law a
+voltage-scheduled controller can express, for comparison with the LPV design. Where the problem measures
 a damper's force (a ``damper-force`` channel, a load cell), ``f`` is that measurement: Dyke et
 al.'s original algorithm. Otherwise ``f`` is the design damper model (any model, through the same
 ``force_expr``; a model with internal states, such as Spencer's Bouc-Wen, is integrated inside
@@ -47,7 +51,7 @@ import numpy as np
 import scipy.linalg
 
 from studio.controllers.base import CasadiController
-from studio.controllers.estimation import MIN_NOISE, channel_model, not_detectable
+from studio.controllers.estimation import MIN_NOISE, ChannelModel, channel_model, not_detectable
 from studio.fileio import read_artifact, write_artifact
 from studio.errors import SolverError, StudioInputError
 from studio.models.dampers import DamperModel, force_capacity, make_damper
@@ -55,6 +59,7 @@ from studio.models.structure import ShearBuilding
 from studio.models.sensors import MEASUREMENT_NAMES
 from studio.settings import CLIPPED_FORCE_ESTIMATES as FORCE_ESTIMATES
 from studio.settings import CLIPPED_VELOCITY_SOURCES as VELOCITY_SOURCES
+from studio.settings import CLIPPED_VOLTAGE_LAWS as VOLTAGE_LAWS
 from studio.settings import ClippedOptimalSettings, unknown_key_message
 
 #: Peak factor of the design ground motion: RMS = PGA / peak factor (a usual value for
@@ -100,7 +105,8 @@ class ClippedOptimalDesign:
         z_filt  = z_pred + M e
         f_c     = -K z_filt[:2n]                              desired forces (N)
         f       = F_meas            ("model", or measured)  or  F_meas + z_filt[dF]  ("corrected")
-        v_j     = v_max_j if (f_c_j - f_j) f_j > 0 else 0     (V)
+        v_j     = v_max_j if (f_c_j - f_j) f_j > 0 else 0     (V, "switched")
+                  clip((f_c_j - F_j(0)) / (F_j(1) - F_j(0)), 0, v_max_j)   ("continuous")
         z_pred' = A z_filt + B_interval F_int + B_measured F_meas
 
     Attributes
@@ -114,6 +120,7 @@ class ClippedOptimalDesign:
         channel) or ``"estimated"`` (the Kalman estimate)
     force_estimate : ``"model"`` or ``"corrected"`` force ``f`` in the switching law (for the
         dampers whose force is not measured)
+    voltage_law : ``"switched"`` or ``"continuous"`` (the model's inverse at the desired force)
     inputs : the measurement names the step reads: the estimator's channels, then each
         damper's velocity and force channels where used (see ``estimator_inputs``,
         ``velocity_inputs``, ``force_inputs``, ``displacement_inputs``: per damper the name
@@ -155,6 +162,7 @@ class ClippedOptimalDesign:
     velocity_inputs: tuple[str, ...] = (MEASUREMENT_NAMES[4],)
     force_inputs: tuple[str, ...] = ("",)
     displacement_inputs: tuple[str, ...] = ("",)
+    voltage_law: str = "switched"
 
     # -- derived quantities ---------------------------------------------------------------
     @property
@@ -285,6 +293,9 @@ class ClippedOptimalDesign:
         if self.force_estimate not in FORCE_ESTIMATES:
             raise StudioInputError(f"{source}: field 'force_estimate' is {self.force_estimate!r}; "
                                    f"known: {', '.join(FORCE_ESTIMATES)}")
+        if self.voltage_law not in VOLTAGE_LAWS:
+            raise StudioInputError(f"{source}: field 'voltage_law' is {self.voltage_law!r}; "
+                                   f"known: {', '.join(VOLTAGE_LAWS)}")
         if self.velocity_source not in VELOCITY_SOURCES:
             raise StudioInputError(f"{source}: field 'velocity_source' is {self.velocity_source!r}; "
                                    f"known: {', '.join(VELOCITY_SOURCES)}")
@@ -323,7 +334,7 @@ def _field_value(name: str, value):
         if not isinstance(value, list) or not _finite_numbers(value):
             raise TypeError(name)
         return tuple(float(v) for v in value)
-    if name in ("velocity_source", "force_estimate"):
+    if name in ("velocity_source", "force_estimate", "voltage_law"):
         if not isinstance(value, str):
             raise TypeError(name)
         return value
@@ -388,15 +399,19 @@ def damper_force_capacity(damper: DamperModel, v_max: float, stroke_m: float = 0
     return force_capacity(damper, v_max, stroke_m, v_range_m_s)
 
 
-def required_inputs(problem, velocity_source: str | None = None):
+def required_inputs(problem, velocity_source: str | None = None, estimator_channels=None):
     """The channels clipped-optimal control reads on ``problem``: the estimator's channels
-    (:func:`studio.controllers.estimation.channel_model`), then per damper the name of its
-    measured force, velocity and displacement channel (``""``: not used). A clear error when the
-    problem lacks what is needed."""
-    velocity_source = velocity_source or problem.design.clipped_optimal.velocity_source
+    (:func:`studio.controllers.estimation.channel_model`; ``estimator_channels``, default the
+    problem's ``[design.clipped_optimal]`` ones, chooses among them), then per damper the name of
+    its measured force, velocity and displacement channel (``""``: not used). A clear error when
+    the problem lacks what is needed."""
+    s = problem.design.clipped_optimal
+    velocity_source = velocity_source or s.velocity_source
+    estimator_channels = s.estimator_channels if estimator_channels is None else tuple(estimator_channels)
     where = f"{problem.source or 'problem'}: clipped-optimal control"
     sensors = problem.sensors
-    channels = channel_model(ShearBuilding.from_spec(problem.structure), sensors, where)
+    channels = select_channels(channel_model(ShearBuilding.from_spec(problem.structure), sensors, where),
+                               estimator_channels, where)
     force_inputs = tuple(sensors.channel("damper-force", j) or "" for j in range(problem.n_dampers))
     velocity_inputs, displacement_inputs = [], []
     for j, d in enumerate(problem.dampers):
@@ -413,6 +428,21 @@ def required_inputs(problem, velocity_source: str | None = None):
         disp = sensors.channel("damper-displacement", j) if model_based and dynamic else None
         displacement_inputs.append(disp or "")
     return channels, force_inputs, tuple(velocity_inputs), tuple(displacement_inputs)
+
+
+def select_channels(channels: ChannelModel, names, where: str) -> ChannelModel:
+    """The estimator channels ``names`` of ``channels``, in the problem's order (all of them
+    when ``names`` is empty); a clear error naming an unknown one."""
+    if not names:
+        return channels
+    unknown = [n for n in names if n not in channels.names]
+    if unknown:
+        raise StudioInputError(f"{where}: [design.clipped_optimal] estimator_channels names {unknown[0]!r}, which is "
+                               f"not one of the problem's estimator channels ({', '.join(channels.names)})")
+    keep = [i for i, n in enumerate(channels.names) if n in names]
+    return ChannelModel(tuple(channels.names[i] for i in keep), tuple(channels.quantities[i] for i in keep),
+                        channels.C[keep], channels.D[keep], tuple(channels.filters[i] for i in keep),
+                        channels.noise[keep])
 
 
 def design_clipped_optimal(problem, settings: ClippedOptimalSettings | None = None,
@@ -453,9 +483,13 @@ def design_clipped_optimal(problem, settings: ClippedOptimalSettings | None = No
     velocity_source : ``"measured"`` or ``"estimated"`` damper velocity in the force model
     force_estimate : ``"model"`` (the force model alone) or ``"corrected"`` (plus the Kalman
         filter's force-error state) as ``f`` in the switching law
+    voltage_law : ``"switched"`` (0 or ``v_max``) or ``"continuous"`` (the model's inverse at
+        ``f_c``, clipped; every damper's model must be static, its force a function of the
+        voltage now)
+    estimator_channels : the channels the Kalman filter reads; empty: all of them
 
     Channels: the estimator reads the problem's displacement, acceleration and damper-
-    displacement channels; a damper with a ``damper-force`` channel switches on its measured
+    displacement channels (or the ``estimator_channels`` among them); a damper with a ``damper-force`` channel switches on its measured
     force; ``velocity_source = "measured"`` needs each model-estimated damper's velocity channel.
 
     Returns
@@ -491,7 +525,14 @@ def design_clipped_optimal(problem, settings: ClippedOptimalSettings | None = No
     dt = problem.sensors.dt
     v_max = tuple(float(d.v_max) for d in problem.dampers)
 
-    channels, force_inputs, velocity_inputs, displacement_inputs = required_inputs(problem, velocity_source)
+    channels, force_inputs, velocity_inputs, displacement_inputs = required_inputs(problem, velocity_source,
+                                                                                   s.estimator_channels)
+    if s.voltage_law == "continuous":
+        dynamic = [d.name for d, dm in zip(problem.dampers, dampers) if dm.n_states]
+        if dynamic:
+            raise StudioInputError(f"design_clipped_optimal: voltage_law = 'continuous' inverts a static force model; "
+                                   f"damper {dynamic[0]!r} has a model with internal states (its force does not "
+                                   "follow the voltage now): use voltage_law = 'switched'")
     top = n - 1
     acc_rows = A[n:, :]                                    # q'' = acc_rows xi + BF[n:] F + Bw[n:] ag
     E = st.damper_selector + 0.0
@@ -581,7 +622,7 @@ def design_clipped_optimal(problem, settings: ClippedOptimalSettings | None = No
         Q_process=Qz, R_measurement=Ry, state_names=names, damper_selector=E,
         damper_between=tuple(d.between for d in problem.dampers), estimator_inputs=channels.names,
         velocity_inputs=tuple(velocity_inputs), force_inputs=force_inputs,
-        displacement_inputs=tuple(displacement_inputs))
+        displacement_inputs=tuple(displacement_inputs), voltage_law=s.voltage_law)
     rho = np.max(np.abs(design.estimator_eigenvalues()))
     if not rho < 1:
         raise SolverError(not_detectable("clipped-optimal design", rho, design.A - design.L_predictor @ design.H,
@@ -596,6 +637,14 @@ def _damper_coordinate(v, between, row):
         lo, hi = between
         return v[hi - 1] if lo == 0 else v[hi - 1] - v[lo - 1]
     return ca.mtimes(ca.DM(row.reshape(1, -1)), v)
+
+
+def _inverse_voltage(f_c, f_0v, f_1v, v_max):
+    """The voltage in ``[0, v_max]`` whose force ``f_0v + v (f_1v - f_0v)`` is nearest ``f_c``
+    (0 where the force does not depend on the voltage, as at zero velocity)."""
+    slope = f_1v - f_0v
+    ratio = (f_c - f_0v) / ca.if_else(slope == 0, 1.0, slope)
+    return ca.if_else(slope == 0, 0.0, ca.fmin(ca.fmax(ratio, 0.0), v_max))
 
 
 def _advance_damper(damper: DamperModel, s, xd, x, v, dt: float):
@@ -671,7 +720,11 @@ def step_expressions(design: ClippedOptimalDesign, numbers: dict | None = None) 
     f = [f_corrected[j] if design.force_estimate == "corrected" and not design.force_inputs[j] else f_model[j]
          for j in range(nd)]
     f_c = -ca.mtimes(mat("K"), z_filt[:ns])
-    v = [ca.if_else((f_c[j] - f[j]) * f[j] > 0, v_max[j], 0.0) for j in range(nd)]
+    if design.voltage_law == "continuous":
+        v = [_inverse_voltage(f_c[j], model_force(j, z_pred, 0.0), model_force(j, z_pred, 1.0), v_max[j])
+             for j in range(nd)]
+    else:
+        v = [ca.if_else((f_c[j] - f[j]) * f[j] > 0, v_max[j], 0.0) for j in range(nd)]
     f_int = [f_model[j] if design.force_inputs[j] else model_force(j, z_filt, v[j]) for j in range(nd)]
     z_next = ca.mtimes(mat("A"), z_filt) + ca.mtimes(mat("B_interval"), ca.vertcat(*f_int)) \
         + ca.mtimes(mat("B_measured"), F_meas)

@@ -34,6 +34,7 @@ import studio
 from studio.errors import StudioInputError
 from studio.problem import Problem
 from studio.study.progress import ProgressBar
+from studio.tuning.space import SearchSpace
 from studio.tuning.evaluate import evaluate_candidate
 from studio.tuning.objective import STATISTICS
 from studio.tuning.suite import Suite, build_suite, plant_fingerprint
@@ -134,7 +135,8 @@ def _evaluate_all(todo, kind, problem, payload, stat, client, bar):
 
 def tune(kind: str, problem: Problem | None = None, train: Suite | str | None = None, budget: int = 200,
          out_dir: str | Path = "tune", seed: int = 0, population: int | None = None, statistic: str = "median+q80",
-         workers: int | None = None, scheduler: str | None = None, client=None, progress: bool = True) -> TuningResult:
+         workers: int | None = None, scheduler: str | None = None, client=None, progress: bool = True,
+         fixed=()) -> TuningResult:
     """Tune controller ``kind`` (``lpv``, ``clipped_optimal``, ``nmpc``) on a training suite.
 
     Parameters
@@ -150,6 +152,8 @@ def tune(kind: str, problem: Problem | None = None, train: Suite | str | None = 
     statistic : one of :data:`~studio.tuning.objective.STATISTICS`
     workers : local Dask workers (``0``: evaluate in this process); ``scheduler`` a Dask address
     client : an existing Dask client (not closed here)
+    fixed : names of search-space parameters held at the problem's own values (the others are
+        searched), e.g. ``("voltage_law",)`` to tune the weights of one law
     """
     from cmaes import CMA
 
@@ -170,8 +174,9 @@ def tune(kind: str, problem: Problem | None = None, train: Suite | str | None = 
     out = Path(out_dir)
     store = CandidateStore(out)
     payload = suite_payload(train, problem)
-    space = t.space
     start = start_values(t, problem)
+    space = free_space(t, fixed)
+    held = {name: start[name] for name in fixed if name in start}
     u0 = np.clip(space.encode(start), 1e-3, 1 - 1e-3)
     pop = population or 4 + int(3 * math.log(space.dimension))
     opt = CMA(mean=u0, sigma=SIGMA0, bounds=np.tile([0.0, 1.0], (space.dimension, 1)), seed=seed,
@@ -195,7 +200,7 @@ def tune(kind: str, problem: Problem | None = None, train: Suite | str | None = 
             else:
                 n = min(pop, budget - len(history))
                 asked = [opt.ask() for _ in range(pop)]
-                values_list = [_clean(space.decode(u)) for u in asked][:n]
+                values_list = [_clean({**held, **space.decode(u)}) for u in asked][:n]
             keys = [candidate_key(t, problem, v, train.fingerprint, statistic) for v in values_list]
             recs: dict[int, dict] = {}
             todo = []
@@ -236,6 +241,20 @@ def tune(kind: str, problem: Problem | None = None, train: Suite | str | None = 
                           tuned_table(t, problem, best["values"]))
     result.files = write_outputs(result, out, statistic)
     return result
+
+
+def free_space(t, fixed) -> SearchSpace:
+    """``t``'s search space without the ``fixed`` parameters; a clear error naming an unknown one
+    or a space with nothing left to search."""
+    fixed = tuple(fixed)
+    unknown = [name for name in fixed if name not in t.space.names]
+    if unknown:
+        raise StudioInputError(f"studio tune {t.kind}: --fix names {unknown[0]!r}, which is not one of its free "
+                               f"choices ({', '.join(t.space.names)})")
+    space = t.space.without(*fixed)
+    if space.dimension == 0:
+        raise StudioInputError(f"studio tune {t.kind}: --fix holds every free choice; nothing is left to tune")
+    return space
 
 
 def write_outputs(result: TuningResult, out: Path, statistic: str) -> dict[str, Path]:

@@ -13,7 +13,7 @@ controller (designed, and certified where the design has a certificate).
                        ``pole_limit_fraction`` of Nyquist (a fifth), else the candidate is
                        infeasible
 ``clipped_optimal``    the ``[design.clipped_optimal]`` LQR weight factors, design PGA, ground
-                       band, velocity source and force estimate
+                       band, velocity source, force estimate and voltage law
 ``nmpc``               the ``[design.nmpc]`` cost weights, design PGA, ground prediction and
                        horizon (RTI, compiled per candidate: small budgets)
 =====================  =====================================================================
@@ -66,6 +66,7 @@ CLIPPED_SPACE = SearchSpace((
     Parameter("design_pga_g", 0.1, 0.8, doc="design PGA (g)"),
     Parameter("velocity_source", choices=("measured", "estimated")),
     Parameter("force_estimate", choices=("model", "corrected")),
+    Parameter("voltage_law", choices=("switched", "continuous"), doc="0 or v_max, or the model's inverse"),
 ))
 
 NMPC_SPACE = SearchSpace((

@@ -27,7 +27,9 @@ def compare(problem: Problem, s: Suite, controllers: dict, statistic: str = "med
 
     Figures: ``median_acc2_cm_s2``, ``median_drift_cm``, ``median_vs_passive4`` (median of the
     per-case acceleration ratio to passive 4 V), ``median_ratio`` (to the frontier at equal
-    drift), ``share_better``, ``worst_ratio``, ``q80_ratio``, ``n``.
+    drift), ``share_better``, ``worst_ratio``, ``q80_ratio``, ``n``, and what the controller does with
+    the damper: ``median_mean_voltage_v`` and ``median_peak_voltage_v`` (V, medians over the cases
+    of each case's mean and peak applied voltage).
     """
     from studio.controllers.registry import resolve
 
@@ -47,6 +49,8 @@ def compare(problem: Problem, s: Suite, controllers: dict, statistic: str = "med
         r = np.asarray(sc["ratios"])
         acc = np.asarray(sc["acc2_cm_s2"])
         drift = np.asarray(sc["drift_cm"])
+        mean_v = np.array([m.get("mean_voltage_v", np.nan) for m in metrics], dtype=float)
+        peak_v = np.array([m.get("peak_voltage_v", np.nan) for m in metrics], dtype=float)
         groups = {"all": np.ones(len(r), bool)}
         groups.update({float(p): pgas == p for p in s.intensities()})
         out[name] = {}
@@ -61,6 +65,8 @@ def compare(problem: Problem, s: Suite, controllers: dict, statistic: str = "med
                 "q80_ratio": float(np.nanquantile(rr, 0.8)),
                 "worst_ratio": float(np.nanmax(rr)),
                 "share_better": float(np.mean(rr < 1.0)),
+                "median_mean_voltage_v": float(np.median(mean_v[mask])),
+                "median_peak_voltage_v": float(np.median(peak_v[mask])),
             }
         out[name]["objective"] = sc["objective"]
     return out
@@ -69,13 +75,13 @@ def compare(problem: Problem, s: Suite, controllers: dict, statistic: str = "med
 def table_markdown(figures: dict, title: str = "") -> str:
     """A markdown table of :func:`compare`'s ``"all"`` figures, one row per controller."""
     head = ("| controller | median peak acc2 (cm/s^2) | median peak drift (cm) | vs passive 4 V | "
-            "vs frontier at equal drift (median) | better than frontier | worst |")
-    lines = ([f"**{title}**", ""] if title else []) + [head, "|---|---:|---:|---:|---:|---:|---:|"]
+            "vs frontier at equal drift (median) | better than frontier | worst | mean / peak voltage (V) |")
+    lines = ([f"**{title}**", ""] if title else []) + [head, "|---|---:|---:|---:|---:|---:|---:|---:|"]
     for name, f in figures.items():
         a = f["all"]
         lines.append(f"| {name} | {a['median_acc2_cm_s2']:.1f} | {a['median_drift_cm']:.3f} | "
                      f"{a['median_vs_passive4']:.3f} | {a['median_ratio']:.3f} | {100 * a['share_better']:.0f} % | "
-                     f"{a['worst_ratio']:.2f} |")
+                     f"{a['worst_ratio']:.2f} | {a['median_mean_voltage_v']:.2f} / {a['median_peak_voltage_v']:.2f} |")
     return "\n".join(lines) + "\n"
 
 

@@ -120,7 +120,7 @@ def condense_kernel(N: int, nx: int, nr: int, rx_pattern, ru_pattern=()) -> dict
     for r0 in range(0, nx, 2):
         rows = [r for r in (r0, r0 + 1) if r < nx]
         coef = "\n".join(f"      const @real@ a{r}_{k} = A[{k * nx + r}];" for r in rows for k in range(nx))
-        body = "\n".join([f"        const @real@ " + ", ".join(f"g{k} = Go[{k}]" for k in range(nx)) + ";"]
+        body = "\n".join(["        const @real@ " + ", ".join(f"g{k} = Go[{k}]" for k in range(nx)) + ";"]
                          + [f"        Gn[{r}] = {_sum([f'a{r}_{k} * g{k}' for k in range(nx)])};" for r in rows])
         passes.append(f"""    {{
 {coef}
