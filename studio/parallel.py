@@ -22,6 +22,24 @@ from collections.abc import Callable, Sequence
 WORKERS_ENV = "STUDIO_PARALLEL_WORKERS"
 
 
+def count_from_env(name: str, default: int | None = None, what: str = "workers") -> int | None:
+    """The whole number ``>= 1`` in environment variable ``name``; ``default`` when it is unset or
+    blank. Anything else is a :class:`~studio.errors.StudioInputError` naming the variable and
+    its value (the studio's variables that count threads and processes share this rule)."""
+    text = os.environ.get(name, "").strip()
+    if not text:
+        return default
+    try:
+        n = int(text)
+    except ValueError:
+        n = 0
+    if n < 1:
+        from studio.errors import StudioInputError
+
+        raise StudioInputError(f"${name}={text!r}: the number of {what} must be a whole number, at least 1")
+    return n
+
+
 def usable_workers(limit: int | None = None) -> int:
     """Processors this process may use for :func:`fork_map`: its CPU affinity, capped by
     ``limit`` and by ``$STUDIO_PARALLEL_WORKERS``; 1 inside a daemonic process (a Dask or pool
@@ -29,14 +47,9 @@ def usable_workers(limit: int | None = None) -> int:
     if not hasattr(os, "fork") or multiprocessing.current_process().daemon:
         return 1
     n = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
-    env = os.environ.get(WORKERS_ENV, "").strip()
-    if env:
-        try:
-            n = min(n, int(env))
-        except ValueError:
-            from studio.errors import StudioInputError
-
-            raise StudioInputError(f"${WORKERS_ENV} must be a whole number, got {env!r}") from None
+    cap = count_from_env(WORKERS_ENV)
+    if cap is not None:
+        n = min(n, cap)
     if limit is not None:
         n = min(n, int(limit))
     return max(1, n)

@@ -97,6 +97,11 @@ def test_worker_count_follows_affinity_environment_and_daemons(monkeypatch):
     monkeypatch.setenv(WORKERS_ENV, "two")
     with pytest.raises(StudioInputError, match=WORKERS_ENV):
         usable_workers()
+    monkeypatch.setenv(WORKERS_ENV, "0")  # the same rule as $STUDIO_THREADS: at least 1
+    with pytest.raises(StudioInputError, match="at least 1"):
+        usable_workers()
+    monkeypatch.setenv(WORKERS_ENV, " ")
+    assert usable_workers() == n
     monkeypatch.delenv(WORKERS_ENV)
     monkeypatch.setattr(multiprocessing.current_process(), "daemon", True, raising=False)
     assert usable_workers() == 1

@@ -269,7 +269,7 @@ def test_threads_give_the_same_metrics_and_bad_thread_counts_are_refused(problem
     assert default_threads() == 2
     assert simulate_batch(problem, cases) == one  # two threads from the environment: the same numbers
     monkeypatch.setenv("STUDIO_THREADS", "two")
-    with pytest.raises(StudioInputError, match="STUDIO_THREADS='two'"):
+    with pytest.raises(StudioInputError, match=r"\$STUDIO_THREADS='two'"):
         simulate_batch(problem, cases)
     monkeypatch.setenv("STUDIO_THREADS", "0")
     with pytest.raises(StudioInputError, match="at least 1"):

@@ -20,7 +20,6 @@ come from :func:`studio.metrics.case_metrics_from_summaries`, the same definitio
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
@@ -32,6 +31,7 @@ from studio import jit
 from studio.controllers.base import CasadiController, Controller
 from studio.controllers.parametric import parametric
 from studio.errors import StudioInputError
+from studio.parallel import count_from_env
 from studio.metrics import SUMMARY_SERIES, case_metrics_from_summaries
 from studio.models.plant import CoupledPlant
 from studio.models.sensors import SensorModel
@@ -127,14 +127,7 @@ def _inputs(motion: "GroundMotion", dt: float, sensors: SensorModel, noise_seed:
 def default_threads() -> int:
     """Threads per batched call: ``$STUDIO_THREADS`` (default 1: studies and tunings already run
     one worker per core)."""
-    text = os.environ.get("STUDIO_THREADS", "1")
-    try:
-        n = int(text)
-    except ValueError:
-        raise StudioInputError(f"STUDIO_THREADS={text!r} is not a whole number of threads") from None
-    if n < 1:
-        raise StudioInputError(f"STUDIO_THREADS={text!r}: at least 1 thread")
-    return n
+    return count_from_env("STUDIO_THREADS", 1, "threads")
 
 
 def simulate_batch(problem: Problem, cases: list[BatchCase], substeps: int | None = None,
