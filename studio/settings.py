@@ -389,6 +389,10 @@ class ClippedOptimalSettings(_Settings):
     voltage_law: str = "switched"
     estimator_channels: tuple[str, ...] = ()
 
+    def __post_init__(self):
+        if isinstance(self.estimator_channels, list):  # a list from the API, as a TOML table gives one
+            object.__setattr__(self, "estimator_channels", tuple(self.estimator_channels))
+
     def validate(self, where: str = "clipped-optimal settings") -> "ClippedOptimalSettings":
         _check_numbers(self, where, positive=("acc_weight", "force_weight", "ground_band_hz", "design_pga_g"),
                        optional=("design_pga_g",),

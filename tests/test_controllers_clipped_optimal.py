@@ -288,6 +288,7 @@ def test_estimator_channels_choose_what_the_filter_reads(problem):
     assert np.abs(r["acc_floor2"]).max() < 0.8 * np.abs(without["acc_floor2"]).max()
     with pytest.raises(StudioInputError, match="estimator_channels names 'floor3_acc_m_s2'.*base_disp_m"):
         design_clipped_optimal(problem, estimator_channels=("floor3_acc_m_s2",))
+    assert design_clipped_optimal(problem, estimator_channels=["floor2_acc_m_s2", "base_disp_m"]).H.shape[0] == 2
     with pytest.raises(StudioInputError, match="names a channel twice"):
         design_clipped_optimal(problem, estimator_channels=("base_disp_m", "base_disp_m"))
     # accelerations alone do not fix the drift: the filter has no stabilising solution, and says so
