@@ -402,7 +402,8 @@ class ClippedOptimalSettings(_Settings):
         _check_choice(self, "voltage_law", CLIPPED_VOLTAGE_LAWS, where)
         names = self.estimator_channels
         if not isinstance(names, tuple) or not all(isinstance(n, str) and n for n in names):
-            raise StudioInputError(f"{where}: field 'estimator_channels' must be a list of channel names, got {names!r}")
+            raise StudioInputError(f"{where}: field 'estimator_channels' must be a list of channel names, "
+                                   f"got {names!r}")
         if len(set(names)) != len(names):
             raise StudioInputError(f"{where}: field 'estimator_channels' names a channel twice: {list(names)}")
         return self

@@ -264,7 +264,8 @@ def test_continuous_law_design_file_and_batched_twin(problem, continuous, tmp_pa
     again = simulate(problem, m, resolved)
     np.testing.assert_array_equal(again.voltage, result.voltage)
     # the batched roll-out (the parametric twin, its own family) gives the same peaks
-    batched = simulate_batch(problem, [BatchCase(m, resolved), BatchCase(m, ClippedOptimal(design_clipped_optimal(problem)))])
+    switched = ClippedOptimal(design_clipped_optimal(problem))
+    batched = simulate_batch(problem, [BatchCase(m, resolved), BatchCase(m, switched)])
     peak = float(np.abs(result["acc_floor2"]).max()) * 100.0
     assert batched[0]["peak_acc2_cm_s2"] == pytest.approx(peak, rel=1e-9)
     assert batched[1]["peak_acc2_cm_s2"] != pytest.approx(peak, rel=1e-3)  # the switched law is another family
@@ -283,8 +284,9 @@ def test_estimator_channels_choose_what_the_filter_reads(problem):
     assert d.H.shape[0] == 2 and d.inputs == ("base_disp_m", "floor2_acc_m_s2", "base_vel_m_s")
     assert np.max(np.abs(d.estimator_eigenvalues())) < 1
     ctl = ClippedOptimal(d, measurements=problem.sensors.measurement_names)
-    r = simulate(problem, _motion(problem, "el-centro", 0.4), ctl)
-    without = simulate(problem, _motion(problem, "el-centro", 0.4), Passive(0.0), plant=build_plant(problem, damper=False))
+    motion = _motion(problem, "el-centro", 0.4)
+    r = simulate(problem, motion, ctl)
+    without = simulate(problem, motion, Passive(0.0), plant=build_plant(problem, damper=False))
     assert np.abs(r["acc_floor2"]).max() < 0.8 * np.abs(without["acc_floor2"]).max()
     with pytest.raises(StudioInputError, match="estimator_channels names 'floor3_acc_m_s2'.*base_disp_m"):
         design_clipped_optimal(problem, estimator_channels=("floor3_acc_m_s2",))
@@ -301,8 +303,8 @@ def test_estimator_channels_choose_what_the_filter_reads(problem):
 def test_new_settings_parse_strictly_and_refuse_a_dynamic_damper_model(problem):
     from studio.settings import ClippedOptimalSettings, settings_from_table
 
-    s = settings_from_table(ClippedOptimalSettings, {"voltage_law": "continuous", "estimator_channels": ["base_disp_m"]},
-                            "p.toml [design.clipped_optimal]")
+    table = {"voltage_law": "continuous", "estimator_channels": ["base_disp_m"]}
+    s = settings_from_table(ClippedOptimalSettings, table, "p.toml [design.clipped_optimal]")
     assert s.voltage_law == "continuous" and s.estimator_channels == ("base_disp_m",)
     with pytest.raises(StudioInputError, match=r"estimator_channels\[1\]' must be a string, got 3"):
         settings_from_table(ClippedOptimalSettings, {"estimator_channels": ["base_disp_m", 3]}, "p.toml")

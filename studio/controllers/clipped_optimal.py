@@ -489,8 +489,9 @@ def design_clipped_optimal(problem, settings: ClippedOptimalSettings | None = No
     estimator_channels : the channels the Kalman filter reads; empty: all of them
 
     Channels: the estimator reads the problem's displacement, acceleration and damper-
-    displacement channels (or the ``estimator_channels`` among them); a damper with a ``damper-force`` channel switches on its measured
-    force; ``velocity_source = "measured"`` needs each model-estimated damper's velocity channel.
+    displacement channels (or the ``estimator_channels`` among them); a damper with a
+    ``damper-force`` channel switches on its measured force; ``velocity_source = "measured"``
+    needs each model-estimated damper's velocity channel.
 
     Returns
     -------

@@ -147,14 +147,14 @@ def parametric(controller):
 
 def clipped_optimal_family_step(design):
     """The step function of every clipped-optimal design with the same sizes, inputs, damper
-    models, velocity source, force estimate and voltage law as ``design``, and its family key; ``p`` holds the
-    matrices :data:`~studio.controllers.clipped_optimal.STEP_MATRICES` (column-major) and the
-    dampers' ``v_max`` (the same sample as
+    models, velocity source, force estimate and voltage law as ``design``, and its family key;
+    ``p`` holds the matrices :data:`~studio.controllers.clipped_optimal.STEP_MATRICES`
+    (column-major) and the dampers' ``v_max`` (the same sample as
     :func:`studio.controllers.clipped_optimal.step_expressions`)."""
     key = ("clipped_optimal", design.n_estimator, design.n_structure, design.inputs, design.estimator_inputs,
            design.velocity_inputs, design.force_inputs, design.displacement_inputs, design.velocity_source,
-           design.force_estimate, design.voltage_law, design.damper_models, repr(design.damper_params), design.damper_between,
-           tuple(np.asarray(design.damper_selector, dtype=float).ravel()), float(design.dt))
+           design.force_estimate, design.voltage_law, design.damper_models, repr(design.damper_params),
+           design.damper_between, tuple(np.asarray(design.damper_selector, dtype=float).ravel()), float(design.dt))
     if key not in _FAMILIES:
         shapes = [(name, np.shape(np.atleast_2d(getattr(design, name)))) for name in STEP_MATRICES]
         p = ca.SX.sym("p", sum(r * c for _, (r, c) in shapes) + design.n_dampers)
