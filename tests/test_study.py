@@ -142,19 +142,30 @@ def test_results_do_not_depend_on_the_workers(reference):
 
 
 def test_a_worker_killed_mid_study(quick_spec, client, reference, tmp_path):
+    import threading
+
     pids_before = client.run(os.getpid)
-    killed = {}
+    killed, progress, finished = {}, {"done": 0, "total": None}, threading.Event()
 
-    def kill_a_busy_worker(done, total):
-        if killed:
-            return
-        busy = [w for w, tasks in client.processing().items() if tasks and w in pids_before]
-        if busy:
-            killed.update(worker=busy[0], pid=pids_before[busy[0]], done=done, total=total)
-            os.kill(pids_before[busy[0]], signal.SIGKILL)
+    def kill_the_first_busy_worker():
+        # polled from the start, not from the progress callback: on a loaded host the batches can
+        # all finish before the first callback runs, and then no worker is busy at any callback
+        while not killed and not finished.is_set():
+            busy = [w for w, tasks in client.processing().items() if tasks and w in pids_before]
+            if busy:
+                killed.update(worker=busy[0], pid=pids_before[busy[0]], done=progress["done"])
+                os.kill(pids_before[busy[0]], signal.SIGKILL)
+            time.sleep(0.005)
 
-    r = run_study(quick_spec, tmp_path, client=client, progress=False, on_progress=kill_a_busy_worker)
-    assert killed and killed["done"] < killed["total"], "no worker was killed mid-study"
+    watcher = threading.Thread(target=kill_the_first_busy_worker, daemon=True)
+    watcher.start()
+    try:
+        r = run_study(quick_spec, tmp_path, client=client, progress=False,
+                      on_progress=lambda done, total: progress.update(done=done, total=total))
+    finally:
+        finished.set()
+        watcher.join(10)
+    assert killed and killed["done"] < r.plan.n_cases, "no worker was killed mid-study"
     assert r.computed == r.plan.n_cases and r.failed == 0
     assert_each_case_stored_once(tmp_path, r.plan)
     pd.testing.assert_frame_equal(metrics_by_key(r.rows), metrics_by_key(reference.rows), check_exact=True)
