@@ -222,6 +222,12 @@ def _worst_relative(stack: np.ndarray) -> float:
     return float(np.max(lam[:, -1] / np.max(np.abs(lam), axis=1)))
 
 
+def _worst_over_sides(sides, nu: float) -> float:
+    """:func:`_worst_relative` of ``L0 +- nu L1`` over the ``(L0, L1)`` pairs ``sides`` (the
+    inequality at both rate vertices, on every kink side; ``-inf`` for no pair)."""
+    return max((_worst_relative(np.stack([a + nu * b, a - nu * b])) for a, b in sides), default=-np.inf)
+
+
 def _certified_rate(L0: np.ndarray, L1: np.ndarray, requested: float, cap: float, tol: float) -> float:
     """Largest ``nu`` in ``[0, cap]`` with ``L0 +- nu L1`` negative (relative ``tol``) for every
     matrix of the stacks, by bisection (the set of such ``nu`` is an interval containing 0 when
@@ -305,12 +311,10 @@ def _check_point(design, r: float, ctx: _PointContext) -> _PointCheck:
     LX, ysides, coupling = _synthesis_lmis(design, r)
     lc = np.linalg.eigvalsh(coupling)
     nu = ctx.requested
-    worst_s = max(_worst_relative(LX[None]), -lc.min() / np.abs(lc).max())
-    for a, b in ysides:
-        worst_s = max(worst_s, _worst_relative(np.stack([a + nu * b, a - nu * b])))
+    worst_s = max(_worst_relative(LX[None]), -lc.min() / np.abs(lc).max(), _worst_over_sides(ysides, nu))
     pc.synth, pc.y_sides = float(worst_s), list(ysides)
     if cases is not None:
-        pc.brl = max(_worst_relative(np.stack([a + nu * b, a - nu * b])) for a, b in cases)
+        pc.brl = _worst_over_sides(cases, nu)
         pc.brl_sides = list(cases)
     return pc
 
@@ -452,5 +456,4 @@ def brl_eig(design, rho: float) -> float:
     cases, ratio = _normalised_brl(design, float(rho))
     if cases is None:
         return float("inf")
-    nu = float(design.rate_bound)
-    return max(_worst_relative(np.stack([a + nu * b, a - nu * b])) for a, b in cases)
+    return _worst_over_sides(cases, float(design.rate_bound))
