@@ -25,6 +25,7 @@ nav:
       - Model the testbed and shake it: tutorials/10-model-and-shake.md
       - Identify a damper: tutorials/20-identify-damper.md
       - Design an LPV controller: tutorials/30-design-lpv.md
+      - Design the LPV H2 controller: tutorials/35-design-lpv-h2.md
       - Compare controllers on earthquakes: tutorials/40-compare-controllers.md
       - A study over many earthquakes: tutorials/50-study.md
       - "Deploy: generate C for the 500 Hz loop": tutorials/60-deploy-c.md
@@ -43,6 +44,7 @@ nav:
       - Clipped-optimal control: clipped-optimal.md
       - LMI synthesis: synthesis.md
       - LPV controller at 500 Hz: lpv-runtime.md
+      - "The LPV H2 design: force coordinates": lpv-h2.md
       - Generated C on a microcontroller: embedded.md
       - Robustness: robustness.md
       - "How good can it get? The bound": bound.md

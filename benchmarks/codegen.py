@@ -71,7 +71,7 @@ def main() -> None:
     problem = default_problem()
     figures, unavailable = {}, {}
     with tempfile.TemporaryDirectory() as tmp:
-        for spec in ("lpv", "clipped_optimal"):
+        for spec in ("lpv", "lpv_h2", "clipped_optimal"):
             if spec not in known_kinds():
                 unavailable[spec] = "not installed"
                 continue

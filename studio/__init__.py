@@ -49,7 +49,7 @@ _OWNERS = {
     "METRICS": "metrics",
     "Problem": "problem", "load_problem": "problem",
     "run_case": "simulation", "simulate": "simulation",
-    "design_lpv": "synthesis",
+    "design_lpv": "synthesis", "design_lpv_h2": "synthesis",
 }
 
 
@@ -100,11 +100,12 @@ if TYPE_CHECKING:  # what the lazy names are, for type checkers and the API docu
     from studio.metrics import METRICS
     from studio.problem import Problem, load_problem
     from studio.simulation import run_case, simulate
-    from studio.synthesis import design_lpv
+    from studio.synthesis import design_lpv, design_lpv_h2
 
 __all__ = [
     "CasadiController", "Controller", "GroundMotion", "METRICS", "Problem", "PythonController", "SolverError",
-    "StudioError", "StudioInputError", "check", "controller", "design_clipped_optimal", "design_lpv", "generate_c",
+    "StudioError", "StudioInputError", "check", "controller", "design_clipped_optimal", "design_lpv", "design_lpv_h2",
+    "generate_c",
     "identify", "load_c", "load_csv", "load_problem", "load_record", "lpv_controller", "reproduce", "run_case",
     "run_study", "semi_active_bound", "simulate", "simulate_experiment", "tune_lpv",
 ]

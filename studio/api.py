@@ -32,7 +32,7 @@ from studio.problem import Problem, default_problem
 def controller(spec: str, problem: Problem | None = None) -> Controller:
     """A controller from its spec string, designed for ``problem`` (default: the paper's testbed).
 
-    Specs: ``without``, ``passive:V``, ``lpv[:FILE]``, ``lpv_no_aw[:FILE]``,
+    Specs: ``without``, ``passive:V``, ``lpv[:FILE]``, ``lpv_no_aw[:FILE]``, ``lpv_h2[:FILE]``,
     ``clipped_optimal[:FILE]``, ``nmpc_rti[:option=value,...]``, ``nmpc_ipopt``, ``c:DIR``
     (see :mod:`studio.controllers.registry`).
 

@@ -409,6 +409,74 @@ class ClippedOptimalSettings(_Settings):
         return self
 
 
+LPV_H2_PASSIVE = ("inverted", "scheduled")
+
+
+@dataclass(frozen=True)
+class LPVH2Settings(_Settings):
+    """The observer-based LPV H2 design in force coordinates
+    (:func:`studio.synthesis.h2.design_lpv_h2`, ``docs/lpv-h2.md``).
+
+    The design model has the damper force as its input; the voltage is the damper model's inverse
+    at the measured velocity, ``v = clip((f - F(xd, 0)) / (dF/dv)(xd), 0, v_max)``.
+
+    passive : ``"inverted"`` (the passive force ``F(xd, 0 V)`` is part of the inverse, the design
+        model is the bare structure) or ``"scheduled"`` (the model carries the passive secant
+        ``k(rho) = F(rho, 0) / rho`` over ``[0, rho_max]``, a polytope of two vertices, and the
+        controller is scheduled on it)
+    eps : the secant's ``eps`` (m/s) of the scheduled model (``k = f_a / (|rho| + eps) + ...``)
+    rho_max : range of the scheduled model (m/s)
+    drift_weight : weight of the base drift in the performance output (1/s^2: m to m/s^2)
+    force_weight : weight of the controllable damper force in it ((m/s^2)/N)
+    acc_noise : intensity of the accelerometer's noise in the design model (m/s^2 sqrt(s))
+    drift_noise : intensity of the base-drift sensor's noise (m sqrt(s))
+    ground_hz, ground_damping : Kanai-Tajimi filter of the design ground acceleration (Hz, 1),
+        driven by white noise of intensity ``ground_intensity`` (m/s^2 sqrt(s))
+    force_error_n, force_error_tau_s : a first-order force error ``dF' = -dF/tau + w`` acting
+        like the damper force, ``w`` of intensity ``force_error_n`` (N sqrt(s)); it lets the
+        observer follow what the force model misses (stiction, the measured velocity's delay)
+    sensor_filters : model the problem's low-pass filters of the channels it reads
+    extra_channels : displacement channels read besides the top level's acceleration and the
+        damper's displacement (names of the problem's channels, noise ``drift_noise`` each)
+    disturbance_feedback : the asked force feeds back the estimated disturbance states (ground
+        filter, force error) too, as the H2 optimum does; ``False``: the structure's states only,
+        as clipped-optimal control's LQR does (the estimates still shape the observer)
+    voltage_law : ``"continuous"`` (the model's inverse at the asked force, clipped) or
+        ``"switched"`` (Dyke et al.: ``v_max`` while the asked force is beyond the model force
+        at the voltage applied, in the direction the damper pushes, else 0)
+    """
+
+    passive: str = "inverted"
+    eps: float = 0.02
+    rho_max: float = 0.4
+    drift_weight: float = 10.0
+    force_weight: float = 0.1
+    acc_noise: float = 0.05
+    drift_noise: float = 1e-3
+    ground_hz: float = 1.0
+    ground_damping: float = 0.6
+    ground_intensity: float = 1.0
+    force_error_n: float = 1.0
+    force_error_tau_s: float = 0.5
+    sensor_filters: bool = True
+    disturbance_feedback: bool = True
+    voltage_law: str = "continuous"
+    extra_channels: tuple[str, ...] = ()
+
+    def __post_init__(self):
+        if isinstance(self.extra_channels, list):  # a list from the API, as a TOML table gives one
+            object.__setattr__(self, "extra_channels", tuple(self.extra_channels))
+
+    def validate(self, where: str = "LPV H2 settings") -> "LPVH2Settings":
+        _check_numbers(self, where, positive=("eps", "rho_max", "force_weight", "acc_noise", "drift_noise",
+                                              "ground_hz", "ground_damping", "ground_intensity",
+                                              "force_error_tau_s"),
+                       nonneg=("drift_weight", "force_error_n"))
+        _check_choice(self, "passive", LPV_H2_PASSIVE, where)
+        _check_choice(self, "voltage_law", CLIPPED_VOLTAGE_LAWS, where)
+        return self
+
+
 GROUND_PREDICTIONS = ("decay", "zero", "hold")
 
 
@@ -513,6 +581,7 @@ class DesignSettings:
 
     identification: IdentificationSettings = field(default_factory=IdentificationSettings)
     lpv: LPVSettings = field(default_factory=LPVSettings)
+    lpv_h2: LPVH2Settings = field(default_factory=LPVH2Settings)
     clipped_optimal: ClippedOptimalSettings = field(default_factory=ClippedOptimalSettings)
     nmpc: NMPCSettings = field(default_factory=NMPCSettings)
 

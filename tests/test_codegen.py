@@ -275,3 +275,20 @@ def test_the_continuous_voltage_law_in_c_equals_python(problem, tmp_path):
     assert np.mean((v_c > 0) & (v_c < 8.0)) > 0.05  # many levels, not a switch
     assert r["max_abs_dv_loop_v"] <= 1e-9 and r["max_abs_dv_replay_v"] <= 1e-9
     assert not r["c_fault"] and not r["twin_fault"]
+
+
+def test_the_lpv_h2_controller_in_c_equals_python(problem, tmp_path):
+    """The observer-based LPV H2 step (tables, the damper model's inverse, the observer update
+    with the applied force) in generated C: the closed-loop voltages equal Python's on El Centro."""
+    from studio.controllers.lpv_h2 import controller_for
+    from studio.synthesis.h2 import design_lpv_h2
+
+    ctl = controller_for(problem, design_lpv_h2(problem, passive="scheduled", eps=0.05, voltage_law="continuous"))
+    assert ctl.runtime.t_grid.size > 2  # interpolated tables
+    generate(ctl, problem, tmp_path / "c")
+    r = closed_loop_comparison(problem, ctl, tmp_path / "c", "el-centro", 0.6, noise_seed=7)
+    v_c = r["voltage_c"]
+    assert r["samples"] == v_c.size > 5000
+    assert np.mean((v_c > 0) & (v_c < 8.0)) > 0.05
+    assert r["max_abs_dv_loop_v"] <= 1e-9 and r["max_abs_dv_replay_v"] <= 1e-9
+    assert not r["c_fault"] and not r["twin_fault"]

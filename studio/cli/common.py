@@ -16,6 +16,7 @@ CONTROLLER_FORMS = {
     "lpv": "lpv[:FILE]: the LPV controller (the problem's design, cached on disk, or a design file)",
     "lpv_no_aw": "lpv_no_aw[:FILE]: the same without anti-windup",
     "lpv_paper": "lpv_paper: the LPV controller of the paper's literal procedure (uncertified, for comparison)",
+    "lpv_h2": "lpv_h2[:FILE]: the observer-based LPV H2 controller in force coordinates ([design.lpv_h2], or a file)",
     "clipped_optimal": "clipped_optimal[:FILE]: clipped-optimal (LQG) control, designed or from a saved design",
     "nmpc_rti": "nmpc_rti[:OPTION=VALUE,...]: NMPC, one real-time iteration per sample ([design.nmpc] options)",
     "nmpc_ipopt": "nmpc_ipopt[:OPTION=VALUE,...]: NMPC solved by IPOPT at every sample (slow, a reference)",

@@ -1,4 +1,4 @@
-"""``studio design lpv``: design, verify and save the gridded LPV controller."""
+"""``studio design lpv`` and ``studio design lpv_h2``: design, verify and save an LPV controller."""
 
 from __future__ import annotations
 
@@ -43,6 +43,14 @@ def register(subparsers) -> None:
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object on one line")
     p.set_defaults(handler=run_lpv)
 
+    h = sub.add_parser("lpv_h2", help="observer-based LPV H2 in force coordinates (LMIs; docs/lpv-h2.md)",
+                       description="Design and verify the LPV H2 controller of the problem's [design.lpv_h2], print "
+                                   "its summary as JSON, and save it with --out (for 'lpv_h2:FILE').")
+    add_problem_option(h)
+    h.add_argument("--out", metavar="FILE", default=None, help="write the verified design to FILE (JSON)")
+    h.add_argument("--json", action="store_true", help="print the summary as one JSON object on one line")
+    h.set_defaults(handler=run_lpv_h2)
+
 
 def run_lpv(args) -> int:
     from studio.fileio import check_output_file
@@ -59,22 +67,44 @@ def run_lpv(args) -> int:
     named = own.named(args.design)
     given = {f: getattr(named, f) for f in own.__dataclass_fields__ if getattr(named, f) != getattr(own, f)} | given
     design, cached = lpv_design(problem, **given)
-    indent = None if args.json else 1
     summary = design.summary() | {"from_cache": cached}
     for note in summary.get("solver_notes", []):
         print(f"studio design lpv: warning: {note}", file=sys.stderr)
-    if not design.verified:
-        print(json.dumps(summary, indent=indent), file=sys.stdout)
-        print("studio design lpv: error: the design failed verification and is not saved: "
-              + "; ".join(design.verification.messages), file=sys.stderr)
+    if _refuse_or_save(design, summary, args, "lpv"):
         return 1
-    if args.out:
-        design.save(args.out)
-        summary["design_file"] = str(args.out)
     if args.figure:
         from studio.synthesis.figures import plot_frozen_responses
 
         plot_frozen_responses(design, args.figure)
         summary["figure"] = str(args.figure)
-    print(json.dumps(summary, indent=indent))
+    print(json.dumps(summary, indent=None if args.json else 1))
+    return 0
+
+
+def _refuse_or_save(design, summary: dict, args, command: str) -> int:
+    """1 after printing the summary and why, for a design that failed verification (it is not
+    saved); else 0, having saved it to ``--out`` if given."""
+    if not design.verified:
+        print(json.dumps(summary, indent=None if args.json else 1))
+        print(f"studio design {command}: error: the design failed verification and is not saved: "
+              + "; ".join(design.verification.messages), file=sys.stderr)
+        return 1
+    if args.out:
+        design.save(args.out)
+        summary["design_file"] = str(args.out)
+    return 0
+
+
+def run_lpv_h2(args) -> int:
+    from studio.fileio import check_output_file
+    from studio.problem import load_problem
+    from studio.synthesis.h2 import design_lpv_h2
+
+    if args.out:
+        check_output_file(args.out, "--out")
+    design = design_lpv_h2(load_problem(args.problem))
+    summary = design.summary() | {"messages": design.verification.messages}
+    if _refuse_or_save(design, summary, args, "lpv_h2"):
+        return 1
+    print(json.dumps(summary, indent=None if args.json else 1))
     return 0

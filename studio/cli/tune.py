@@ -20,7 +20,7 @@ def register(sub) -> None:
                                    "command resumes. The best settings are validated on --validation and written "
                                    "as a [design.KIND] TOML table to --out.")
     add_problem_option(p)
-    p.add_argument("kind", choices=("lpv", "clipped_optimal", "nmpc"), help="the controller to tune")
+    p.add_argument("kind", choices=("lpv", "lpv_h2", "clipped_optimal", "nmpc"), help="the controller to tune")
     p.add_argument("--train", metavar="SPEC", default=None,
                    help="training suite, e.g. 'n=40,seed=1000,pga=0.2/0.3/0.4/0.5,at2=DIR' (default: that)")
     p.add_argument("--validation", metavar="SPEC", default=None,

@@ -640,7 +640,7 @@ def _damper_coordinate(v, between, row):
     return ca.mtimes(ca.DM(row.reshape(1, -1)), v)
 
 
-def _inverse_voltage(f_c, f_0v, f_1v, v_max):
+def inverse_voltage(f_c, f_0v, f_1v, v_max):
     """The voltage in ``[0, v_max]`` whose force ``f_0v + v (f_1v - f_0v)`` is nearest ``f_c``
     (0 where the force does not depend on the voltage, as at zero velocity)."""
     slope = f_1v - f_0v
@@ -722,7 +722,7 @@ def step_expressions(design: ClippedOptimalDesign, numbers: dict | None = None) 
          for j in range(nd)]
     f_c = -ca.mtimes(mat("K"), z_filt[:ns])
     if design.voltage_law == "continuous":
-        v = [_inverse_voltage(f_c[j], model_force(j, z_pred, 0.0), model_force(j, z_pred, 1.0), v_max[j])
+        v = [inverse_voltage(f_c[j], model_force(j, z_pred, 0.0), model_force(j, z_pred, 1.0), v_max[j])
              for j in range(nd)]
     else:
         v = [ca.if_else((f_c[j] - f[j]) * f[j] > 0, v_max[j], 0.0) for j in range(nd)]

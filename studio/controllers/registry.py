@@ -8,6 +8,7 @@
 ``lpv[:FILE]``         the LPV controller (default design of the problem, or a design file)
 ``lpv_no_aw[:FILE]``   the same without anti-windup
 ``lpv_paper``          the LPV controller of the paper's literal procedure (uncertified, for comparison)
+``lpv_h2[:FILE]``      the observer-based LPV H2 controller in force coordinates (``[design.lpv_h2]``)
 ``clipped_optimal``    clipped-optimal (LQG) control, ``[:FILE]`` a saved design
 ``nmpc_rti[:opts]``    NMPC, real-time iteration (``option=value,...``)
 ``nmpc_ipopt[:opts]``  NMPC solved to convergence by IPOPT (slow, a reference)
@@ -19,7 +20,7 @@ from __future__ import annotations
 
 from typing import Callable
 
-from studio.controllers import clipped_optimal, generated, lpv, nmpc
+from studio.controllers import clipped_optimal, generated, lpv, lpv_h2, nmpc
 from studio.controllers.base import Controller
 from studio.controllers.passive import Passive, Without
 from studio.errors import StudioInputError
@@ -63,6 +64,7 @@ _FACTORIES: dict[str, Factory] = {
     "lpv": lpv.from_spec,
     "lpv_no_aw": lpv.from_spec_no_aw,
     "lpv_paper": lpv.from_spec_paper,
+    "lpv_h2": lpv_h2.from_spec,
     "clipped_optimal": clipped_optimal.from_spec,
     "nmpc_rti": nmpc.rti_from_spec,
     "nmpc_ipopt": nmpc.ipopt_from_spec,
@@ -89,8 +91,13 @@ def _nmpc_check(problem) -> None:
     channel_model(ShearBuilding.from_spec(problem.structure), problem.sensors, "the NMPC estimator")
 
 
+def _lpv_h2_check(problem) -> None:
+    _lpv_check(problem)
+    lpv.required_inputs(problem, "lpv_h2", displacement=True)
+
+
 #: what each kind needs of a problem, checked without designing anything
-_CHECKS = {"lpv": _lpv_check, "lpv_no_aw": _lpv_check, "lpv_paper": _lpv_check,
+_CHECKS = {"lpv": _lpv_check, "lpv_no_aw": _lpv_check, "lpv_paper": _lpv_check, "lpv_h2": _lpv_h2_check,
            "clipped_optimal": lambda p: clipped_optimal.required_inputs(p),
            "nmpc_rti": _nmpc_check, "nmpc_ipopt": _nmpc_check}
 

@@ -186,12 +186,13 @@ def codegen_report(problem: Problem, controller, out_dir: str | Path, name: str 
 
 
 #: controllers of the ``codegen`` section: (registry spec, design file needed in out_dir or None)
-SECTION_CONTROLLERS = (("clipped_optimal", None), ("lpv", "lpv_design.json"))
+SECTION_CONTROLLERS = (("clipped_optimal", None), ("lpv", "lpv_design.json"), ("lpv_h2", None))
 
 
 def section_specs(out_dir: Path) -> list[str]:
-    """Registry specs of the controllers to generate: clipped-optimal, and the LPV controller
-    when ``studio.controllers.lpv`` is installed and ``out_dir/lpv_design.json`` exists."""
+    """Registry specs of the controllers to generate: clipped-optimal, the LPV controller when
+    ``studio.controllers.lpv`` is installed and ``out_dir/lpv_design.json`` exists, and the LPV H2
+    controller (the problem's ``[design.lpv_h2]``)."""
     from studio.controllers.registry import known_kinds
 
     kinds = set(known_kinds())

@@ -9,7 +9,7 @@ from studio.paper import published as paper
 
 #: controllers of Tables I-II, in row order, as registry specs (lpv gets its design file)
 TABLE_CONTROLLERS = ("without", f"passive:{paper.PASSIVE_VOLTAGE_V:g}", "lpv", "lpv_no_aw", "lpv_paper",
-                     "clipped_optimal", "nmpc_ipopt", "nmpc_rti")
+                     "lpv_h2", "clipped_optimal", "nmpc_ipopt", "nmpc_rti")
 
 
 #: left out of ``--quick``: IPOPT at every sample runs in a Python loop (minutes for the four cases)

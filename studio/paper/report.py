@@ -24,7 +24,7 @@ CASE_LABELS = {("el-centro", 0.2): "El Centro (0.2 g)", ("el-centro", 0.6): "El 
 CONTROLLER_LABELS = {"without": "Without damper", "passive": "Passive damping", "lpv": "LPV control",
                      "clipped_optimal": "Clipped-optimal", "nmpc_ipopt": "NMPC (IPOPT)", "nmpc_rti": "NMPC (RTI)",
                      "lpv_no_aw": "LPV without anti-windup", "lpv_paper": "LPV, the paper's procedure",
-                     "passive_0v": "Passive 0 V"}
+                     "lpv_h2": "LPV H2 (force coordinates)", "passive_0v": "Passive 0 V"}
 PASSIVE_NOTE = (f"'Passive damping' is a constant {paper.PASSIVE_VOLTAGE_V:g} V, the paper's passive row; the "
                 "passive sweep (Fig. 3) finds other voltages best here, so the paper's best voltages are not "
                 "reproduced.")

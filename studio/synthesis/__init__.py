@@ -10,9 +10,11 @@ Public API::
 
     hinf_lmi(generalised_plant) -> LTIDesign           # LTI, cross-checked against control.hinfsyn
 
+    design = design_lpv_h2(problem)                     # observer-based LPV H2, force coordinates
+
 Modules: :mod:`.weights` (weights, sampled loop, generalised plant), :mod:`.lmi` (eliminated
 LMIs), :mod:`.sdp` (assembly, Clarabel/SCS), :mod:`.reconstruct` (explicit controller formulas),
-:mod:`.lti`, :mod:`.lpv`, :mod:`.verify`, :mod:`.sampled` (the frozen sampled loop), :mod:`.rate`
+:mod:`.lti`, :mod:`.lpv`, :mod:`.verify`, :mod:`.h2` (the observer-based LPV H2 design), :mod:`.sampled` (the frozen sampled loop), :mod:`.rate`
 (the rate assumption in a simulation), :mod:`.storage`, :mod:`.figures` (frequency responses).
 The options are :class:`studio.settings.LPVSettings` (a problem's ``[design.lpv]``).
 """
@@ -20,6 +22,7 @@ The options are :class:`studio.settings.LPVSettings` (a problem's ``[design.lpv]
 from __future__ import annotations
 
 from studio.settings import LPVSettings
+from studio.synthesis.h2 import LPVH2Design, design_lpv_h2, verify_h2
 from studio.synthesis.lpv import LPVDesign, design_lpv
 from studio.synthesis.lti import LTIDesign, hinf_lmi
 from studio.synthesis.rate import RateCheck, rate_assumption
@@ -36,6 +39,7 @@ __all__ = [
     "DesignWeights",
     "GeneralizedPlant",
     "LPVDesign",
+    "LPVH2Design",
     "LPVSettings",
     "LTIDesign",
     "RateCheck",
@@ -43,8 +47,10 @@ __all__ = [
     "Verification",
     "augment",
     "design_lpv",
+    "design_lpv_h2",
     "hinf_lmi",
     "modal_band_weight",
     "rate_assumption",
     "verify_design",
+    "verify_h2",
 ]

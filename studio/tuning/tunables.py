@@ -12,6 +12,11 @@ controller (designed, and certified where the design has a certificate).
                        norms within gamma) and its fastest controller pole must stay below
                        ``pole_limit_fraction`` of Nyquist (a fifth), else the candidate is
                        infeasible
+``lpv_h2``             the ``[design.lpv_h2]`` performance weights (drift, force), noise
+                       intensities, Kanai-Tajimi ground filter, force-error model and whether
+                       the passive force is inverted or scheduled; the design must earn its
+                       certificate (:func:`studio.synthesis.h2.verify_h2`, the controller's
+                       fastest pole included), else the candidate is infeasible
 ``clipped_optimal``    the ``[design.clipped_optimal]`` LQR weight factors, design PGA, ground
                        band, velocity source, force estimate and voltage law
 ``nmpc``               the ``[design.nmpc]`` cost weights, design PGA, ground prediction and
@@ -67,6 +72,22 @@ CLIPPED_SPACE = SearchSpace((
     Parameter("velocity_source", choices=("measured", "estimated")),
     Parameter("force_estimate", choices=("model", "corrected")),
     Parameter("voltage_law", choices=("switched", "continuous"), doc="0 or v_max, or the model's inverse"),
+))
+
+LPV_H2_SPACE = SearchSpace((
+    Parameter("passive", choices=("inverted", "scheduled"), doc="passive force: in the inverse, or scheduled"),
+    Parameter("eps", 5e-3, 0.2, log=True, doc="the scheduled secant's eps (m/s)"),
+    Parameter("drift_weight", 1.0, 3000.0, log=True, doc="base drift weight (1/s^2)"),
+    Parameter("force_weight", 3e-3, 3.0, log=True, doc="force weight ((m/s^2)/N)"),
+    Parameter("acc_noise", 1e-3, 1.0, log=True, doc="accelerometer noise (m/s^2 sqrt(s))"),
+    Parameter("drift_noise", 1e-5, 0.1, log=True, doc="drift sensor noise (m sqrt(s))"),
+    Parameter("ground_hz", 0.3, 20.0, log=True, doc="Kanai-Tajimi frequency (Hz)"),
+    Parameter("ground_damping", 0.1, 2.0, log=True, doc="Kanai-Tajimi damping"),
+    Parameter("force_error_n", 0.01, 100.0, log=True, doc="force-error intensity (N sqrt(s))"),
+    Parameter("force_error_tau_s", 0.03, 10.0, log=True, doc="force-error time constant (s)"),
+    Parameter("sensor_filters", choices=(True, False), doc="the channels' low-pass filters in the model"),
+    Parameter("voltage_law", choices=("continuous", "switched"), doc="the model's inverse, or 0 / v_max"),
+    Parameter("disturbance_feedback", choices=(True, False), doc="feed back the ground and force-error estimates"),
 ))
 
 NMPC_SPACE = SearchSpace((
@@ -138,6 +159,23 @@ def certificate_of(problem: Problem, design):
     return controller_for(problem, design), cert, ""
 
 
+def build_lpv_h2(problem: Problem, values: dict):
+    """``(controller or None, certificate, message)`` of an LPV H2 candidate: certified (the
+    closed-loop analysis LMI and its a posteriori checks, :func:`studio.synthesis.h2.verify_h2`)
+    and slow enough for the sampled loop, or infeasible."""
+    from studio.controllers.lpv_h2 import controller_for
+    from studio.synthesis.h2 import design_lpv_h2
+
+    design = design_lpv_h2(problem, problem.design.lpv_h2.replace(**values))
+    v = design.verification
+    cert = {"verified": design.verified, "bound": design.bound, "output_bounds": v.output_bounds,
+            "worst_frozen_h2_norm": max(v.frozen_h2_norms), "sampled_spectral_radius": v.sampled_spectral_radius,
+            "controller_max_pole_rad_s": v.controller_max_pole_rad_s, "controller_states": design.n_states}
+    if not design.verified:
+        return None, cert, "not certified: " + "; ".join(v.messages)
+    return controller_for(problem, design), cert, ""
+
+
 def build_clipped_optimal(problem: Problem, values: dict):
     from studio.controllers.clipped_optimal import ClippedOptimal, design_clipped_optimal
 
@@ -186,6 +224,7 @@ def _fields(space: SearchSpace, table: str):
 
 TUNABLES = {
     "lpv": Tunable("lpv", "lpv", LPV_SPACE, build_lpv, lambda problem: lpv_values(problem.design.lpv)),
+    "lpv_h2": Tunable("lpv_h2", "lpv_h2", LPV_H2_SPACE, build_lpv_h2, _fields(LPV_H2_SPACE, "lpv_h2")),
     "clipped_optimal": Tunable("clipped_optimal", "clipped_optimal", CLIPPED_SPACE, build_clipped_optimal,
                                _fields(CLIPPED_SPACE, "clipped_optimal")),
     "nmpc": Tunable("nmpc", "nmpc", NMPC_SPACE, build_nmpc, _fields(NMPC_SPACE, "nmpc")),
