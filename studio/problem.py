@@ -150,6 +150,35 @@ class Problem:
                                    f"{self.n_dampers} ({', '.join(d.name for d in self.dampers)})")
         return self.dampers[0]
 
+    def lpv_inputs(self, who: str = "lpv", displacement: bool = False) -> tuple[str, ...]:
+        """The names of an LPV controller's measurements: the absolute acceleration of the top
+        level and the velocity of the (one) damper, and with ``displacement`` (a design that
+        reads it: ``drift_gain``, or ``lpv_h2``) the damper's displacement; a clear error naming
+        ``who`` when the problem has several dampers or lacks a channel."""
+        damper = self.single_damper(f"the LPV controller {who!r}")
+        top = self.structure.n_dof - 1
+        acc = self.sensors.channel("acceleration", top)
+        vel = self.sensors.velocity_of(0)
+        missing = []
+        if acc is None:
+            missing.append(f"the absolute acceleration of the top level {self.structure.levels[top]!r} (a channel "
+                           f"measure = \"acceleration\", at = \"{self.structure.levels[top]}\")")
+        if vel is None:
+            missing.append(f"the velocity of damper {damper.name!r} (a displacement channel at each end it does not "
+                           "share with the ground, or a damper-displacement channel)")
+        disp = None
+        if displacement:
+            i, j = damper.between if damper.between is not None else (None, None)
+            disp = self.sensors.channel("damper-displacement", 0) or (
+                self.sensors.channel("displacement", j - 1) if i == 0 else None)
+            if disp is None:
+                missing.append(f"the displacement of damper {damper.name!r} (its design reads it: drift_gain; a "
+                               "damper-displacement channel, or a displacement channel where it meets the ground)")
+        if missing:
+            raise StudioInputError(f"{self.source or 'problem'} [sensors]: controller {who!r} needs "
+                                   + " and ".join(missing))
+        return (acc, vel) + ((disp,) if displacement else ())
+
     def fingerprint(self) -> str:
         """A 16-hex-digit hash of everything that decides a simulation or a design: structure,
         dampers, sensors, simulation settings and shaker limits (not the name, the description,

@@ -580,33 +580,9 @@ def default_design(problem, name: str = "lpv"):
 
 
 def required_inputs(problem, who: str = "lpv", displacement: bool = False) -> tuple[str, ...]:
-    """The names of the LPV controller's measurements in ``problem``: the absolute acceleration
-    of the top level and the velocity of the (one) damper, and with ``displacement`` (a design
-    that reads it, ``drift_gain``) the damper's displacement; a clear error when the problem has
-    several dampers or lacks a channel."""
-    damper = problem.single_damper(f"the LPV controller {who!r}")
-    top = problem.structure.n_dof - 1
-    acc = problem.sensors.channel("acceleration", top)
-    vel = problem.sensors.velocity_of(0)
-    missing = []
-    if acc is None:
-        missing.append(f"the absolute acceleration of the top level {problem.structure.levels[top]!r} (a channel "
-                       f"measure = \"acceleration\", at = \"{problem.structure.levels[top]}\")")
-    if vel is None:
-        missing.append(f"the velocity of damper {damper.name!r} (a displacement channel at each end it does not share "
-                       "with the ground, or a damper-displacement channel)")
-    disp = None
-    if displacement:
-        i, j = damper.between if damper.between is not None else (None, None)
-        disp = problem.sensors.channel("damper-displacement", 0) or (
-            problem.sensors.channel("displacement", j - 1) if i == 0 else None)
-        if disp is None:
-            missing.append(f"the displacement of damper {damper.name!r} (its design reads it: drift_gain; a "
-                           "damper-displacement channel, or a displacement channel where it meets the ground)")
-    if missing:
-        raise StudioInputError(f"{problem.source or 'problem'} [sensors]: controller {who!r} needs "
-                               + " and ".join(missing))
-    return (acc, vel) + ((disp,) if displacement else ())
+    """The names of the LPV controller's measurements in ``problem``
+    (:meth:`studio.problem.Problem.lpv_inputs`)."""
+    return problem.lpv_inputs(who, displacement)
 
 
 _RUNTIMES: dict[tuple, tuple] = {}

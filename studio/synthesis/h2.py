@@ -192,9 +192,7 @@ def measured_channels(problem, settings: LPVH2Settings) -> tuple[str, ...]:
     """The names of the channels in ``y``: the top level's acceleration, the damper's
     displacement, then ``settings.extra_channels`` (checked: displacement or acceleration
     channels of the problem, each once, not one of the first two)."""
-    from studio.controllers.lpv import required_inputs
-
-    acc, _, disp = required_inputs(problem, "lpv_h2", displacement=True)
+    acc, _, disp = problem.lpv_inputs("lpv_h2", displacement=True)
     allowed = [c.name for c in problem.sensors.layout.channels if c.quantity in EXTRA_QUANTITIES
                and c.name not in (acc, disp)]
     seen = set()
