@@ -1,7 +1,8 @@
 """Design settings of every stage, as carried by a problem's ``[design.*]`` tables.
 
 Each stage of the pipeline has one frozen settings dataclass, the one place where its defaults
-live: :class:`IdentificationSettings` (``[design.identification]``), :class:`LPVSettings` (``[design.lpv]``), :class:`ClippedOptimalSettings`
+live: :class:`IdentificationSettings` (``[design.identification]``), :class:`LPVSettings`
+(``[design.lpv]``), :class:`LPVH2Settings` (``[design.lpv_h2]``), :class:`ClippedOptimalSettings`
 (``[design.clipped_optimal]``) and :class:`NMPCSettings` (``[design.nmpc]``), gathered in
 :class:`DesignSettings` (``problem.design``). The CLI and the API read their defaults from the
 problem. :func:`settings_from_table` parses a table strictly: an unknown key is an error that
@@ -121,7 +122,15 @@ def _check_choice(settings, name: str, choices, where: str) -> None:
 
 
 class _Settings:
-    """The common method of the settings dataclasses: ``replace`` returns a validated copy."""
+    """The common methods of the settings dataclasses: list values of their tuple fields become
+    tuples (a list from the API, as a TOML table gives one), and ``replace`` returns a validated
+    copy."""
+
+    def __post_init__(self):
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            if isinstance(value, list) and str(f.type).startswith("tuple"):
+                object.__setattr__(self, f.name, tuple(value))
 
     def replace(self, **changes):
         fields = {f.name for f in dataclasses.fields(self)}
@@ -389,10 +398,6 @@ class ClippedOptimalSettings(_Settings):
     voltage_law: str = "switched"
     estimator_channels: tuple[str, ...] = ()
 
-    def __post_init__(self):
-        if isinstance(self.estimator_channels, list):  # a list from the API, as a TOML table gives one
-            object.__setattr__(self, "estimator_channels", tuple(self.estimator_channels))
-
     def validate(self, where: str = "clipped-optimal settings") -> "ClippedOptimalSettings":
         _check_numbers(self, where, positive=("acc_weight", "force_weight", "ground_band_hz", "design_pga_g"),
                        optional=("design_pga_g",),
@@ -462,10 +467,6 @@ class LPVH2Settings(_Settings):
     disturbance_feedback: bool = True
     voltage_law: str = "continuous"
     extra_channels: tuple[str, ...] = ()
-
-    def __post_init__(self):
-        if isinstance(self.extra_channels, list):  # a list from the API, as a TOML table gives one
-            object.__setattr__(self, "extra_channels", tuple(self.extra_channels))
 
     def validate(self, where: str = "LPV H2 settings") -> "LPVH2Settings":
         _check_numbers(self, where, positive=("eps", "rho_max", "force_weight", "acc_noise", "drift_noise",
