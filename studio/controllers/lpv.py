@@ -139,7 +139,8 @@ def _discrete(design, rho: float, dt: float):
     return tustin(*(np.atleast_2d(np.asarray(m, float)) for m in design.controller_matrices(rho)), dt)
 
 
-def _relative_error(approx, exact) -> float:
+def relative_error(approx, exact) -> float:
+    """The largest 2-norm error of the matrices ``approx`` over the largest norm of ``exact``."""
     num = max(np.linalg.norm(a - e, 2) for a, e in zip(approx, exact))
     return num / max(np.linalg.norm(e, 2) for e in exact)
 
@@ -162,7 +163,7 @@ def mirror_signs(design, dt: float, rho_max: float) -> np.ndarray | None:
     for r in tests:
         plus, minus = _discrete(design, float(r), dt), _discrete(design, -float(r), dt)
         mirrored = (S @ plus[0] @ S, S @ plus[1], -plus[2] @ S, -plus[3])
-        if _relative_error(mirrored, minus) > MIRROR_TOLERANCE:
+        if relative_error(mirrored, minus) > MIRROR_TOLERANCE:
             return None
     return s
 
@@ -228,7 +229,7 @@ def error_bounded_grid(design, dt: float, lo: float, hi: float, tolerance: float
         for t in np.arange(1, checks + 1) / (checks + 1):
             r = a + t * (b - a)
             approx = [(1 - t) * x + t * y for x, y in zip(Ma, Mb)]
-            if _relative_error(approx, exact(float(r))) > tolerance:
+            if relative_error(approx, exact(float(r))) > tolerance:
                 return False
         return True
 
@@ -316,11 +317,31 @@ def scheduling_grid(rho_max: float, points: int, power: float = 2.0) -> np.ndarr
     return np.concatenate([-pos[::-1], pos])
 
 
+def packed_tables(tables) -> np.ndarray:
+    """``(G, m)``: per grid point the matrices of ``tables`` (each ``(G, rows, cols)``), each
+    vectorised column-major, one after the other (what :func:`unpacked` takes apart)."""
+    return np.stack([np.concatenate([t[i].ravel(order="F") for t in tables]) for i in range(len(tables[0]))])
+
+
+def unpacked(flat, shapes) -> list:
+    """The matrices of ``shapes`` (``(rows, cols)`` each) from one packed vector ``flat``
+    (CasADi, column-major, as :func:`packed_tables` lays them out)."""
+    out, k = [], 0
+    for rows, cols in shapes:
+        out.append(ca.reshape(flat[k:k + rows * cols], rows, cols))
+        k += rows * cols
+    return out
+
+
+def table_shapes(n: int, n_inputs: int = 1) -> list[tuple[int, int]]:
+    """The shapes of ``Ad, Bd, Cd, Dd`` and the anti-windup gain of an ``n``-state controller
+    with ``n_inputs`` measured outputs and one command."""
+    return [(n, n), (n, n_inputs), (1, n), (1, n_inputs), (n, 1)]
+
+
 def _packed(runtime: LPVRuntime) -> np.ndarray:
     """Per grid point one vector ``[vec Ad, vec Bd, vec Cd, vec Dd, vec L]`` (column-major)."""
-    return np.stack([np.concatenate([t[i].ravel(order="F") for t in (runtime.Ad, runtime.Bd, runtime.Cd,
-                                                                        runtime.Dd, runtime.L)])
-                     for i in range(len(runtime.rho_grid))])
+    return packed_tables((runtime.Ad, runtime.Bd, runtime.Cd, runtime.Dd, runtime.L))
 
 
 def _mirror_pattern(runtime: LPVRuntime) -> np.ndarray:
@@ -347,12 +368,7 @@ def _lookup(runtime: LPVRuntime, rho):
 
 
 def _unpack(runtime: LPVRuntime, flat):
-    n = runtime.n_states
-    out, k = [], 0
-    for rows, cols in [(n, n), (n, 1), (1, n), (1, 1), (n, 1)]:
-        out.append(ca.reshape(flat[k:k + rows * cols], rows, cols))
-        k += rows * cols
-    return out
+    return unpacked(flat, table_shapes(runtime.n_states))
 
 
 def interpolated(runtime: LPVRuntime, rho):
@@ -547,7 +563,7 @@ def interpolation_error(design, runtime: LPVRuntime, factor: int = 10) -> dict:
         Ad, Bd, Cd, Dd = _discrete(design, float(r), runtime.dt)
         exact = (Ti @ Ad @ T, Ti @ Bd, Cd @ T, Dd)
         approx = [np.asarray(m) for m in interpolated(runtime, float(r))[:4]]
-        err = _relative_error(approx, exact)
+        err = relative_error(approx, exact)
         if err > worst:
             worst, where = err, float(r)
     return {"max_relative_error": worst, "at_rho": where, "check_points": int(rho.size)}

@@ -26,7 +26,8 @@ import numpy as np
 
 from studio.controllers.base import CasadiController
 from studio.controllers.clipped_optimal import inverse_voltage
-from studio.controllers.lpv import TABLE_TOLERANCE, ZERO_VELOCITY_THRESHOLD, required_inputs
+from studio.controllers.lpv import (TABLE_TOLERANCE, ZERO_VELOCITY_THRESHOLD, packed_tables, relative_error,
+                                   required_inputs, table_shapes, unpacked)
 from studio.errors import StudioInputError
 from studio.synthesis.sampled import tustin
 
@@ -64,11 +65,11 @@ def _discrete(design, t: float, dt: float):
 
 
 def _interpolation_error(design, grid: np.ndarray, dt: float) -> float:
+    """The largest relative error of the tables interpolated halfway between grid points."""
     worst = 0.0
     for a, b in zip(grid[:-1], grid[1:]):
-        ma, mb, mm = _discrete(design, a, dt), _discrete(design, b, dt), _discrete(design, 0.5 * (a + b), dt)
-        num = max(np.linalg.norm(0.5 * (x + y) - z, 2) for x, y, z in zip(ma, mb, mm))
-        worst = max(worst, num / max(np.linalg.norm(z, 2) for z in mm))
+        halfway = [0.5 * (x + y) for x, y in zip(_discrete(design, a, dt), _discrete(design, b, dt))]
+        worst = max(worst, relative_error(halfway, _discrete(design, 0.5 * (a + b), dt)))
     return worst
 
 
@@ -76,7 +77,7 @@ def runtime_from_design(design, v_max: float, tolerance: float = TABLE_TOLERANCE
     """The tables of ``design``: a uniform grid in ``t``, doubled until linear interpolation is
     within ``tolerance`` (relative, at the midpoints); one point when the passive force is inverted."""
     dt = design.dt
-    if design.plant.theta[0] == design.plant.theta[1]:
+    if not design.plant.scheduled:
         grid = np.array([0.0])
     else:
         grid = np.linspace(0.0, 1.0, 3)
@@ -88,19 +89,12 @@ def runtime_from_design(design, v_max: float, tolerance: float = TABLE_TOLERANCE
 
 
 def _tables_at(runtime: H2Runtime, t):
-    n, ny = runtime.n_states, runtime.Bd.shape[2]
+    tables = (runtime.Ad, runtime.Bd, runtime.Cd, runtime.Dd, runtime.Ed)
     if runtime.t_grid.size == 1:
-        return [ca.DM(x[0]) for x in (runtime.Ad, runtime.Bd, runtime.Cd, runtime.Dd, runtime.Ed)]
-    packed = np.stack([np.concatenate([x[i].ravel(order="F") for x in (runtime.Ad, runtime.Bd, runtime.Cd, runtime.Dd,
-                                                                      runtime.Ed)])
-                       for i in range(runtime.t_grid.size)])
+        return [ca.DM(x[0]) for x in tables]
+    packed = packed_tables(tables)
     lut = ca.interpolant("lpv_h2_tables", "linear", [runtime.t_grid.tolist()], packed.T.ravel(order="F").tolist())
-    flat = lut(t)
-    out, k = [], 0
-    for rows, cols in ((n, n), (n, ny), (1, n), (1, ny), (n, 1)):
-        out.append(ca.reshape(flat[k:k + rows * cols], rows, cols))
-        k += rows * cols
-    return out
+    return unpacked(lut(t), table_shapes(runtime.n_states, runtime.Bd.shape[2]))
 
 
 def step_function(design, runtime: H2Runtime, name: str = "lpv_h2_step") -> ca.Function:
@@ -120,7 +114,7 @@ def step_function(design, runtime: H2Runtime, name: str = "lpv_h2_step") -> ca.F
     rho = meas[RHO]
     y = ca.vertcat(meas[ACC], meas[DISP:])
     lo, hi = design.plant.theta
-    if hi != lo:
+    if design.plant.scheduled:
         theta = secant_function(damper, s.eps)(ca.fmin(ca.fabs(rho), s.rho_max))
         t = ca.fmin(ca.fmax((theta - lo) / (hi - lo), 0.0), 1.0)
         secant_force = theta * rho

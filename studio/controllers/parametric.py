@@ -16,7 +16,8 @@ import numpy as np
 
 from studio.controllers.base import CasadiController, voltages
 from studio.controllers.clipped_optimal import STEP_MATRICES, ClippedOptimal, step_expressions
-from studio.controllers.lpv import DISP, N_INPUTS, RHO, LPVController, _mirror_pattern, _packed, measured_output
+from studio.controllers.lpv import (DISP, N_INPUTS, RHO, LPVController, _mirror_pattern, _packed,
+                                   measured_output, table_shapes, unpacked)
 from studio.controllers.passive import Passive
 
 
@@ -74,11 +75,7 @@ def lpv_family_step(n_states: int, n_grid: int, n_inputs: int = N_INPUTS) -> ca.
         # the factor 1 + flip (s - 1) is 1 or s exactly, and x * (-1) is -x: the original's
         # numbers in four operations an entry
         flat = ca.vertcat(*[flat[i] * (1 + flip * (signs[i] - 1)) for i in range(m)])
-        parts, k = [], 0
-        for rows, cols in ((n, n), (n, 1), (1, n), (1, 1), (n, 1)):
-            parts.append(ca.reshape(flat[k:k + rows * cols], rows, cols))
-            k += rows * cols
-        Ad, Bd, Cd, Dd, L = parts
+        Ad, Bd, Cd, Dd, L = unpacked(flat, table_shapes(n))
         y = measured_output(meas, kd if n_inputs > DISP else 0.0, kv)
         u = ca.mtimes(Cd, xc) + Dd * y
         v = ca.if_else(ca.fabs(rho) < threshold, 0.0, ca.fmin(ca.fmax(u, 0.0), v_max))

@@ -90,6 +90,11 @@ class ForcePlant:
     def n(self) -> int:
         return self.B1.shape[0]
 
+    @property
+    def scheduled(self) -> bool:
+        """Two distinct vertices (the passive secant in the model); else the model is LTI."""
+        return self.theta[0] != self.theta[1]
+
     def A_at(self, t: float) -> np.ndarray:
         """``A`` at the fraction ``t`` in ``[0, 1]`` of the way from vertex 0 to vertex 1."""
         return (1.0 - t) * self.A[0] + t * self.A[1]
@@ -329,7 +334,7 @@ class LPVH2Design:
     dt: float
     Q: np.ndarray                     # the analysis Lyapunov matrix (closed loop, scaled)
     Z: np.ndarray
-    state_scale: np.ndarray           # T, x = T xs: the coordinates of the analysis
+    analysis_transform: np.ndarray    # T, x = T xs: the coordinates of the analysis (Q, Z)
     verification: H2Verification | None = None
     solve_seconds: float = 0.0
     metadata: dict = field(default_factory=dict)
@@ -350,7 +355,7 @@ class LPVH2Design:
 
     def t_of_theta(self, theta: float) -> float:
         lo, hi = self.plant.theta
-        return 0.0 if hi == lo else float(np.clip((theta - lo) / (hi - lo), 0.0, 1.0))
+        return float(np.clip((theta - lo) / (hi - lo), 0.0, 1.0)) if self.plant.scheduled else 0.0
 
     def gains_at(self, t: float):
         K = (1.0 - t) * self.K[0] + t * self.K[1]
@@ -401,7 +406,7 @@ class LPVH2Design:
                           "state_names": list(p.state_names)},
                 "K": [k.tolist() for k in self.K], "L": [x.tolist() for x in self.L],
                 "damper_model": self.damper_model, "damper_params": self.damper_params, "dt": self.dt,
-                "Q": self.Q.tolist(), "Z": self.Z.tolist(), "state_scale": self.state_scale.tolist(),
+                "Q": self.Q.tolist(), "Z": self.Z.tolist(), "analysis_transform": self.analysis_transform.tolist(),
                 "verification": self.verification.to_dict(), "solve_seconds": self.solve_seconds,
                 "metadata": self.metadata}
         Path(path).write_text(json.dumps(data))
@@ -428,7 +433,7 @@ class LPVH2Design:
                          tuple(np.asarray(k, float) for k in data["K"]), tuple(np.asarray(x, float) for x in data["L"]),
                          str(data["damper_model"]), dict(data["damper_params"]), float(data["dt"]),
                          np.asarray(data["Q"], float), np.asarray(data["Z"], float),
-                         np.asarray(data["state_scale"], float), H2Verification.from_dict(data["verification"]),
+                         np.asarray(data["analysis_transform"], float), H2Verification.from_dict(data["verification"]),
                          float(data.get("solve_seconds", 0.0)), dict(data.get("metadata", {})))
         except (KeyError, TypeError, ValueError) as exc:
             raise StudioInputError(f"{path}: malformed LPV H2 design file ({type(exc).__name__}: {exc})") from None
@@ -476,7 +481,7 @@ def design_lpv_h2(problem=None, settings: LPVH2Settings | None = None, *, verify
         K = tuple(_without_disturbance_states(k, plant) for k in K)
     design = LPVH2Design(settings, plant, K, L, d.model, dict(d.params), float(problem.sensors.dt),
                          np.zeros((0, 0)), np.zeros((0, 0)), np.zeros(0))
-    design.Q, design.Z, design.state_scale = _analysis(design)
+    design.Q, design.Z, design.analysis_transform = _analysis(design)
     design.solve_seconds = time.perf_counter() - t0
     design.metadata = {"studio_version": __version__}
     if verify:
@@ -546,7 +551,7 @@ def _synthesise(plant: ForcePlant, f_scale: float, lti_by_riccati: bool = True):
     K0 = -np.linalg.solve(R, B2.T @ P_lqr + S.T)
     V, Sw = D21 @ D21.T, B1 @ D21.T
     P_kf = _care(A_mid.T, C2.T, B1 @ B1.T, V, Sw, "the Kalman filter of the design model")
-    if lti_by_riccati and np.array_equal(plant.A[0], plant.A[1]):
+    if lti_by_riccati and not plant.scheduled:
         L0 = (P_kf @ C2.T + Sw) @ np.linalg.inv(V)
         return (f_scale * K0,) * 2, (L0 / sy[None, :],) * 2
 
@@ -612,7 +617,7 @@ def _analysis(design: LPVH2Design):
     import cvxpy as cp
 
     T = _gramian_transform(*design.closed_loop(0.5))
-    if design.plant.theta[0] == design.plant.theta[1]:
+    if not design.plant.scheduled:
         return (*_lti_certificate(*_transformed(T, *design.closed_loop(0.0))), T)
     loops = [design.closed_loop(t) for t in (0.0, 1.0)]
     scaled = [_transformed(T, *loop) for loop in loops]
@@ -700,8 +705,8 @@ def verify_h2(design: LPVH2Design, points: int = CHECK_POINTS) -> H2Verification
 
     from studio.synthesis.sampled import tustin, zoh
 
-    T = design.state_scale
-    ts = np.linspace(0.0, 1.0, points) if design.plant.theta[0] != design.plant.theta[1] else np.array([0.0])
+    T = design.analysis_transform
+    ts = np.linspace(0.0, 1.0, points) if design.plant.scheduled else np.array([0.0])
     bound = design.bound
     messages: list[str] = []
     worst_dec, worst_out, norms, radius, fastest = -np.inf, np.inf, [], 0.0, 0.0
