@@ -105,7 +105,6 @@ if TYPE_CHECKING:  # what the lazy names are, for type checkers and the API docu
 __all__ = [
     "CasadiController", "Controller", "GroundMotion", "METRICS", "Problem", "PythonController", "SolverError",
     "StudioError", "StudioInputError", "check", "controller", "design_clipped_optimal", "design_lpv", "design_lpv_h2",
-    "generate_c",
-    "identify", "load_c", "load_csv", "load_problem", "load_record", "lpv_controller", "reproduce", "run_case",
-    "run_study", "semi_active_bound", "simulate", "simulate_experiment", "tune_lpv",
+    "generate_c", "identify", "load_c", "load_csv", "load_problem", "load_record", "lpv_controller", "reproduce",
+    "run_case", "run_study", "semi_active_bound", "simulate", "simulate_experiment", "tune_lpv",
 ]

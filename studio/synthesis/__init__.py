@@ -14,8 +14,9 @@ Public API::
 
 Modules: :mod:`.weights` (weights, sampled loop, generalised plant), :mod:`.lmi` (eliminated
 LMIs), :mod:`.sdp` (assembly, Clarabel/SCS), :mod:`.reconstruct` (explicit controller formulas),
-:mod:`.lti`, :mod:`.lpv`, :mod:`.verify`, :mod:`.h2` (the observer-based LPV H2 design), :mod:`.sampled` (the frozen sampled loop), :mod:`.rate`
-(the rate assumption in a simulation), :mod:`.storage`, :mod:`.figures` (frequency responses).
+:mod:`.lti`, :mod:`.lpv`, :mod:`.verify`, :mod:`.h2` (the observer-based LPV H2 design),
+:mod:`.sampled` (the frozen sampled loop), :mod:`.rate` (the rate assumption in a simulation),
+:mod:`.storage`, :mod:`.figures` (frequency responses).
 The options are :class:`studio.settings.LPVSettings` (a problem's ``[design.lpv]``).
 """
 

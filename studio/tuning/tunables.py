@@ -13,8 +13,10 @@ controller (designed, and certified where the design has a certificate).
                        ``pole_limit_fraction`` of Nyquist (a fifth), else the candidate is
                        infeasible
 ``lpv_h2``             the ``[design.lpv_h2]`` performance weights (drift, force), noise
-                       intensities, Kanai-Tajimi ground filter, force-error model and whether
-                       the passive force is inverted or scheduled; the design must earn its
+                       intensities, Kanai-Tajimi ground filter, force-error model, whether
+                       the passive force is inverted or scheduled, whether the sensor filters
+                       are modelled and the disturbance estimates fed back, and the voltage
+                       law (the model's inverse or Dyke's switch); the design must earn its
                        certificate (:func:`studio.synthesis.h2.verify_h2`, the controller's
                        fastest pole included), else the candidate is infeasible
 ``clipped_optimal``    the ``[design.clipped_optimal]`` LQR weight factors, design PGA, ground
