@@ -6,7 +6,9 @@ samples with sensor noise) runs three times through ``studio sweep`` on a local 
 1. uninterrupted, into ``ref/`` (the reference numbers);
 2. into ``run/``: when a fifth of the cases is stored, one worker process is killed with
    SIGKILL (worker side: Dask reruns its batch); when half is stored, the ``studio sweep``
-   process itself, which holds the scheduler and the client, is killed with SIGKILL;
+   process itself, which holds the scheduler and the client, is killed with SIGKILL (the study
+   runs niced and stopped, moving in 5 ms steps while the watcher waits for each mark, so that
+   each kill lands at the count it reports however fast the cases are);
 3. ``studio sweep`` again into ``run/``: it resumes.
 
 Checked: every case of the plan is stored exactly once (one file per case id, no temporaries,
@@ -58,6 +60,8 @@ sensor_noise = true
 """
 #: columns that say when, where and by which run a case was computed: not part of the result
 RUN_COLUMNS = {"worker", "run_token", "wall_s"}
+#: niceness of the interrupted study, below the watcher that kills it
+STUDY_NICENESS = 10
 
 
 def sweep_command(spec: Path, out: Path, workers: int) -> list[str]:
@@ -89,14 +93,24 @@ def worker_pids(pid: int) -> list[int]:
     return out
 
 
-def wait_for(predicate, proc, timeout: float, what: str) -> None:
+#: while the watcher waits for a mark it lets the (stopped) study run this long at a time: with a
+#: warm cache the 48 cases of the test take 40-80 ms in all after 3 s of start-up, far less
+#: than a poll on a loaded host, so the study only moves while the watcher looks
+STEP_S = 0.005
+
+
+def advance_until(predicate, proc, timeout: float, what: str) -> None:
+    """Run the stopped study (its session) in steps of :data:`STEP_S` until ``predicate()``
+    holds; it is stopped again when this returns."""
     t0 = time.time()
     while not predicate():
         if proc.poll() is not None:
             raise RuntimeError(f"studio sweep ended (status {proc.returncode}) before {what}")
         if time.time() - t0 > timeout:
             raise RuntimeError(f"timed out waiting for {what}")
-        time.sleep(0.02)
+        os.killpg(proc.pid, signal.SIGCONT)
+        time.sleep(STEP_S)
+        os.killpg(proc.pid, signal.SIGSTOP)
 
 
 def interrupted_run(spec: Path, out: Path, workers: int, n_cases: int, env: dict) -> dict:
@@ -104,18 +118,23 @@ def interrupted_run(spec: Path, out: Path, workers: int, n_cases: int, env: dict
     import psutil
 
     t0 = time.perf_counter()
+    # the study runs niced (its workers inherit it), so that the watcher here wakes on time, and
+    # stopped: it moves only in the watcher's steps (advance_until), and each kill lands while
+    # the study is frozen at the count it reports
     proc = subprocess.Popen(sweep_command(spec, out, workers), env=env, stdout=subprocess.DEVNULL,
-                            stderr=subprocess.PIPE, text=True, start_new_session=True)
+                            stderr=subprocess.PIPE, text=True, start_new_session=True,
+                            preexec_fn=lambda: os.nice(STUDY_NICENESS))
     try:
-        wait_for(lambda: stored(out) >= 0.2 * n_cases and worker_pids(proc.pid), proc, 600, "20 % of the cases")
-        victim = worker_pids(proc.pid)[0]
-        at_worker = stored(out)
-        os.kill(victim, signal.SIGKILL)
-        wait_for(lambda: stored(out) >= 0.5 * n_cases, proc, 600, "50 % of the cases")
-        # freeze the whole study (its own session) the moment it passes 50 %, so that on a loaded
-        # host the rest does not finish while the workers are listed; then kill the scheduler and
-        # client process, and let the workers run on to notice it
         os.killpg(proc.pid, signal.SIGSTOP)
+        advance_until(lambda: stored(out) >= 0.2 * n_cases, proc, 600, "20 % of the cases")
+        at_worker = stored(out)
+        workers_now = worker_pids(proc.pid)
+        if not workers_now:
+            raise RuntimeError("studio sweep has no worker process to kill at 20 % of the cases")
+        victim = workers_now[0]
+        os.kill(victim, signal.SIGKILL)
+        advance_until(lambda: stored(out) >= 0.5 * n_cases, proc, 600, "50 % of the cases")
+        # then the scheduler and client process, the workers left to run on and notice it
         at_scheduler = stored(out)
         family = [proc.pid] + worker_pids(proc.pid)
         os.kill(proc.pid, signal.SIGKILL)
