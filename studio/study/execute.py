@@ -153,6 +153,23 @@ def _connect(scheduler: str | None, workers: int | None, wait: bool = True):
         raise
 
 
+class _QuietAfterCtrlC(logging.Filter):
+    """Drops Dask's and tornado's records once a Ctrl-C came during the command. The interrupt
+    reaches Dask's event-loop thread on its own: there a callback of the interrupted call can
+    fail and log a traceback (``distributed.utils.sync``'s ``cancel``, a NameError) before the
+    main thread has got to :func:`_close_quietly`; the command then says only its one line."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        return not interrupts.requested()
+
+
+#: the loggers that write from Dask's threads during a shutdown (a filter acts on the records
+#: created at its own logger, so each is named)
+_DASK_LOGGERS = ("distributed", "tornado", "tornado.application", "tornado.general", "asyncio")
+for _name in _DASK_LOGGERS:
+    logging.getLogger(_name).addFilter(_QuietAfterCtrlC())
+
+
 def _close_quietly(client, cluster, interrupted: bool = False) -> None:
     """Close the client and the local cluster without the tracebacks and warnings Dask logs when
     it is shut down in the middle of work. After an interrupt the local workers are killed first
