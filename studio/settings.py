@@ -415,6 +415,7 @@ class ClippedOptimalSettings(_Settings):
 
 
 LPV_H2_PASSIVE = ("inverted", "scheduled")
+LPV_H2_DISCRETISATIONS = ("tustin", "sampled")
 
 
 @dataclass(frozen=True)
@@ -441,14 +442,23 @@ class LPVH2Settings(_Settings):
         like the damper force, ``w`` of intensity ``force_error_n`` (N sqrt(s)); it lets the
         observer follow what the force model misses (stiction, the measured velocity's delay)
     sensor_filters : model the problem's low-pass filters of the channels it reads
-    extra_channels : displacement channels read besides the top level's acceleration and the
-        damper's displacement (names of the problem's channels, noise ``drift_noise`` each)
+    extra_channels : displacement or acceleration channels read besides the top level's
+        acceleration and the damper's displacement (names of the problem's channels; noise
+        ``drift_noise`` each displacement, ``acc_noise`` each acceleration)
     disturbance_feedback : the asked force feeds back the estimated disturbance states (ground
         filter, force error) too, as the H2 optimum does; ``False``: the structure's states only,
         as clipped-optimal control's LQR does (the estimates still shape the observer)
     voltage_law : ``"continuous"`` (the model's inverse at the asked force, clipped) or
         ``"switched"`` (Dyke et al.: ``v_max`` while the asked force is beyond the model force
         at the voltage applied, in the direction the damper pushes, else 0)
+    discretisation : ``"tustin"`` (a continuous-time design, run as its bilinear transform; the
+        certificate is on the continuous loop) or ``"sampled"`` (the exact sampled-data design
+        of the zero-order-hold model at the loop's period: the LQR of the cost integrated over
+        each sample and the current-estimator Kalman filter; the certificate is on the sampled
+        loop itself; ``passive = "inverted"`` only)
+    force_estimate : the damper force that Dyke's switch compares with the asked one:
+        ``"model"`` (the model force at the voltage applied) or ``"corrected"`` (plus the
+        observer's estimate of the force error ``dF``, as clipped-optimal control's option)
     """
 
     passive: str = "inverted"
@@ -467,6 +477,8 @@ class LPVH2Settings(_Settings):
     disturbance_feedback: bool = True
     voltage_law: str = "continuous"
     extra_channels: tuple[str, ...] = ()
+    discretisation: str = "tustin"
+    force_estimate: str = "model"
 
     def validate(self, where: str = "LPV H2 settings") -> "LPVH2Settings":
         _check_numbers(self, where, positive=("eps", "rho_max", "force_weight", "acc_noise", "drift_noise",
@@ -475,6 +487,11 @@ class LPVH2Settings(_Settings):
                        nonneg=("drift_weight", "force_error_n"))
         _check_choice(self, "passive", LPV_H2_PASSIVE, where)
         _check_choice(self, "voltage_law", CLIPPED_VOLTAGE_LAWS, where)
+        _check_choice(self, "discretisation", LPV_H2_DISCRETISATIONS, where)
+        _check_choice(self, "force_estimate", CLIPPED_FORCE_ESTIMATES, where)
+        if self.discretisation == "sampled" and self.passive != "inverted":
+            raise StudioInputError(f"{where}: field 'discretisation' is 'sampled', which needs passive = 'inverted' "
+                                   f"(the sampled-data design is LTI; passive is {self.passive!r})")
         return self
 
 

@@ -283,12 +283,30 @@ def test_the_lpv_h2_controller_in_c_equals_python(problem, tmp_path):
     from studio.controllers.lpv_h2 import controller_for
     from studio.synthesis.h2 import design_lpv_h2
 
-    ctl = controller_for(problem, design_lpv_h2(problem, passive="scheduled", eps=0.05, voltage_law="continuous"))
+    ctl = controller_for(problem, design_lpv_h2(problem, passive="scheduled", eps=0.05, voltage_law="continuous",
+                                                discretisation="tustin", extra_channels=()))
     assert ctl.runtime.t_grid.size > 2  # interpolated tables
     generate(ctl, problem, tmp_path / "c")
     r = closed_loop_comparison(problem, ctl, tmp_path / "c", "el-centro", 0.6, noise_seed=7)
     v_c = r["voltage_c"]
     assert r["samples"] == v_c.size > 5000
     assert np.mean((v_c > 0) & (v_c < 8.0)) > 0.05
+    assert r["max_abs_dv_loop_v"] <= 1e-9 and r["max_abs_dv_replay_v"] <= 1e-9
+    assert not r["c_fault"] and not r["twin_fault"]
+
+
+def test_the_sampled_lpv_h2_controller_on_four_channels_in_c_equals_python(problem, tmp_path):
+    """The sampled-data LPV H2 design reading all four channels (its step has five inputs) with
+    Dyke's switch in generated C: the closed-loop voltages equal Python's on El Centro."""
+    from studio.controllers.lpv_h2 import controller_for
+    from studio.synthesis.h2 import design_lpv_h2
+
+    ctl = controller_for(problem, design_lpv_h2(problem, discretisation="sampled", voltage_law="switched",
+                                                extra_channels=("floor1_disp_m", "base_acc_m_s2")))
+    assert ctl.step_function.size1_in(1) == 5
+    generate(ctl, problem, tmp_path / "c")
+    r = closed_loop_comparison(problem, ctl, tmp_path / "c", "el-centro", 0.6, noise_seed=7)
+    v_c = r["voltage_c"]
+    assert r["samples"] == v_c.size > 5000 and set(np.unique(v_c)) == {0.0, 8.0}
     assert r["max_abs_dv_loop_v"] <= 1e-9 and r["max_abs_dv_replay_v"] <= 1e-9
     assert not r["c_fault"] and not r["twin_fault"]

@@ -16,14 +16,32 @@ from studio.models.dampers import make_damper
 from studio.synthesis.h2 import LPVH2Design, design_lpv_h2, force_plant, verify_h2
 
 
+#: a continuous two-channel design with moderate noise intensities (the table shipped before the
+#: sampled-data design): the synthesis checks below compare with Riccati equations solved in
+#: physical units, which the shipped table's tiny noise intensities would make ill-conditioned
+MODERATE = dict(drift_weight=274.2, force_weight=0.1917, acc_noise=0.02, drift_noise=0.00179, ground_hz=3.165,
+                ground_damping=0.937, force_error_n=39.6, force_error_tau_s=0.3105, extra_channels=(),
+                discretisation="tustin", disturbance_feedback=True, force_estimate="model")
+
+
 @pytest.fixture(scope="module")
-def inverted(problem):
+def shipped(problem):
     return design_lpv_h2(problem)
 
 
 @pytest.fixture(scope="module")
 def scheduled(problem):
-    return design_lpv_h2(problem, passive="scheduled", eps=0.05, voltage_law="continuous")
+    return design_lpv_h2(problem, **dict(MODERATE, passive="scheduled", eps=0.05, voltage_law="continuous"))
+
+
+#: the exact sampled-data design reading all four channels
+SAMPLED_FOUR = dict(MODERATE, discretisation="sampled", voltage_law="continuous",
+                    extra_channels=("base_acc_m_s2", "floor1_disp_m"))
+
+
+@pytest.fixture(scope="module")
+def sampled(problem):
+    return design_lpv_h2(problem, **SAMPLED_FOUR)
 
 
 def _lqg_closed_loop_h2(plant) -> float:
@@ -47,7 +65,7 @@ def test_the_lmi_synthesis_attains_the_lqg_optimum(problem):
     Riccati equations), to 0.5 %; the design itself then takes the Riccati gains."""
     from studio.synthesis.h2 import LPVH2Design, _force_scale, _synthesise
 
-    s = problem.design.lpv_h2.replace(sensor_filters=False)
+    s = problem.design.lpv_h2.replace(**MODERATE, sensor_filters=False)
     plant = force_plant(problem, s)
     K, L = _synthesise(plant, _force_scale(problem), lti_by_riccati=False)
     d = LPVH2Design(s, plant, K, L, problem.damper.model, dict(problem.damper.params), problem.sensors.dt,
@@ -60,24 +78,24 @@ def test_the_lmi_synthesis_attains_the_lqg_optimum(problem):
     assert riccati.verification.frozen_h2_norms[0] == pytest.approx(optimum, rel=1e-6)
 
 
-def test_the_certificate_bounds_the_frozen_norms(inverted, scheduled):
-    for d in (inverted, scheduled):
+def test_the_certificate_bounds_the_frozen_norms(shipped, scheduled):
+    for d in (shipped, scheduled):
         v = d.verification
         assert d.verified and not v.messages
         # the certified bound is above every frozen loop's H2 norm (python-control) ...
         assert max(v.frozen_h2_norms) <= d.bound
-        assert v.sampled_spectral_radius < 1.0 and v.controller_max_pole_rad_s <= v.pole_limit_rad_s
+        assert v.sampled_spectral_radius < 1.0 and v.meets_pole_limit
         assert v.worst_decrease < 0.0 < v.worst_output
     # ... and tight where there is one frozen loop (the LTI case): the analysis backs off 0.2 %
-    assert inverted.bound <= 1.003 * inverted.verification.frozen_h2_norms[0]
-    assert scheduled.verification.points == 11 and inverted.verification.points == 1
+    assert shipped.bound <= 1.003 * shipped.verification.frozen_h2_norms[0]
+    assert scheduled.verification.points == 11 and shipped.verification.points == 1
     lo, hi = scheduled.plant.theta
     assert 0 < lo < hi  # N s/m: the passive secant at rho_max and at 0
 
 
-def test_a_tampered_controller_loses_its_certificate(inverted):
+def test_a_tampered_controller_loses_its_certificate(shipped):
     """The check is not a formality: the same certificate with the state feedback tripled fails."""
-    bad = dataclasses.replace(inverted, K=tuple(3.0 * k for k in inverted.K), verification=None)
+    bad = dataclasses.replace(shipped, K=tuple(3.0 * k for k in shipped.K), verification=None)
     v = verify_h2(bad)
     assert not v.verified and v.messages
     with pytest.raises(StudioInputError, match="not verified"):
@@ -139,21 +157,21 @@ def test_the_voltage_is_the_model_inverse(problem, scheduled, a2, rho, xb, seed)
         assert (asked - f8) * np.sign(f8 - f0) >= -1e-9
 
 
-def test_the_design_file_round_trip_and_its_errors(inverted, problem, tmp_path):
+def test_the_design_file_round_trip_and_its_errors(shipped, problem, tmp_path):
     path = tmp_path / "h2.json"
-    inverted.save(path)
+    shipped.save(path)
     back = LPVH2Design.load(path)
-    assert back.verified and back.bound == inverted.bound and back.settings == inverted.settings
-    a, b = controller_for(problem, inverted), controller_for(problem, back)
+    assert back.verified and back.bound == shipped.bound and back.settings == shipped.settings
+    a, b = controller_for(problem, shipped), controller_for(problem, back)
     x = np.zeros(a.x0.size)
-    meas = np.array([1.5, 0.1, 0.004])
+    meas = np.array([1.5, 0.1, 0.004, 0.8, 0.003][:a.step_function.size1_in(1)])
     assert np.array_equal(np.asarray(a.step_function(x, meas)[1]), np.asarray(b.step_function(x, meas)[1]))
     (tmp_path / "bad.json").write_text('{"format": "other"}')
     with pytest.raises(StudioInputError, match="bad.json: not an LPV H2 design file"):
         LPVH2Design.load(tmp_path / "bad.json")
     with pytest.raises(StudioInputError, match="no such LPV H2 design file"):
         LPVH2Design.load(tmp_path / "missing.json")
-    unverified = dataclasses.replace(inverted, verification=None)
+    unverified = dataclasses.replace(shipped, verification=None)
     with pytest.raises(StudioInputError, match="not verified"):
         unverified.save(tmp_path / "u.json")
 
@@ -167,7 +185,7 @@ def test_bad_settings_name_the_field(problem):
         design_lpv_h2(problem.with_damper("bouc-wen"))
 
 
-def test_the_closed_loop_beats_passive_at_equal_drift_on_el_centro(problem, inverted):
+def test_the_closed_loop_beats_passive_at_equal_drift_on_el_centro(problem, shipped):
     """On El Centro at 0.6 g: less peak acceleration than the passive voltage whose drift is no
     smaller (the frontier's neighbour), and the damper used (mean voltage above 0.5 V)."""
     from studio.controllers import Passive
@@ -175,7 +193,7 @@ def test_the_closed_loop_beats_passive_at_equal_drift_on_el_centro(problem, inve
     from studio.simulation.batch import BatchCase, simulate_batch
 
     motion = load_record("el-centro").scaled_to_pga(0.6)
-    ctl = controller_for(problem, inverted)
+    ctl = controller_for(problem, shipped)
     volts = [0.0, 0.5, 1.0, 2.0, 4.0, 8.0]
     m = simulate_batch(problem, [BatchCase(motion, ctl)] + [BatchCase(motion, Passive(v)) for v in volts])
     h2, passive = m[0], m[1:]
@@ -201,17 +219,22 @@ def test_the_tuner_knows_it(problem, tmp_path):
     # on a quiet accelerometer) is infeasible, not an error
     fast = dict(passive="inverted", eps=0.02, drift_weight=32.55, force_weight=0.1016, acc_noise=1e-3,
                 drift_noise=0.001355, ground_hz=1.157, ground_damping=0.6058, force_error_n=1.432,
-                force_error_tau_s=0.4504, sensor_filters=False, voltage_law="continuous")
+                force_error_tau_s=0.4504, sensor_filters=False, voltage_law="continuous", discretisation="tustin",
+                measurements="two", disturbance_feedback=True, force_estimate="model")
     ctl, cert, status, msg = build_candidate(t, problem, fast)
     assert ctl is None and status == "uncertified" and "the sampled loop is unstable" in msg
     assert cert["sampled_spectral_radius"] > 1.0 and not cert["verified"]
 
 
-def test_the_switched_law_is_dykes_on_the_model_force(problem):
-    """``voltage_law = "switched"``: v_max exactly when the asked force is beyond the model force
-    at the voltage applied, in the direction that force pushes; the previous voltage is a state."""
-    d = design_lpv_h2(problem, voltage_law="switched")
+@pytest.mark.parametrize("force_estimate", ["model", "corrected"])
+def test_the_switched_law_is_dykes_on_the_model_force(problem, force_estimate):
+    """``voltage_law = "switched"``: v_max exactly when the asked force is beyond the damper
+    force at the voltage applied (the model's, or with the observer's force-error estimate, the
+    tables' second output row), in the direction that force pushes; the previous voltage is a
+    state."""
+    d = design_lpv_h2(problem, **dict(MODERATE, voltage_law="switched", force_estimate=force_estimate))
     runtime = runtime_from_design(d, problem.damper.v_max)
+    assert runtime.Cd.shape[1] == (2 if force_estimate == "corrected" else 1)
     f = step_function(d, runtime)
     n = runtime.n_states
     assert f.size1_in(0) == n + 1
@@ -224,8 +247,9 @@ def test_the_switched_law_is_dykes_on_the_model_force(problem):
         a2, rho, xb = rng.normal(scale=3.0), rng.normal(scale=0.1), rng.normal(scale=5e-3)
         x_next, v = f(np.r_[xh, v_prev], np.array([a2, rho, xb]))
         v = float(v)
-        asked = float((runtime.Cd[0] @ xh + runtime.Dd[0] @ np.array([a2, xb]))[0])
-        now = float(damper.force(rho, v_prev))
+        outputs = runtime.Cd[0] @ xh + runtime.Dd[0] @ np.array([a2, xb])
+        asked = float(outputs[0])
+        now = float(damper.force(rho, v_prev)) + (float(outputs[1]) if force_estimate == "corrected" else 0.0)
         expect = problem.damper.v_max if (asked - now) * now > 0 and abs(rho) >= runtime.zero_velocity_threshold \
             else 0.0
         assert v == expect and float(np.asarray(x_next).ravel()[-1]) == v
@@ -235,7 +259,8 @@ def test_the_switched_law_is_dykes_on_the_model_force(problem):
 
 def test_extra_displacement_channels(problem):
     """``extra_channels``: the first floor's laser as a third channel of the observer (a third
-    measured output, a fourth step input); accelerations and unknown names are refused."""
+    measured output, a fourth step input); an acceleration only through its modelled filter;
+    unknown names are refused."""
     d = design_lpv_h2(problem, extra_channels=["floor1_disp_m"], voltage_law="continuous")
     assert d.verified and d.plant.C2.shape[0] == 3
     ctl = controller_for(problem, d)
@@ -268,3 +293,139 @@ def test_the_cli_designs_saves_and_runs_it(tmp_path, capsys):
     assert 0.0 < run["peak_acc2_cm_s2"] < 236.5 and run["controller_faults"] == 0  # below the bare structure
     assert main(["design", "lpv_h2", "--out", str(tmp_path / "no" / "h2.json")]) == 2
     assert "does not exist" in capsys.readouterr().err
+
+
+def _sampled_model(d):
+    """``Phi, Gam`` (ZOH), the sampled cost ``Qd, Nd, Rd``, and ``C2``, the noise covariances
+    ``W``, ``V`` with each channel in units of its noise (``sy``)."""
+    from studio.synthesis.sampled import sampled_cost, van_loan_noise, zoh
+
+    p, dt = d.plant, d.dt
+    A = p.A[0]
+    Phi, Gam = zoh(A, p.B2, dt)
+    Qd, Nd, Rd, _, _ = sampled_cost(A, p.B2, p.C1.T @ p.C1, p.C1.T @ p.D12, p.D12.T @ p.D12, dt)
+    sy = np.linalg.norm(p.D21, axis=1)
+    C2, D21 = p.C2 / sy[:, None], p.D21 / sy[:, None]
+    return Phi, Gam, Qd, Nd, Rd, C2, van_loan_noise(A, p.B1 @ p.B1.T, dt), D21 @ D21.T / dt, sy
+
+
+def test_the_sampled_design_is_the_sampled_data_lqg(sampled):
+    """``discretisation = "sampled"``, cross-checked against python-control (SLICOT's Riccati
+    solvers, not scipy's): the state feedback is ``dlqr`` of the zero-order-hold model with the
+    continuous cost integrated over a sample, and the observer's current-estimator gain ``L`` is
+    ``dlqe``'s predictor gain with ``Phi L`` (the process noise's covariance over a sample, the
+    channels' white noise sampled)."""
+    Phi, Gam, Qd, Nd, Rd, C2, W, V, sy = _sampled_model(sampled)
+    K, _, _ = control.dlqr(Phi, Gam, Qd, Rd, Nd)
+    assert np.linalg.norm(sampled.K[0] + K) <= 1e-6 * np.linalg.norm(K)
+    L_pred, _, _ = control.dlqe(Phi, np.eye(sampled.n_states), C2, W, V)
+    assert np.linalg.norm(Phi @ sampled.L[0] * sy[None, :] - L_pred) <= 1e-6 * np.linalg.norm(L_pred)
+    p = sampled.plant
+    assert p.C2.shape[0] == 4 and sampled.settings.extra_channels == ("base_acc_m_s2", "floor1_disp_m")
+
+
+def test_the_shipped_sampled_gains_are_optimal(problem):
+    """The shipped table's noise intensities (down to 1e-8 m sqrt(s)) leave the Kalman filter's
+    covariance with a condition number near 1e17, where SLICOT's solver gives up. The gains are
+    checked without a Riccati solver: each one's cost (``S``) or error covariance (``P``) from a
+    Lyapunov equation of the loop it makes must give back the same gain."""
+    import scipy.linalg
+
+    d = design_lpv_h2(problem, disturbance_feedback=True)
+    assert d.sampled and d.verified
+    Phi, Gam, Qd, Nd, Rd, C2, W, V, sy = _sampled_model(d)
+    K = d.K[0]
+    S = scipy.linalg.solve_discrete_lyapunov((Phi + Gam @ K).T, Qd + Nd @ K + K.T @ Nd.T + K.T @ Rd @ K)
+    K_again = -np.linalg.solve(Rd + Gam.T @ S @ Gam, Gam.T @ S @ Phi + Nd.T)
+    assert np.linalg.norm(K_again - K) <= 1e-9 * np.linalg.norm(K)
+    L_pred = Phi @ d.L[0] * sy[None, :]
+    P = scipy.linalg.solve_discrete_lyapunov(Phi - L_pred @ C2, W + L_pred @ V @ L_pred.T)
+    L_again = Phi @ P @ C2.T @ np.linalg.inv(C2 @ P @ C2.T + V)
+    assert np.linalg.norm(L_again - L_pred) <= 1e-7 * np.linalg.norm(L_pred)
+    # the check is not a formality: a gain 1 % off is no fixed point
+    P = scipy.linalg.solve_discrete_lyapunov(Phi - 1.01 * L_pred @ C2, W + 1.0201 * L_pred @ V @ L_pred.T)
+    assert np.linalg.norm(Phi @ P @ C2.T @ np.linalg.inv(C2 @ P @ C2.T + V) - 1.01 * L_pred) \
+        > 1e-4 * np.linalg.norm(L_pred)
+
+
+def test_the_sampled_certificate_is_on_the_sampled_loop(sampled):
+    """The sampled design's certificate is a discrete one on the loop that runs: stable (the
+    reported spectral radius is the analysed loop's), its bound above python-control's discrete
+    H2 norm of that loop and within 0.3 % of it; no pole limit (nothing is approximated); the
+    same certificate with the feedback tripled fails."""
+    v = sampled.verification
+    assert sampled.verified and v.pole_limit_rad_s is None and v.meets_pole_limit and v.points == 1
+    A, B, C, D = sampled.sampled_closed_loop()
+    assert v.sampled_spectral_radius == pytest.approx(float(np.abs(np.linalg.eigvals(A)).max()), rel=1e-9)
+    assert v.sampled_spectral_radius < 1.0
+    norm = float(control.norm(control.ss(A, B, C, D, sampled.dt), p=2))
+    assert v.frozen_h2_norms == [pytest.approx(norm, rel=1e-9)]
+    assert norm <= sampled.bound <= 1.003 * norm
+    assert v.worst_decrease < 0.0 < v.worst_output
+    bad = dataclasses.replace(sampled, K=tuple(3.0 * k for k in sampled.K), verification=None)
+    assert not verify_h2(bad).verified
+    with pytest.raises(ValueError, match="no continuous controller"):
+        sampled.controller_matrices()
+
+
+def test_the_sampled_step_is_the_current_estimator(problem, sampled):
+    """The 500 Hz step of a sampled design, against the current estimator written out: with the
+    prediction ``xh``, ``xe = xh + L (y - C2 xh)``, ``f = K xe``, and ``xh+ = Phi xe + Gamma F``
+    with ``F`` the model force at the voltage the step returns."""
+    from studio.synthesis.sampled import zoh
+
+    runtime = runtime_from_design(sampled, problem.damper.v_max)
+    f = step_function(sampled, runtime)
+    p = sampled.plant
+    Phi, Gam = zoh(p.A[0], p.B2, sampled.dt)
+    K, L = sampled.K[0], sampled.L[0]
+    damper = make_damper(sampled.damper_model, sampled.damper_params)
+    rng = np.random.default_rng(5)
+    v_max = problem.damper.v_max
+    for _ in range(50):
+        # a random estimate and measurement, scaled so that the asked force is the model force at
+        # a voltage inside the range: the inverse is exact there
+        rho = rng.choice([-1.0, 1.0]) * rng.uniform(0.01, 0.3)
+        xh, y = rng.normal(scale=1e-3, size=p.n), rng.normal(scale=[3.0, 5e-3, 3.0, 5e-3])
+        target = float(damper.force(rho, rng.uniform(0.1, 0.9) * v_max))
+        c = target / float((K @ (xh + L @ (y - p.C2 @ xh)))[0])
+        xh, y = c * xh, c * y
+        x_next, v = f(xh, np.array([y[0], rho, *y[1:]]))
+        xe = xh + L @ (y - p.C2 @ xh)
+        assert 0.0 < float(v) < v_max
+        applied = float(damper.force(rho, float(v)))
+        assert applied == pytest.approx(float((K @ xe)[0]), rel=1e-9)
+        assert np.allclose(np.asarray(x_next).ravel(), Phi @ xe + Gam[:, 0] * applied, rtol=1e-9, atol=1e-12)
+
+
+def test_sampled_needs_the_passive_force_inverted(problem):
+    with pytest.raises(StudioInputError, match="field 'discretisation' is 'sampled', which needs passive = 'inverted'"):
+        design_lpv_h2(problem, discretisation="sampled", passive="scheduled")
+    with pytest.raises(StudioInputError, match="field 'discretisation' is 'exact'; known: tustin, sampled"):
+        design_lpv_h2(problem, discretisation="exact")
+
+
+def test_an_extra_accelerometer_gets_the_accelerometer_noise(problem):
+    """Each channel's noise by its quantity: an extra acceleration ``acc_noise``, an extra
+    displacement ``drift_noise``."""
+    s = problem.design.lpv_h2.replace(extra_channels=("base_acc_m_s2", "floor1_disp_m"), acc_noise=0.03,
+                                      drift_noise=2e-3)
+    plant = force_plant(problem, s)
+    noise = np.abs(plant.D21[:, 2:6]).max(axis=1)
+    assert noise == pytest.approx([0.03, 2e-3, 0.03, 2e-3])
+
+
+def test_the_tuner_chooses_the_measurements_and_the_discretisation(problem):
+    from studio.tuning.tunables import build_candidate, lpv_h2_settings, start_values, tunable, tuned_table
+
+    t = tunable("lpv_h2")
+    assert start_values(t, problem)["measurements"] == ("all" if problem.design.lpv_h2.extra_channels else "two")
+    values = dict(start_values(t, problem), measurements="all", discretisation="sampled")
+    s = lpv_h2_settings(problem, values)
+    assert s.extra_channels == ("floor1_disp_m", "base_acc_m_s2") and s.discretisation == "sampled"
+    assert tuned_table(t, problem, values)["extra_channels"] == ["floor1_disp_m", "base_acc_m_s2"]
+    assert lpv_h2_settings(problem, dict(values, measurements="two")).extra_channels == ()
+    # the sampled-data design is LTI: scheduling the passive force makes the candidate continuous
+    assert lpv_h2_settings(problem, dict(values, passive="scheduled")).discretisation == "tustin"
+    ctl, cert, status, msg = build_candidate(t, problem, values)
+    assert status == "ok" and cert["verified"] and ctl.inputs[-2:] == ("floor1_disp_m", "base_acc_m_s2")

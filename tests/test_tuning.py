@@ -112,6 +112,30 @@ def test_suite_frontiers_are_physical(problem, toy_suite):
         assert f.voltages_v[0] == 0.0 and f.voltages_v[-1] == problem.damper.v_max
 
 
+def test_a_noisy_suite_runs_the_controllers_with_the_sensor_noise(problem, toy_suite):
+    """``noise=SEED``: the controllers' closed loops read the problem's sensor noise (case ``i``
+    with seed ``SEED + i``); the passive frontier, which reads no sensor, is the clean suite's;
+    the suite's fingerprint differs (stored candidates of the two never mix)."""
+    from studio.controllers.registry import resolve
+    from studio.errors import StudioInputError
+    from studio.simulation.batch import simulate_batch
+
+    noisy = build_suite(problem, "n=3,seed=7,pga=0.3/0.5,duration=6,noise=5")
+    assert noisy.spec.noise_seed == 5 and noisy.noise_seeds == [5, 6, 7] and toy_suite.noise_seeds == [None] * 3
+    assert noisy.fingerprint != toy_suite.fingerprint
+    assert [f.values.tolist() for f in noisy.frontiers] == [f.values.tolist() for f in toy_suite.frontiers]
+    ctl = resolve("clipped_optimal", problem)
+    clean = simulate_batch(problem, toy_suite.controller_cases(ctl))
+    with_noise = simulate_batch(problem, noisy.controller_cases(ctl))
+    again = simulate_batch(problem, noisy.controller_cases(ctl))
+    assert [m["peak_acc2_cm_s2"] for m in with_noise] == [m["peak_acc2_cm_s2"] for m in again]  # seeded
+    assert all(a["peak_acc2_cm_s2"] != b["peak_acc2_cm_s2"] for a, b in zip(clean, with_noise))
+    with pytest.raises(StudioInputError, match="n, seed and noise must be >= 0"):
+        parse_suite("n=3,noise=-1")
+    with pytest.raises(StudioInputError, match="keys: n, seed, pga, at2, records, cases, duration, prefix, noise"):
+        parse_suite("n=3,noisy=1")
+
+
 def _bad_clipped(problem):
     """A deliberately poor start: the LQR almost ignores acceleration."""
     co = problem.design.clipped_optimal.replace(acc_weight=0.02, drift_weight=50.0, force_weight=0.05)

@@ -61,6 +61,7 @@ from studio.settings import CLIPPED_FORCE_ESTIMATES as FORCE_ESTIMATES
 from studio.settings import CLIPPED_VELOCITY_SOURCES as VELOCITY_SOURCES
 from studio.settings import CLIPPED_VOLTAGE_LAWS as VOLTAGE_LAWS
 from studio.settings import ClippedOptimalSettings, unknown_key_message
+from studio.synthesis.sampled import sampled_cost, van_loan_noise, zoh
 
 #: Peak factor of the design ground motion: RMS = PGA / peak factor (a usual value for
 #: earthquake records and for Gaussian processes of a few hundred cycles).
@@ -352,36 +353,6 @@ def _field_value(name: str, value):
 
 
 # -- design -------------------------------------------------------------------------------
-def _zoh(A: np.ndarray, B: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
-    n, m = B.shape
-    E = scipy.linalg.expm(np.block([[A, B], [np.zeros((m, n + m))]]) * dt)
-    return E[:n, :n], E[:n, n:]
-
-
-def _van_loan_noise(A: np.ndarray, W: np.ndarray, dt: float) -> np.ndarray:
-    """Covariance ``int_0^dt e^{A t} W e^{A' t} dt`` of the state driven by continuous white
-    noise of intensity matrix ``W`` over one sample (Van Loan 1978)."""
-    n = A.shape[0]
-    E = scipy.linalg.expm(np.block([[-A, W], [np.zeros((n, n)), A.T]]) * dt)
-    Phi_T = E[n:, n:]
-    Qd = Phi_T.T @ E[:n, n:]
-    return 0.5 * (Qd + Qd.T)
-
-
-def _sampled_cost(A, B, Q, N, R, dt):
-    """Exact discrete weights ``(Qd, Nd, Rd)`` of ``int [x;u]' [Q N; N' R] [x;u] dt`` over one
-    ZOH sample (Van Loan), and the ZOH model ``(Ad, Bd)``."""
-    n, m = B.shape
-    Ab = np.block([[A, B], [np.zeros((m, n + m))]])
-    W = np.block([[Q, N], [N.T, R]])
-    k = n + m
-    E = scipy.linalg.expm(np.block([[-Ab.T, W], [np.zeros((k, k)), Ab]]) * dt)
-    Phi = E[k:, k:]
-    Wd = Phi.T @ E[:k, k:]
-    Wd = 0.5 * (Wd + Wd.T)
-    return Wd[:n, :n], Wd[:n, n:], Wd[n:, n:], Phi[:n, :n], Phi[:n, n:]
-
-
 def _riccati(fn, *args, what: str, **kw):
     try:
         X = fn(*args, **kw)
@@ -554,7 +525,7 @@ def design_clipped_optimal(problem, settings: ClippedOptimalSettings | None = No
     R = np.diag(r_force) + Dz.T @ Wz @ Dz
     P = _riccati(scipy.linalg.solve_continuous_are, A, BF, Q, R, s=N, what="continuous LQR")
     K_c = np.linalg.solve(R, BF.T @ P + N.T)
-    Qd, Nd, Rd, Ad, BdF = _sampled_cost(A, BF, Q, N, R, dt)
+    Qd, Nd, Rd, Ad, BdF = sampled_cost(A, BF, Q, N, R, dt)
     Pd = _riccati(scipy.linalg.solve_discrete_are, Ad, BdF, Qd, Rd, s=Nd, what="sampled-data LQR")
     K_d = np.linalg.solve(Rd + BdF.T @ Pd @ BdF, BdF.T @ Pd @ Ad + Nd.T)
 
@@ -577,8 +548,8 @@ def design_clipped_optimal(problem, settings: ClippedOptimalSettings | None = No
     Ga = np.zeros((na, 1 + nd))
     Ga[ns, 0] = 1.0
     Ga[ns + 1:, 1:] = np.eye(nd)
-    Ad_a, Bd_a = _zoh(Aa, Ba, dt)
-    Qd_a = _van_loan_noise(Aa, Ga @ np.diag([q_g, *q_f]) @ Ga.T, dt)
+    Ad_a, Bd_a = zoh(Aa, Ba, dt)
+    Qd_a = van_loan_noise(Aa, Ga @ np.diag([q_g, *q_f]) @ Ga.T, dt)
     m = channels.m
     C_raw_a = np.hstack([channels.C, np.zeros((m, 1)), channels.D])  # dF acts on the structure like F
 

@@ -333,10 +333,11 @@ def unpacked(flat, shapes) -> list:
     return out
 
 
-def table_shapes(n: int, n_inputs: int = 1) -> list[tuple[int, int]]:
+def table_shapes(n: int, n_inputs: int = 1, n_outputs: int = 1) -> list[tuple[int, int]]:
     """The shapes of ``Ad, Bd, Cd, Dd`` and the anti-windup gain of an ``n``-state controller
-    with ``n_inputs`` measured outputs and one command."""
-    return [(n, n), (n, n_inputs), (1, n), (1, n_inputs), (n, 1)]
+    with ``n_inputs`` measured outputs and one command (``n_outputs`` rows of ``Cd``, ``Dd``:
+    the command, then any estimates the step reads)."""
+    return [(n, n), (n, n_inputs), (n_outputs, n), (n_outputs, n_inputs), (n, 1)]
 
 
 def _packed(runtime: LPVRuntime) -> np.ndarray:

@@ -29,7 +29,6 @@ from studio.controllers.clipped_optimal import inverse_voltage
 from studio.controllers.lpv import (TABLE_TOLERANCE, ZERO_VELOCITY_THRESHOLD, packed_tables, relative_error,
                                    required_inputs, table_shapes, unpacked)
 from studio.errors import StudioInputError
-from studio.synthesis.sampled import tustin
 
 #: the step's inputs, in order
 ACC, RHO, DISP = 0, 1, 2
@@ -42,8 +41,8 @@ class H2Runtime:
     t_grid: np.ndarray     # (G,)
     Ad: np.ndarray         # (G, n, n)
     Bd: np.ndarray         # (G, n, ny), y = [a2, x_b, extra channels]
-    Cd: np.ndarray         # (G, 1, n)
-    Dd: np.ndarray         # (G, 1, ny)
+    Cd: np.ndarray         # (G, r, n): the asked force, then (r = 2) the force-error estimate
+    Dd: np.ndarray         # (G, r, ny)
     Ed: np.ndarray         # (G, n, 1) the applied-force input of the observer
     dt: float
     v_max: float
@@ -58,18 +57,12 @@ class H2Runtime:
         return int(self.t_grid.size + sum(getattr(self, k).size for k in ("Ad", "Bd", "Cd", "Dd", "Ed")))
 
 
-def _discrete(design, t: float, dt: float):
-    AK, BK, CK, B2 = design.controller_matrices(t)
-    Ad, Bx, Cd, Dx = tustin(AK, np.hstack([BK, B2]), CK, np.zeros((1, BK.shape[1] + 1)), dt)
-    return Ad, Bx[:, :-1], Cd, Dx[:, :-1], Bx[:, -1:]
-
-
-def _interpolation_error(design, grid: np.ndarray, dt: float) -> float:
+def _interpolation_error(design, grid: np.ndarray) -> float:
     """The largest relative error of the tables interpolated halfway between grid points."""
     worst = 0.0
     for a, b in zip(grid[:-1], grid[1:]):
-        halfway = [0.5 * (x + y) for x, y in zip(_discrete(design, a, dt), _discrete(design, b, dt))]
-        worst = max(worst, relative_error(halfway, _discrete(design, 0.5 * (a + b), dt)))
+        halfway = [0.5 * (x + y) for x, y in zip(design.discrete_controller(a), design.discrete_controller(b))]
+        worst = max(worst, relative_error(halfway, design.discrete_controller(0.5 * (a + b))))
     return worst
 
 
@@ -81,9 +74,10 @@ def runtime_from_design(design, v_max: float, tolerance: float = TABLE_TOLERANCE
         grid = np.array([0.0])
     else:
         grid = np.linspace(0.0, 1.0, 3)
-        while _interpolation_error(design, grid, dt) > tolerance and grid.size < 257:
+        while _interpolation_error(design, grid) > tolerance and grid.size < 257:
             grid = np.linspace(0.0, 1.0, 2 * grid.size - 1)
-    mats = [_discrete(design, float(t), dt) for t in grid]
+    corrected = design.settings.voltage_law == "switched" and design.settings.force_estimate == "corrected"
+    mats = [design.discrete_controller(float(t), force_error=corrected) for t in grid]
     Ad, Bd, Cd, Dd, Ed = (np.stack([m[i] for m in mats]) for i in range(5))
     return H2Runtime(grid, Ad, Bd, Cd, Dd, Ed, dt, float(v_max))
 
@@ -94,7 +88,7 @@ def _tables_at(runtime: H2Runtime, t):
         return [ca.DM(x[0]) for x in tables]
     packed = packed_tables(tables)
     lut = ca.interpolant("lpv_h2_tables", "linear", [runtime.t_grid.tolist()], packed.T.ravel(order="F").tolist())
-    return unpacked(lut(t), table_shapes(runtime.n_states, runtime.Bd.shape[2]))
+    return unpacked(lut(t), table_shapes(runtime.n_states, runtime.Bd.shape[2], runtime.Cd.shape[1]))
 
 
 def step_function(design, runtime: H2Runtime, name: str = "lpv_h2_step") -> ca.Function:
@@ -121,15 +115,17 @@ def step_function(design, runtime: H2Runtime, name: str = "lpv_h2_step") -> ca.F
     else:
         t, secant_force = 0.0, 0.0
     Ad, Bd, Cd, Dd, Ed = _tables_at(runtime, t)
-    f = ca.mtimes(Cd, xh) + ca.mtimes(Dd, y)
+    outputs = ca.mtimes(Cd, xh) + ca.mtimes(Dd, y)
+    f = outputs[0]
     none = ca.SX.zeros(0, 1)
     f0 = damper.force_expr(rho, 0.0, 0.0, none)
     f1 = damper.force_expr(rho, 0.0, 1.0, none)
     asked = f + secant_force
     if switched:
-        # Dyke et al.'s law on the model force at the voltage now applied: v_max while the asked
-        # force is beyond it in the direction the damper pushes, else 0
-        now = f0 + (f1 - f0) * xc[n]
+        # Dyke et al.'s law on the damper force at the voltage now applied (the model's, or with
+        # the observer's force-error estimate added): v_max while the asked force is beyond it
+        # in the direction the damper pushes, else 0
+        now = f0 + (f1 - f0) * xc[n] + (outputs[1] if runtime.Cd.shape[1] > 1 else 0.0)
         v = ca.if_else((asked - now) * now > 0, runtime.v_max, 0.0)
     else:
         v = inverse_voltage(asked, f0, f1, runtime.v_max)

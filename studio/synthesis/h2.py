@@ -33,6 +33,12 @@ voltage is inside ``[0, v_max]``, the loop is exponentially stable and each perf
 H2 norm of every frozen loop). It is then checked a posteriori in congruence-normalised form at
 points between the vertices, against python-control's H2 norms of the frozen loops, and on the
 sampled loop (Tustin controller, zero-order-hold plant).
+
+``discretisation = "sampled"`` (passive force inverted, an LTI model) designs the 500 Hz step
+itself instead: the LQR of the zero-order-hold model with the cost integrated over each sample
+and the current-estimator Kalman filter (two discrete Riccati equations); its certificate is the
+discrete counterpart on the sampled loop (:meth:`LPVH2Design.sampled_closed_loop`), checked the
+same way against python-control's discrete H2 norm.
 """
 
 from __future__ import annotations
@@ -47,6 +53,7 @@ import scipy.linalg
 
 from studio.errors import SolverError, StudioInputError
 from studio.settings import LPVH2Settings
+from studio.synthesis.sampled import sampled_cost, tustin, van_loan_noise, zoh
 
 #: strictness margin of the synthesis and analysis LMIs (scaled units)
 LMI_MARGIN = 1e-7
@@ -173,8 +180,9 @@ def force_plant(problem, settings: LPVH2Settings) -> ForcePlant:
     B1 = np.hstack([B1, np.zeros((ns, len(extra)))])
     D21 = np.zeros((ny, 2 + ny))
     D21[0, 2] = settings.acc_noise
+    quantities = channel_quantities(problem, settings)
     for j in range(1, ny):
-        D21[j, 2 + j] = settings.drift_noise
+        D21[j, 2 + j] = settings.acc_noise if quantities[j] == "acceleration" else settings.drift_noise
     names = [f"q{i}" for i in range(n)] + [f"qd{i}" for i in range(n)] + ["ground_filter_0", "ground_filter_1",
                                                                             "force_error"]
     plant = ForcePlant(theta, tuple(As), B1, B2, C1, D12, C2, D21, tuple(names))
@@ -193,13 +201,19 @@ def force_plant(problem, settings: LPVH2Settings) -> ForcePlant:
 EXTRA_QUANTITIES = ("displacement", "damper-displacement", "acceleration")
 
 
+def readable_extra_channels(problem) -> tuple[str, ...]:
+    """The problem's channels the design can read besides its two (``extra_channels``)."""
+    acc, _, disp = problem.lpv_inputs("lpv_h2", displacement=True)
+    return tuple(c.name for c in problem.sensors.layout.channels if c.quantity in EXTRA_QUANTITIES
+                 and c.name not in (acc, disp))
+
+
 def measured_channels(problem, settings: LPVH2Settings) -> tuple[str, ...]:
     """The names of the channels in ``y``: the top level's acceleration, the damper's
     displacement, then ``settings.extra_channels`` (checked: displacement or acceleration
     channels of the problem, each once, not one of the first two)."""
     acc, _, disp = problem.lpv_inputs("lpv_h2", displacement=True)
-    allowed = [c.name for c in problem.sensors.layout.channels if c.quantity in EXTRA_QUANTITIES
-               and c.name not in (acc, disp)]
+    allowed = readable_extra_channels(problem)
     seen = set()
     for i, name in enumerate(settings.extra_channels):
         if name not in allowed:
@@ -209,6 +223,12 @@ def measured_channels(problem, settings: LPVH2Settings) -> tuple[str, ...]:
             raise StudioInputError(f"[design.lpv_h2] extra_channels names {name!r} twice")
         seen.add(name)
     return (acc, disp, *settings.extra_channels)
+
+
+def channel_quantities(problem, settings: LPVH2Settings) -> list[str]:
+    """The quantity of each channel in ``y`` (``"acceleration"``, ``"displacement"``, ...)."""
+    by_name = {c.name: c for c in problem.sensors.layout.channels}
+    return [by_name[name].quantity for name in measured_channels(problem, settings)]
 
 
 def extra_channel_rows(problem, settings: LPVH2Settings, structure) -> list[tuple[np.ndarray, float]]:
@@ -299,14 +319,14 @@ class H2Verification:
     worst_output: float               # smallest normalised eigenvalue of the output inequality
     frozen_h2_norms: list[float]      # python-control's H2 norm of each frozen loop
     sampled_spectral_radius: float    # largest over the points, the sampled loop
-    controller_max_pole_rad_s: float
-    pole_limit_rad_s: float
+    controller_max_pole_rad_s: float  # of a sampled design, its discrete poles' |ln z| / dt
+    pole_limit_rad_s: float | None    # None for a sampled design: no continuous design is approximated
     points: int
     messages: list[str] = field(default_factory=list)
 
     @property
     def meets_pole_limit(self) -> bool:
-        return self.controller_max_pole_rad_s <= self.pole_limit_rad_s
+        return self.pole_limit_rad_s is None or self.controller_max_pole_rad_s <= self.pole_limit_rad_s
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -350,6 +370,11 @@ class LPVH2Design:
         return bool(self.verification is not None and self.verification.verified)
 
     @property
+    def sampled(self) -> bool:
+        """A sampled-data design (``K``, ``L`` discrete); else continuous, run by Tustin."""
+        return self.settings.discretisation == "sampled"
+
+    @property
     def bound(self) -> float:
         return float(np.sqrt(max(np.trace(self.Z), 0.0)))
 
@@ -364,10 +389,58 @@ class LPVH2Design:
 
     def controller_matrices(self, t: float = 0.0):
         """``(AK, BK, CK, B2)`` at the fraction ``t`` between the vertices (continuous time;
-        ``y = [a2 (m/s^2), x_b (m)]`` to the force ``f`` (N))."""
+        ``y = [a2 (m/s^2), x_b (m)]`` to the force ``f`` (N)); not of a sampled design."""
+        if self.sampled:
+            raise ValueError("a sampled-data LPV H2 design has no continuous controller")
         K, L = self.gains_at(t)
         p = self.plant
         return p.A_at(t) + p.B2 @ K - L @ p.C2, L, K, p.B2
+
+    def discrete_controller(self, t: float = 0.0, force_error: bool = False):
+        """``(Ad, Bd, Cd, Dd, Ed)`` of the step at ``dt``: ``f = Cd xh + Dd y``,
+        ``xh+ = Ad xh + Bd y + Ed (f_applied - f)``. A continuous design's bilinear transform; a
+        sampled design's current-estimator observer: with the prediction ``xh``, the estimate
+        ``xe = xh + L (y - C2 xh)``, ``f = K xe`` and ``xh+ = Phi xe + Gamma f_applied``
+        (``Phi``, ``Gamma`` the zero-order-hold model). ``force_error``: ``Cd``, ``Dd`` get a
+        second row, the observer's estimate of the force error ``dF`` (N)."""
+        p = self.plant
+        rows = 2 if force_error else 1
+        if not self.sampled:
+            AK, BK, CK, B2 = self.controller_matrices(t)
+            C = np.vstack([CK, self.force_error_row()]) if force_error else CK
+            Ad, Bx, Cd, Dx = tustin(AK, np.hstack([BK, B2]), C, np.zeros((rows, BK.shape[1] + 1)), self.dt)
+            return Ad, Bx[:, :-1], Cd, Dx[:, :-1], Bx[:, -1:]
+        K, L = self.gains_at(t)
+        Phi, Gam = zoh(p.A_at(t), p.B2, self.dt)
+        innovation = np.eye(p.n) - L @ p.C2
+        R = np.vstack([K, self.force_error_row()]) if force_error else K
+        Cd, Dd = R @ innovation, R @ L
+        return Phi @ innovation + Gam @ Cd[:1], Phi @ L + Gam @ Dd[:1], Cd, Dd, Gam
+
+    def force_error_row(self) -> np.ndarray:
+        """``(1, n)``: the design state's force error ``dF`` (N)."""
+        e = np.zeros((1, self.plant.n))
+        e[0, self.plant.state_names.index("force_error")] = 1.0
+        return e
+
+    def sampled_closed_loop(self, t: float = 0.0):
+        """``(A, B, C, D)`` of the unsaturated sampled loop ``w_k -> z_k`` at ``t``: the
+        zero-order-hold plant, the step (:meth:`discrete_controller`) and the sampled noises of
+        the design model (the process noise's exact covariance over a sample, the channels' white
+        noise of covariance ``D21 D21' / dt``), each a unit-covariance input; ``z_k`` the
+        performance outputs at the samples; state ``[x_k, xh_k]``."""
+        p = self.plant
+        A = p.A_at(t)
+        Phi, Gam = zoh(A, p.B2, self.dt)
+        Ad, Bd, Cd, Dd, _ = self.discrete_controller(t)
+        G = _sqrt_transform(van_loan_noise(A, p.B1 @ p.B1.T, self.dt))
+        Hv = p.D21 / np.sqrt(self.dt)
+        n = p.n
+        Acl = np.block([[Phi + Gam @ Dd @ p.C2, Gam @ Cd], [Bd @ p.C2, Ad]])
+        Bcl = np.block([[G, Gam @ Dd @ Hv], [np.zeros((n, n)), Bd @ Hv]])
+        Ccl = np.hstack([p.C1 + p.D12 @ Dd @ p.C2, p.D12 @ Cd])
+        Dcl = np.hstack([np.zeros((p.C1.shape[0], n)), p.D12 @ Dd @ Hv])
+        return Acl, Bcl, Ccl, Dcl
 
     def closed_loop(self, t: float):
         """``(A, B, C)`` of the unsaturated closed loop ``w -> z`` at ``t`` (state ``[x, xh]``)."""
@@ -392,6 +465,7 @@ class LPVH2Design:
         v = self.verification
         return {"name": self.name, "passive": self.settings.passive, "theta_n_s_m": list(self.plant.theta),
                 "bound": self.bound, "output_bounds": v.output_bounds if v else None,
+                "discretisation": self.settings.discretisation,
                 "verified": self.verified, "controller_states": self.n_states,
                 "controller_max_pole_rad_s": v.controller_max_pole_rad_s if v else None,
                 "solve_seconds": self.solve_seconds}
@@ -476,10 +550,12 @@ def design_lpv_h2(problem=None, settings: LPVH2Settings | None = None, *, verify
     plant = force_plant(problem, settings)
     d = problem.single_damper("the LPV H2 design")
     f_scale = _force_scale(problem)
-    K, L = _synthesise(plant, f_scale)
+    dt = float(problem.sensors.dt)
+    K, L = _synthesise_sampled(plant, f_scale, dt) if settings.discretisation == "sampled" else \
+        _synthesise(plant, f_scale)
     if not settings.disturbance_feedback:
         K = tuple(_without_disturbance_states(k, plant) for k in K)
-    design = LPVH2Design(settings, plant, K, L, d.model, dict(d.params), float(problem.sensors.dt),
+    design = LPVH2Design(settings, plant, K, L, d.model, dict(d.params), dt,
                          np.zeros((0, 0)), np.zeros((0, 0)), np.zeros(0))
     design.Q, design.Z, design.analysis_transform = _analysis(design)
     design.solve_seconds = time.perf_counter() - t0
@@ -593,12 +669,42 @@ def _synthesise(plant: ForcePlant, f_scale: float, lti_by_riccati: bool = True):
     return tuple(f_scale * K for K in Ks), tuple(Lj / sy[None, :] for Lj in Ls)
 
 
-def _care(A, B, Q, R, S, what: str) -> np.ndarray:
+def _synthesise_sampled(plant: ForcePlant, f_scale: float, dt: float):
+    """The sampled-data LQG gains of the LTI design model (passive force inverted) at the period
+    ``dt``: ``K`` of the LQR of the zero-order-hold model with the continuous cost integrated
+    over each sample (Van Loan), and ``L``, the current-estimator Kalman gain with the process
+    noise's exact covariance over a sample and the channels' white noise sampled (covariance
+    ``D21 D21' / dt``); the force in units of ``f_scale``, each channel in units of its noise,
+    as :func:`_synthesise`. The process and channel noises are independent (``B1 D21' = 0``)."""
+    sy = np.linalg.norm(plant.D21, axis=1)
+    A, B1 = plant.A[0], plant.B1
+    B2, C2, D21 = plant.B2 * f_scale, plant.C2 / sy[:, None], plant.D21 / sy[:, None]
+    C1, D12 = plant.C1, plant.D12 * f_scale
+    Qd, Nd, Rd, Phi, Gam = sampled_cost(A, B2, C1.T @ C1, C1.T @ D12, D12.T @ D12, dt)
+    P = _dare(Phi, Gam, Qd, Rd, Nd, "the sampled-data LQR of the design model")
+    K = -np.linalg.solve(Rd + Gam.T @ P @ Gam, Gam.T @ P @ Phi + Nd.T)
+    V = D21 @ D21.T / dt
+    Pk = _dare(Phi.T, C2.T, van_loan_noise(A, B1 @ B1.T, dt), V, None, "the sampled Kalman filter of the design model")
+    L = np.linalg.solve((C2 @ Pk @ C2.T + V).T, (Pk @ C2.T).T).T
+    return (f_scale * K,) * 2, (L / sy[None, :],) * 2
+
+
+def _riccati(A, B, Q, R, S, what: str, discrete: bool = False) -> np.ndarray:
+    """The stabilising solution of the continuous (or discrete) algebraic Riccati equation."""
+    solve = scipy.linalg.solve_discrete_are if discrete else scipy.linalg.solve_continuous_are
     try:
-        X = scipy.linalg.solve_continuous_are(A, B, Q, R, s=S)
+        X = solve(A, B, Q, R, s=S)
     except (np.linalg.LinAlgError, ValueError) as exc:
         raise SolverError(f"LPV H2 synthesis: {what} has no stabilising Riccati solution ({exc})") from None
     return _sym(X)
+
+
+def _dare(A, B, Q, R, S, what: str) -> np.ndarray:
+    return _riccati(A, B, Q, R, S, what, discrete=True)
+
+
+def _care(A, B, Q, R, S, what: str) -> np.ndarray:
+    return _riccati(A, B, Q, R, S, what)
 
 
 def _sqrt_transform(W: np.ndarray) -> np.ndarray:
@@ -616,6 +722,10 @@ def _analysis(design: LPVH2Design):
     loops have condition numbers near 1e8; in those coordinates the LMIs are well scaled)."""
     import cvxpy as cp
 
+    if design.sampled:
+        A, B, C, D = design.sampled_closed_loop()
+        T = _gramian_transform_discrete(A, B)
+        return (*_lti_certificate_discrete(*_transformed(T, A, B, C), D), T)
     T = _gramian_transform(*design.closed_loop(0.5))
     if not design.plant.scheduled:
         return (*_lti_certificate(*_transformed(T, *design.closed_loop(0.0))), T)
@@ -662,6 +772,27 @@ def _lti_certificate(A, B, C):
     return Q, Z
 
 
+def _lti_certificate_discrete(A, B, C, D):
+    """``(Q, Z)`` of one discrete loop, as :func:`_lti_certificate`: ``Q = W + delta X`` with
+    ``A W A' - W = -B B'`` and ``A X A' - X = -I``, so that ``A Q A' - Q + B B' = -delta I``;
+    ``Z = C Q C' + D D'`` plus a hair; ``trace Z`` within ``1 + ANALYSIS_BACKOFF`` of the squared
+    H2 norm ``trace (C W C' + D D')``."""
+    n = A.shape[0]
+    W = _sym(scipy.linalg.solve_discrete_lyapunov(A, B @ B.T))
+    X = _sym(scipy.linalg.solve_discrete_lyapunov(A, np.eye(n)))
+    h2 = float(np.trace(C @ W @ C.T + D @ D.T))
+    delta = 0.5 * ANALYSIS_BACKOFF * h2 / max(float(np.trace(C @ X @ C.T)), 1e-300)
+    Q = W + delta * X
+    Z = _sym(C @ Q @ C.T + D @ D.T) + 0.25 * ANALYSIS_BACKOFF * h2 / C.shape[0] * np.eye(C.shape[0])
+    return Q, Z
+
+
+def _gramian_transform_discrete(A, B) -> np.ndarray:
+    if np.abs(np.linalg.eigvals(A)).max() >= 1.0:
+        raise SolverError("LPV H2 synthesis: the designed sampled loop is unstable; the design is not used")
+    return _sqrt_transform(scipy.linalg.solve_discrete_lyapunov(A, B @ B.T))
+
+
 def _gramian_transform(A, B, C) -> np.ndarray:
     """``T`` with ``x = T xs`` and the loop's controllability Gramian ``I`` in ``xs``."""
     if np.linalg.eigvals(A).real.max() >= 0:
@@ -688,10 +819,23 @@ def _normalised_decrease(Q: np.ndarray, A: np.ndarray, B: np.ndarray) -> float:
     return float(np.linalg.eigvalsh(_sym(M)).max() / scale)
 
 
-def _normalised_output(Q: np.ndarray, Z: np.ndarray, C: np.ndarray) -> float:
-    """Smallest eigenvalue of ``D (Z - C Q C') D`` with ``D = diag(Z)^-1/2`` (scale-free)."""
+def _normalised_decrease_discrete(Q: np.ndarray, A: np.ndarray, B: np.ndarray) -> float:
+    """Largest eigenvalue of ``Q^-1/2 (A Q A' - Q + B B') Q^-1/2`` over the sum of the norms of
+    its three parts (scale-free, as :func:`_normalised_decrease`)."""
+    w, V = np.linalg.eigh(Q)
+    if w.min() <= 0:
+        return float("inf")
+    Qh, Qmh = V @ np.diag(np.sqrt(w)) @ V.T, V @ np.diag(1.0 / np.sqrt(w)) @ V.T
+    At, Bt = Qmh @ A @ Qh, Qmh @ B
+    M = At @ At.T - np.eye(A.shape[0]) + Bt @ Bt.T
+    scale = np.linalg.norm(At, 2) ** 2 + 1.0 + np.linalg.norm(Bt, 2) ** 2
+    return float(np.linalg.eigvalsh(_sym(M)).max() / scale)
+
+
+def _normalised_output(Q: np.ndarray, Z: np.ndarray, C: np.ndarray, D: np.ndarray | None = None) -> float:
+    """Smallest eigenvalue of ``S (Z - C Q C' - D D') S`` with ``S = diag(Z)^-1/2`` (scale-free)."""
     d = np.sqrt(np.clip(np.diag(Z), 1e-300, None))
-    M = (Z - C @ Q @ C.T) / np.outer(d, d)
+    M = (Z - C @ Q @ C.T - (D @ D.T if D is not None else 0.0)) / np.outer(d, d)
     return float(np.linalg.eigvalsh(_sym(M)).min())
 
 
@@ -699,37 +843,45 @@ def verify_h2(design: LPVH2Design, points: int = CHECK_POINTS) -> H2Verification
     """Check the certificate of ``design`` a posteriori at ``points`` values of ``theta`` from
     one vertex to the other (both included): the decrease and output inequalities with the
     analysis ``Q``, ``Z`` in normalised form, the frozen loops' H2 norms (python-control) against
-    the bound, the sampled loop's stability (Tustin controller, ZOH plant at ``design.dt``) and
-    the controller's fastest pole against :data:`POLE_LIMIT_FRACTION` of Nyquist."""
+    the bound, the sampled loop's stability (the step's tables, ZOH plant at ``design.dt``) and,
+    for a continuous design, the controller's fastest pole against :data:`POLE_LIMIT_FRACTION`
+    of Nyquist (its Tustin transform is what runs). A sampled design's certificate is on the
+    sampled loop itself (:meth:`LPVH2Design.sampled_closed_loop`), checked the same way."""
     import control
-
-    from studio.synthesis.sampled import tustin, zoh
 
     T = design.analysis_transform
     ts = np.linspace(0.0, 1.0, points) if design.plant.scheduled else np.array([0.0])
     bound = design.bound
-    messages: list[str] = []
     worst_dec, worst_out, norms, radius, fastest = -np.inf, np.inf, [], 0.0, 0.0
     dt = design.dt
     p = design.plant
     for t in ts:
-        A, B, C = design.closed_loop(float(t))
-        As, Bs, Cs = _transformed(T, A, B, C)
-        worst_dec = max(worst_dec, _normalised_decrease(design.Q, As, Bs))
-        worst_out = min(worst_out, _normalised_output(design.Q, design.Z, Cs))
-        if np.linalg.eigvals(A).real.max() >= 0:
-            norms.append(float("inf"))
+        t = float(t)
+        Ad, Bd, Cd, Dd, _ = design.discrete_controller(t)
+        if design.sampled:
+            A, B, C, D = design.sampled_closed_loop(t)
+            As, Bs, Cs = _transformed(T, A, B, C)
+            worst_dec = max(worst_dec, _normalised_decrease_discrete(design.Q, As, Bs))
+            worst_out = min(worst_out, _normalised_output(design.Q, design.Z, Cs, D))
+            stable = np.abs(np.linalg.eigvals(A)).max() < 1.0
+            frozen = control.ss(A, B, C, D, dt)
+            poles = np.abs(np.log(np.clip(np.abs(np.linalg.eigvals(Ad)), 1e-12, None))) / dt
         else:
-            norms.append(float(control.norm(control.ss(A, B, C, np.zeros((C.shape[0], B.shape[1]))), p=2)))
-        AK, BK, CK, _ = design.controller_matrices(float(t))
-        fastest = max(fastest, float(np.abs(np.linalg.eigvals(AK)).max()))
-        Ad, Bd, Cd, Dd = tustin(AK, BK, CK, np.zeros((1, BK.shape[1])), dt)
-        Ap, Bp = zoh(p.A_at(float(t)), p.B2, dt)
+            A, B, C = design.closed_loop(t)
+            As, Bs, Cs = _transformed(T, A, B, C)
+            worst_dec = max(worst_dec, _normalised_decrease(design.Q, As, Bs))
+            worst_out = min(worst_out, _normalised_output(design.Q, design.Z, Cs))
+            stable = np.linalg.eigvals(A).real.max() < 0
+            frozen = control.ss(A, B, C, np.zeros((C.shape[0], B.shape[1])))
+            poles = np.abs(np.linalg.eigvals(design.controller_matrices(t)[0]))
+        norms.append(float(control.norm(frozen, p=2)) if stable else float("inf"))
+        fastest = max(fastest, float(poles.max()))
+        Ap, Bp = zoh(p.A_at(t), p.B2, dt)
         # sampled loop: plant state x_k, controller state xh_k; f_k = Cd xh_k + Dd y_k, y_k = C2 x_k
-        Dy = Dd @ p.C2
-        Acl = np.block([[Ap + Bp @ Dy, Bp @ Cd], [Bd @ p.C2, Ad]])
+        Acl = np.block([[Ap + Bp @ Dd @ p.C2, Bp @ Cd], [Bd @ p.C2, Ad]])
         radius = max(radius, float(np.abs(np.linalg.eigvals(Acl)).max()))
-    pole_limit = POLE_LIMIT_FRACTION * np.pi / dt
+    pole_limit = None if design.sampled else POLE_LIMIT_FRACTION * np.pi / dt
+    messages: list[str] = []
     if worst_dec >= -CHECK_TOL:
         messages.append(f"the Lyapunov decrease fails between the vertices (normalised eigenvalue {worst_dec:.3g})")
     if worst_out <= CHECK_TOL:
@@ -738,9 +890,9 @@ def verify_h2(design: LPVH2Design, points: int = CHECK_POINTS) -> H2Verification
         messages.append(f"a frozen loop's H2 norm {max(norms):.6g} exceeds the certified bound {bound:.6g}")
     if radius >= 1.0:
         messages.append(f"the sampled loop is unstable (spectral radius {radius:.6g})")
-    if fastest > pole_limit:
+    if pole_limit is not None and fastest > pole_limit:
         messages.append(f"the controller's fastest pole {fastest:.4g} rad/s is above {pole_limit:.4g} rad/s "
                         f"({POLE_LIMIT_FRACTION:g} of Nyquist)")
     return H2Verification(not messages, bound, [float(np.sqrt(max(z, 0.0))) for z in np.diag(design.Z)],
-                          float(worst_dec), float(worst_out), norms, radius, fastest, float(pole_limit),
-                          int(ts.size), messages)
+                          float(worst_dec), float(worst_out), norms, radius, fastest,
+                          None if pole_limit is None else float(pole_limit), int(ts.size), messages)

@@ -35,6 +35,30 @@ def zoh(A, B, dt):
     return E[:n, :n], E[:n, n:]
 
 
+def van_loan_noise(A: np.ndarray, W: np.ndarray, dt: float) -> np.ndarray:
+    """Covariance ``int_0^dt e^{A t} W e^{A' t} dt`` of the state driven by continuous white
+    noise of intensity matrix ``W`` over one sample (Van Loan 1978)."""
+    n = A.shape[0]
+    E = scipy.linalg.expm(np.block([[-A, W], [np.zeros((n, n)), A.T]]) * dt)
+    Phi_T = E[n:, n:]
+    Qd = Phi_T.T @ E[:n, n:]
+    return 0.5 * (Qd + Qd.T)
+
+
+def sampled_cost(A, B, Q, N, R, dt):
+    """Exact discrete weights ``(Qd, Nd, Rd)`` of ``int [x;u]' [Q N; N' R] [x;u] dt`` over one
+    ZOH sample (Van Loan), and the ZOH model ``(Ad, Bd)``."""
+    n, m = B.shape
+    Ab = np.block([[A, B], [np.zeros((m, n + m))]])
+    W = np.block([[Q, N], [N.T, R]])
+    k = n + m
+    E = scipy.linalg.expm(np.block([[-Ab.T, W], [np.zeros((k, k)), Ab]]) * dt)
+    Phi = E[k:, k:]
+    Wd = Phi.T @ E[:k, k:]
+    Wd = 0.5 * (Wd + Wd.T)
+    return Wd[:n, :n], Wd[:n, n:], Wd[n:, n:], Phi[:n, :n], Phi[:n, n:]
+
+
 def hinf_norm(A, B, C, D, discrete: bool = False, tol: float = 1e-10) -> float:
     """H-infinity norm of a stable system (``inf`` if it is not stable), SLICOT's ``ab13dd``."""
     import slycot

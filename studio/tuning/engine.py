@@ -47,7 +47,7 @@ SIGMA0 = 0.25
 def suite_payload(s: Suite, problem: Problem) -> dict:
     """What a candidate's evaluation needs of a suite (shipped once to every worker)."""
     v4 = min(s.passive, key=lambda v: abs(v - 0.5 * problem.damper.v_max))
-    return {"motions": s.motions, "frontiers": s.frontiers,
+    return {"motions": s.motions, "frontiers": s.frontiers, "noise_seeds": s.noise_seeds,
             "passive4_drift": [m["peak_drift_cm"] for m in s.passive[v4]]}
 
 

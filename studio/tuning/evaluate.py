@@ -56,7 +56,9 @@ def evaluate_candidate(kind: str, problem: Problem, values: dict, suite_data: di
     if ctl is None:
         out.update(objective=INFEASIBLE + 1.0, feasible=False, closed_loops=0)
     else:
-        metrics = simulate_batch(problem, [BatchCase(m, ctl) for m in suite_data["motions"]])
+        seeds = suite_data.get("noise_seeds") or [None] * len(suite_data["motions"])
+        cases = [BatchCase(m, ctl, noise_seed=s) for m, s in zip(suite_data["motions"], seeds)]
+        metrics = simulate_batch(problem, cases)
         out.update(score_metrics(metrics, suite_data["frontiers"], suite_data["passive4_drift"], stat,
                                  100.0 * float(problem.damper.stroke_m)))
         out["closed_loops"] = len(metrics)

@@ -11,6 +11,8 @@ one line of comma-separated ``key=value`` items (``studio tune lpv --train SPEC`
 ``cases=problem``  the problem's own ``[[cases]]`` (record and PGA)
 ``duration=20``    length of the generated records (s, before time scaling)
 ``prefix=cp``      name prefix of the generated records
+``noise=7``        the problem's sensor noise on in the controllers' closed loops, case ``i``
+                   drawn with seed ``7 + i`` (the passive cases read no sensor)
 
 The passive frontier of a suite (:func:`passive_frontiers`) is computed once per suite: every
 case at constant voltages ``0, 0.5, ..., v_max``.
@@ -36,6 +38,7 @@ from studio.simulation.case import prepare_motion
 #: the validation suite adds the shipped records at the problem's case intensities
 TRAIN_SPEC = "n=40,seed=1000,pga=0.2/0.3/0.4/0.5"
 VALIDATION_SPEC = "n=40,seed=2000,pga=0.2/0.3/0.4/0.5,cases=problem"
+SPEC_KEYS = "n, seed, pga, at2, records, cases, duration, prefix, noise"
 #: constant voltages of the passive frontier, as fractions of v_max
 FRONTIER_STEPS = 16
 
@@ -50,6 +53,7 @@ class SuiteSpec:
     problem_cases: bool = False
     duration_s: float = 20.0
     prefix: str = "cp"
+    noise_seed: int | None = None
     text: str = ""
 
 
@@ -61,8 +65,7 @@ def parse_suite(text: str, where: str = "--train") -> SuiteSpec:
             continue
         key, sep, value = (s.strip() for s in item.partition("="))
         if not sep or not value:
-            raise StudioInputError(f"{where}: {item!r} is not key=value (keys: n, seed, pga, at2, records, cases, "
-                                   "duration, prefix)")
+            raise StudioInputError(f"{where}: {item!r} is not key=value (keys: {SPEC_KEYS})")
         try:
             if key == "n":
                 values["n"] = int(value)
@@ -82,17 +85,20 @@ def parse_suite(text: str, where: str = "--train") -> SuiteSpec:
                 values["problem_cases"] = True
             elif key == "prefix":
                 values["prefix"] = value
+            elif key == "noise":
+                values["noise_seed"] = int(value)
             else:
-                raise StudioInputError(f"{where}: unknown key {key!r} (keys: n, seed, pga, at2, records, cases, "
-                                       "duration, prefix)")
+                raise StudioInputError(f"{where}: unknown key {key!r} (keys: {SPEC_KEYS})")
+        except StudioInputError:
+            raise
         except ValueError:
             raise StudioInputError(f"{where}: {item!r}: the value is not a number") from None
     spec = SuiteSpec(n=values.get("n", 0), seed=values.get("seed", 0), pga_g=values.get("pga_g", (0.3,)),
                      at2=tuple(values["at2"]), records=tuple(values["records"]),
                      problem_cases=values.get("problem_cases", False), duration_s=values.get("duration_s", 20.0),
-                     prefix=values.get("prefix", "cp"), text=str(text))
-    if spec.n < 0 or spec.seed < 0:
-        raise StudioInputError(f"{where}: n and seed must be >= 0")
+                     prefix=values.get("prefix", "cp"), noise_seed=values.get("noise_seed"), text=str(text))
+    if spec.n < 0 or spec.seed < 0 or (spec.noise_seed is not None and spec.noise_seed < 0):
+        raise StudioInputError(f"{where}: n, seed and noise must be >= 0")
     if not spec.pga_g or any(not (np.isfinite(p) and p > 0) for p in spec.pga_g):
         raise StudioInputError(f"{where}: pga must be positive numbers of g, got {list(spec.pga_g)}")
     if spec.n == 0 and not spec.at2 and not spec.records and not spec.problem_cases:
@@ -118,6 +124,16 @@ class Suite:
 
     def intensities(self) -> list[float]:
         return sorted(set(self.pga_g))
+
+    @property
+    def noise_seeds(self) -> list[int | None]:
+        """Per case the seed of its sensor noise (``None``: noise-free)."""
+        seed = self.spec.noise_seed
+        return [None if seed is None else seed + i for i in range(self.n_cases)]
+
+    def controller_cases(self, controller) -> list[BatchCase]:
+        """The suite's cases with ``controller`` in the loop (with the suite's sensor noise)."""
+        return [BatchCase(m, controller, noise_seed=s) for m, s in zip(self.motions, self.noise_seeds)]
 
 
 def build_suite(problem: Problem, spec: SuiteSpec | str, where: str = "--train") -> Suite:
@@ -147,6 +163,8 @@ def build_suite(problem: Problem, spec: SuiteSpec | str, where: str = "--train")
     for (name, _, pga), m in zip(raw, motions):
         h.update(f"{name}|{pga:.10g}|{m.dt:.12g}".encode())
         h.update(np.ascontiguousarray(m.acc, dtype="<f8").tobytes())
+    if spec.noise_seed is not None:
+        h.update(f"noise={spec.noise_seed}".encode())
     s = Suite(spec, [r[0] for r in raw], [float(r[2]) for r in raw], motions, h.hexdigest()[:16])
     passive_frontiers(problem, s)
     return s

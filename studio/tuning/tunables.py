@@ -16,9 +16,14 @@ controller (designed, and certified where the design has a certificate).
                        intensities, Kanai-Tajimi ground filter, force-error model, whether
                        the passive force is inverted or scheduled, whether the sensor filters
                        are modelled and the disturbance estimates fed back, and the voltage
-                       law (the model's inverse or Dyke's switch); the design must earn its
-                       certificate (:func:`studio.synthesis.h2.verify_h2`, the controller's
-                       fastest pole included), else the candidate is infeasible
+                       law (the model's inverse or Dyke's switch) and the force the switch
+                       compares (the model's, or corrected by the observer), the discretisation (a
+                       continuous design run by Tustin, or the exact sampled-data design) and
+                       which measurements the observer reads (the top acceleration and the base
+                       drift, or all the problem's displacement and acceleration channels); the
+                       design must earn its certificate (:func:`studio.synthesis.h2.verify_h2`,
+                       a continuous design's fastest pole included), else the candidate is
+                       infeasible
 ``clipped_optimal``    the ``[design.clipped_optimal]`` LQR weight factors, design PGA, ground
                        band, velocity source, force estimate and voltage law
 ``nmpc``               the ``[design.nmpc]`` cost weights, design PGA, ground prediction and
@@ -81,8 +86,8 @@ LPV_H2_SPACE = SearchSpace((
     Parameter("eps", 5e-3, 0.2, log=True, doc="the scheduled secant's eps (m/s)"),
     Parameter("drift_weight", 1.0, 3000.0, log=True, doc="base drift weight (1/s^2)"),
     Parameter("force_weight", 3e-3, 3.0, log=True, doc="force weight ((m/s^2)/N)"),
-    Parameter("acc_noise", 1e-3, 1.0, log=True, doc="accelerometer noise (m/s^2 sqrt(s))"),
-    Parameter("drift_noise", 1e-5, 0.1, log=True, doc="drift sensor noise (m sqrt(s))"),
+    Parameter("acc_noise", 1e-5, 1.0, log=True, doc="accelerometer noise (m/s^2 sqrt(s))"),
+    Parameter("drift_noise", 1e-10, 0.1, log=True, doc="drift sensor noise (m sqrt(s))"),
     Parameter("ground_hz", 0.3, 20.0, log=True, doc="Kanai-Tajimi frequency (Hz)"),
     Parameter("ground_damping", 0.1, 2.0, log=True, doc="Kanai-Tajimi damping"),
     Parameter("force_error_n", 0.01, 100.0, log=True, doc="force-error intensity (N sqrt(s))"),
@@ -90,7 +95,16 @@ LPV_H2_SPACE = SearchSpace((
     Parameter("sensor_filters", choices=(True, False), doc="the channels' low-pass filters in the model"),
     Parameter("voltage_law", choices=("continuous", "switched"), doc="the model's inverse, or 0 / v_max"),
     Parameter("disturbance_feedback", choices=(True, False), doc="feed back the ground and force-error estimates"),
+    Parameter("force_estimate", choices=("model", "corrected"),
+              doc="the force Dyke's switch compares: the model's, or plus the force-error estimate"),
+    Parameter("discretisation", choices=("tustin", "sampled"),
+              doc="a continuous design run by Tustin, or the exact sampled-data design (passive inverted)"),
+    Parameter("measurements", choices=("two", "all"),
+              doc="the observer's channels: the top acceleration and the base drift, or every displacement and "
+                  "acceleration channel of the problem"),
 ))
+#: the LPV H2 search-space entries that are not settings fields: ``measurements`` sets ``extra_channels``
+LPV_H2_DERIVED = ("measurements",)
 
 NMPC_SPACE = SearchSpace((
     Parameter("drift_weight", 0.01, 100.0, log=True, doc="base drift weight"),
@@ -161,6 +175,31 @@ def certificate_of(problem: Problem, design):
     return controller_for(problem, design), cert, ""
 
 
+def lpv_h2_settings(problem: Problem, values: dict):
+    """The problem's ``[design.lpv_h2]`` with a candidate's values (``measurements = "all"``:
+    every channel the design can read as ``extra_channels``; ``"two"``: none). The sampled-data
+    design is LTI: a candidate that schedules the passive force is a continuous (Tustin) design,
+    whatever its ``discretisation``."""
+    from studio.synthesis.h2 import readable_extra_channels
+
+    v = dict(values)
+    if v.get("passive", problem.design.lpv_h2.passive) == "scheduled":
+        v["discretisation"] = "tustin"
+    measurements = v.pop("measurements", None)
+    if measurements is not None:
+        v["extra_channels"] = readable_extra_channels(problem) if measurements == "all" else ()
+    return problem.design.lpv_h2.replace(**v)
+
+
+def lpv_h2_values(problem: Problem) -> dict:
+    """The search-space values of the problem's ``[design.lpv_h2]`` (a partial ``extra_channels``
+    starts from ``"all"``)."""
+    s = problem.design.lpv_h2
+    out = {p.name: getattr(s, p.name) for p in LPV_H2_SPACE.parameters if p.name not in LPV_H2_DERIVED}
+    out["measurements"] = "all" if s.extra_channels else "two"
+    return out
+
+
 def build_lpv_h2(problem: Problem, values: dict):
     """``(controller or None, certificate, message)`` of an LPV H2 candidate: certified (the
     closed-loop analysis LMI and its a posteriori checks, :func:`studio.synthesis.h2.verify_h2`)
@@ -168,7 +207,7 @@ def build_lpv_h2(problem: Problem, values: dict):
     from studio.controllers.lpv_h2 import controller_for
     from studio.synthesis.h2 import design_lpv_h2
 
-    design = design_lpv_h2(problem, problem.design.lpv_h2.replace(**values))
+    design = design_lpv_h2(problem, lpv_h2_settings(problem, values))
     v = design.verification
     cert = {"verified": design.verified, "bound": design.bound, "output_bounds": v.output_bounds,
             "worst_frozen_h2_norm": max(v.frozen_h2_norms), "sampled_spectral_radius": v.sampled_spectral_radius,
@@ -207,6 +246,8 @@ class Tunable:
     def settings(self, problem: Problem, values: dict):
         if self.kind == "lpv":
             return lpv_settings(problem, values)
+        if self.kind == "lpv_h2":
+            return lpv_h2_settings(problem, values)
         return getattr(problem.design, self.table).replace(**values)
 
 
@@ -226,7 +267,7 @@ def _fields(space: SearchSpace, table: str):
 
 TUNABLES = {
     "lpv": Tunable("lpv", "lpv", LPV_SPACE, build_lpv, lambda problem: lpv_values(problem.design.lpv)),
-    "lpv_h2": Tunable("lpv_h2", "lpv_h2", LPV_H2_SPACE, build_lpv_h2, _fields(LPV_H2_SPACE, "lpv_h2")),
+    "lpv_h2": Tunable("lpv_h2", "lpv_h2", LPV_H2_SPACE, build_lpv_h2, lpv_h2_values),
     "clipped_optimal": Tunable("clipped_optimal", "clipped_optimal", CLIPPED_SPACE, build_clipped_optimal,
                                _fields(CLIPPED_SPACE, "clipped_optimal")),
     "nmpc": Tunable("nmpc", "nmpc", NMPC_SPACE, build_nmpc, _fields(NMPC_SPACE, "nmpc")),
@@ -280,7 +321,9 @@ def as_settings_table(t: Tunable, problem: Problem, values: dict) -> dict:
 def tuned_table(t: Tunable, problem: Problem, values: dict) -> dict:
     """The tuned fields of a candidate's settings (those its search space sets), as a TOML table."""
     full = as_settings_table(t, problem, values)
-    names = [p.name for p in t.space.parameters if p.name not in LPV_DERIVED]
+    names = [p.name for p in t.space.parameters if p.name not in LPV_DERIVED + LPV_H2_DERIVED]
     if t.kind == "lpv":
         names.append("modal_band_hz")
+    if t.kind == "lpv_h2":
+        names.append("extra_channels")
     return {k: full[k] for k in names if k in full}

@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from studio.problem import Problem
-from studio.simulation.batch import BatchCase, simulate_batch
+from studio.simulation.batch import simulate_batch
 from studio.tuning.evaluate import score_metrics
 from studio.tuning.suite import Suite
 
@@ -41,7 +41,7 @@ def compare(problem: Problem, s: Suite, controllers: dict, statistic: str = "med
     results = {f"passive {v4:g} V": p4}
     for name, ctl in controllers.items():
         c = resolve(ctl, problem) if isinstance(ctl, str) else ctl
-        results[name] = simulate_batch(problem, [BatchCase(m, c) for m in s.motions])
+        results[name] = simulate_batch(problem, s.controller_cases(c))
     out = {}
     pgas = np.asarray(s.pga_g)
     for name, metrics in results.items():

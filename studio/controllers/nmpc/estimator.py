@@ -33,6 +33,7 @@ import scipy.linalg
 from studio.controllers.estimation import MIN_NOISE, channel_model, not_detectable
 from studio.controllers.nmpc.model import PredictionModel
 from studio.errors import SolverError
+from studio.synthesis.sampled import van_loan_noise, zoh
 
 #: lower bounds of the noise levels (1 um, 1e-4 m/s^2): the filter needs R > 0 when a
 #: problem switches the sensor noise off
@@ -69,19 +70,6 @@ class EstimatorDesign:
         return float(np.max(np.abs(np.linalg.eigvals(self.A @ (np.eye(self.nz) - self.M @ self.H)))))
 
 
-def _zoh(A, B, dt):
-    n, m = B.shape
-    E = scipy.linalg.expm(np.block([[A, B], [np.zeros((m, n + m))]]) * dt)
-    return E[:n, :n], E[:n, n:]
-
-
-def _van_loan(A, W, dt):
-    n = A.shape[0]
-    E = scipy.linalg.expm(np.block([[-A, W], [np.zeros((n, n)), A.T]]) * dt)
-    Qd = E[n:, n:].T @ E[:n, n:]
-    return 0.5 * (Qd + Qd.T)
-
-
 def force_capacity(model: PredictionModel) -> float:
     """Largest model force (N) of the first damper at ``v_max`` for velocities up to 2 m/s."""
     return force_capacities(model)[0]
@@ -115,8 +103,8 @@ def design_estimator(model: PredictionModel) -> EstimatorDesign:
     Ga = np.zeros((na, 1 + nd))
     Ga[ns, 0] = 1.0
     Ga[ns + 1:, 1:] = np.eye(nd)
-    Ad, _ = _zoh(Aa, np.vstack([BF, np.zeros((1 + nd, nd))]), dt)
-    Qa = _van_loan(Aa, Ga @ np.diag([q_g, *q_f]) @ Ga.T, dt)
+    Ad, _ = zoh(Aa, np.vstack([BF, np.zeros((1 + nd, nd))]), dt)
+    Qa = van_loan_noise(Aa, Ga @ np.diag([q_g, *q_f]) @ Ga.T, dt)
     m = channels.m
     C_raw_a = np.hstack([channels.C, np.zeros((m, 1)), channels.D])
 
