@@ -10,8 +10,9 @@ import scipy.integrate
 import scipy.linalg
 
 from studio.controllers import registry
-from studio.controllers.clipped_optimal import (FORMAT, FORMAT_VERSION, ClippedOptimal, ClippedOptimalDesign, _sampled_cost,
-                                                _van_loan_noise, design_clipped_optimal)
+from studio.controllers.clipped_optimal import (FORMAT, FORMAT_VERSION, ClippedOptimal, ClippedOptimalDesign,
+                                                design_clipped_optimal)
+from studio.synthesis.sampled import sampled_cost, van_loan_noise
 from studio.controllers.passive import Passive
 from studio.errors import StudioInputError
 from studio.excitation import load_record
@@ -73,12 +74,12 @@ def test_van_loan_integrals_match_quadrature(design):
     dt = 0.002
     W = 3.0 * Bw @ Bw.T
     quad = scipy.integrate.quad_vec(lambda t: scipy.linalg.expm(A * t) @ W @ scipy.linalg.expm(A.T * t), 0, dt)[0]
-    assert np.allclose(_van_loan_noise(A, W, dt), quad, rtol=1e-9, atol=1e-14 * np.abs(quad).max())
+    assert np.allclose(van_loan_noise(A, W, dt), quad, rtol=1e-9, atol=1e-14 * np.abs(quad).max())
     Q, N, R = np.diag([1.0, 2, 3, 0.1, 0.2, 0.3]), np.full((6, 1), 0.01), np.array([[0.5]])
     Ab = np.block([[A, BF], [np.zeros((1, 7))]])
     Wb = np.block([[Q, N], [N.T, R]])
     quad = scipy.integrate.quad_vec(lambda t: scipy.linalg.expm(Ab.T * t) @ Wb @ scipy.linalg.expm(Ab * t), 0, dt)[0]
-    Qd, Nd, Rd, Ad, Bd = _sampled_cost(A, BF, Q, N, R, dt)
+    Qd, Nd, Rd, Ad, Bd = sampled_cost(A, BF, Q, N, R, dt)
     assert np.allclose(np.block([[Qd, Nd], [Nd.T, Rd]]), quad, rtol=1e-9, atol=1e-14)
     assert np.allclose(Ad, scipy.linalg.expm(A * dt))
 
