@@ -284,7 +284,8 @@ def test_the_lpv_h2_controller_in_c_equals_python(problem, tmp_path):
     from studio.synthesis.h2 import design_lpv_h2
 
     ctl = controller_for(problem, design_lpv_h2(problem, passive="scheduled", eps=0.05, voltage_law="continuous",
-                                                discretisation="tustin", extra_channels=()))
+                                                discretisation="tustin", extra_channels=(), acc_noise=0.02,
+                                                drift_noise=2e-3))
     assert ctl.runtime.t_grid.size > 2  # interpolated tables
     generate(ctl, problem, tmp_path / "c")
     r = closed_loop_comparison(problem, ctl, tmp_path / "c", "el-centro", 0.6, noise_seed=7)
