@@ -204,6 +204,10 @@ EXTRA_QUANTITIES = ("displacement", "damper-displacement", "acceleration")
 def readable_extra_channels(problem) -> tuple[str, ...]:
     """The problem's channels the design can read besides its two (``extra_channels``)."""
     acc, _, disp = problem.lpv_inputs("lpv_h2", displacement=True)
+    return _readable_besides(problem, acc, disp)
+
+
+def _readable_besides(problem, acc: str, disp: str) -> tuple[str, ...]:
     return tuple(c.name for c in problem.sensors.layout.channels if c.quantity in EXTRA_QUANTITIES
                  and c.name not in (acc, disp))
 
@@ -213,7 +217,7 @@ def measured_channels(problem, settings: LPVH2Settings) -> tuple[str, ...]:
     displacement, then ``settings.extra_channels`` (checked: displacement or acceleration
     channels of the problem, each once, not one of the first two)."""
     acc, _, disp = problem.lpv_inputs("lpv_h2", displacement=True)
-    allowed = readable_extra_channels(problem)
+    allowed = _readable_besides(problem, acc, disp)
     seen = set()
     for i, name in enumerate(settings.extra_channels):
         if name not in allowed:
@@ -225,21 +229,24 @@ def measured_channels(problem, settings: LPVH2Settings) -> tuple[str, ...]:
     return (acc, disp, *settings.extra_channels)
 
 
+def _measured(problem, settings: LPVH2Settings) -> list:
+    """The problem's channel objects of :func:`measured_channels`, in ``y``'s order."""
+    by_name = {c.name: c for c in problem.sensors.layout.channels}
+    return [by_name[name] for name in measured_channels(problem, settings)]
+
+
 def channel_quantities(problem, settings: LPVH2Settings) -> list[str]:
     """The quantity of each channel in ``y`` (``"acceleration"``, ``"displacement"``, ...)."""
-    by_name = {c.name: c for c in problem.sensors.layout.channels}
-    return [by_name[name].quantity for name in measured_channels(problem, settings)]
+    return [c.quantity for c in _measured(problem, settings)]
 
 
 def extra_channel_rows(problem, settings: LPVH2Settings, structure) -> list[tuple[np.ndarray, float]]:
     """Per extra channel its row on ``[q, q']`` and its direct gain from the damper force
     ((m/s^2)/N for an acceleration at the damper's level, else 0)."""
     A0, BF, _ = structure.state_space()
-    by_name = {c.name: c for c in problem.sensors.layout.channels}
     n = structure.n_dof
     rows = []
-    for name in measured_channels(problem, settings)[2:]:
-        c = by_name[name]
+    for c in _measured(problem, settings)[2:]:
         if c.quantity == "displacement":
             rows.append((np.eye(2 * n)[c.index], 0.0))
         elif c.quantity == "acceleration":
@@ -251,8 +258,7 @@ def extra_channel_rows(problem, settings: LPVH2Settings, structure) -> list[tupl
 
 def sensor_cutoffs(problem, settings: LPVH2Settings) -> list[float]:
     """The low-pass cut-offs (Hz, 0: none) of the channels the design reads, in ``y``'s order."""
-    by_name = {c.name: c for c in problem.sensors.layout.channels}
-    return [float(problem.sensors.cutoff(by_name[name])) for name in measured_channels(problem, settings)]
+    return [float(problem.sensors.cutoff(c)) for c in _measured(problem, settings)]
 
 
 def with_sensor_filters(plant: ForcePlant, problem, settings: LPVH2Settings,
@@ -623,10 +629,10 @@ def _synthesise(plant: ForcePlant, f_scale: float, lti_by_riccati: bool = True):
     A_mid = plant.A_at(0.5)
     m = LMI_MARGIN
     R, S = D12.T @ D12, C1.T @ D12
-    P_lqr = _care(A_mid, B2, C1.T @ C1, R, S, "the LQR of the design model")
+    P_lqr = _riccati(A_mid, B2, C1.T @ C1, R, S, "the LQR of the design model")
     K0 = -np.linalg.solve(R, B2.T @ P_lqr + S.T)
     V, Sw = D21 @ D21.T, B1 @ D21.T
-    P_kf = _care(A_mid.T, C2.T, B1 @ B1.T, V, Sw, "the Kalman filter of the design model")
+    P_kf = _riccati(A_mid.T, C2.T, B1 @ B1.T, V, Sw, "the Kalman filter of the design model")
     if lti_by_riccati and not plant.scheduled:
         L0 = (P_kf @ C2.T + Sw) @ np.linalg.inv(V)
         return (f_scale * K0,) * 2, (L0 / sy[None, :],) * 2
@@ -681,10 +687,11 @@ def _synthesise_sampled(plant: ForcePlant, f_scale: float, dt: float):
     B2, C2, D21 = plant.B2 * f_scale, plant.C2 / sy[:, None], plant.D21 / sy[:, None]
     C1, D12 = plant.C1, plant.D12 * f_scale
     Qd, Nd, Rd, Phi, Gam = sampled_cost(A, B2, C1.T @ C1, C1.T @ D12, D12.T @ D12, dt)
-    P = _dare(Phi, Gam, Qd, Rd, Nd, "the sampled-data LQR of the design model")
+    P = _riccati(Phi, Gam, Qd, Rd, Nd, "the sampled-data LQR of the design model", discrete=True)
     K = -np.linalg.solve(Rd + Gam.T @ P @ Gam, Gam.T @ P @ Phi + Nd.T)
     V = D21 @ D21.T / dt
-    Pk = _dare(Phi.T, C2.T, van_loan_noise(A, B1 @ B1.T, dt), V, None, "the sampled Kalman filter of the design model")
+    Pk = _riccati(Phi.T, C2.T, van_loan_noise(A, B1 @ B1.T, dt), V, None, "the sampled Kalman filter of the design model",
+                  discrete=True)
     L = np.linalg.solve((C2 @ Pk @ C2.T + V).T, (Pk @ C2.T).T).T
     return (f_scale * K,) * 2, (L / sy[None, :],) * 2
 
@@ -697,14 +704,6 @@ def _riccati(A, B, Q, R, S, what: str, discrete: bool = False) -> np.ndarray:
     except (np.linalg.LinAlgError, ValueError) as exc:
         raise SolverError(f"LPV H2 synthesis: {what} has no stabilising Riccati solution ({exc})") from None
     return _sym(X)
-
-
-def _dare(A, B, Q, R, S, what: str) -> np.ndarray:
-    return _riccati(A, B, Q, R, S, what, discrete=True)
-
-
-def _care(A, B, Q, R, S, what: str) -> np.ndarray:
-    return _riccati(A, B, Q, R, S, what)
 
 
 def _sqrt_transform(W: np.ndarray) -> np.ndarray:
@@ -857,15 +856,18 @@ def verify_h2(design: LPVH2Design, points: int = CHECK_POINTS) -> H2Verification
     p = design.plant
     for t in ts:
         t = float(t)
-        Ad, Bd, Cd, Dd, _ = design.discrete_controller(t)
+        # the sampled loop that runs: ZOH plant, the step's tables; its lower right block is the step's
+        A_s, B_s, C_s, D_s = design.sampled_closed_loop(t)
+        radius = max(radius, float(np.abs(np.linalg.eigvals(A_s)).max()))
         if design.sampled:
-            A, B, C, D = design.sampled_closed_loop(t)
+            A, B, C, D = A_s, B_s, C_s, D_s
             As, Bs, Cs = _transformed(T, A, B, C)
             worst_dec = max(worst_dec, _normalised_decrease_discrete(design.Q, As, Bs))
             worst_out = min(worst_out, _normalised_output(design.Q, design.Z, Cs, D))
             stable = np.abs(np.linalg.eigvals(A)).max() < 1.0
             frozen = control.ss(A, B, C, D, dt)
-            poles = np.abs(np.log(np.clip(np.abs(np.linalg.eigvals(Ad)), 1e-12, None))) / dt
+            step = A_s[p.n:, p.n:]
+            poles = np.abs(np.log(np.clip(np.abs(np.linalg.eigvals(step)), 1e-12, None))) / dt
         else:
             A, B, C = design.closed_loop(t)
             As, Bs, Cs = _transformed(T, A, B, C)
@@ -876,10 +878,6 @@ def verify_h2(design: LPVH2Design, points: int = CHECK_POINTS) -> H2Verification
             poles = np.abs(np.linalg.eigvals(design.controller_matrices(t)[0]))
         norms.append(float(control.norm(frozen, p=2)) if stable else float("inf"))
         fastest = max(fastest, float(poles.max()))
-        Ap, Bp = zoh(p.A_at(t), p.B2, dt)
-        # sampled loop: plant state x_k, controller state xh_k; f_k = Cd xh_k + Dd y_k, y_k = C2 x_k
-        Acl = np.block([[Ap + Bp @ Dd @ p.C2, Bp @ Cd], [Bd @ p.C2, Ad]])
-        radius = max(radius, float(np.abs(np.linalg.eigvals(Acl)).max()))
     pole_limit = None if design.sampled else POLE_LIMIT_FRACTION * np.pi / dt
     messages: list[str] = []
     if worst_dec >= -CHECK_TOL:

@@ -7,8 +7,9 @@ import time
 import numpy as np
 
 from studio.problem import Problem
-from studio.simulation.batch import BatchCase, simulate_batch
+from studio.simulation.batch import simulate_batch
 from studio.tuning.objective import ratio_at_equal_drift, statistic, summarise_ratios
+from studio.tuning.suite import controller_cases
 from studio.tuning.tunables import build_candidate, tunable
 
 #: objective of a candidate whose design failed or is not certified (above any feasible one)
@@ -41,7 +42,7 @@ def score_metrics(metrics: list[dict], frontiers, passive4_drift, stat: str, str
 def evaluate_candidate(kind: str, problem: Problem, values: dict, suite_data: dict, stat: str) -> dict:
     """Design the candidate ``values`` of controller ``kind``, run it on the suite, score it.
 
-    ``suite_data``: ``motions``, ``frontiers``, ``passive4_drift`` (per case), from
+    ``suite_data``: ``motions``, ``noise_seeds``, ``frontiers``, ``passive4_drift`` (per case), from
     :func:`studio.tuning.engine.suite_payload`. Returns a JSON-ready dict: ``status`` (``ok``,
     ``uncertified``, ``design_failed``), ``objective``, ``feasible``, the certificate, the figures
     of :func:`score_metrics` and the seconds spent designing and simulating.
@@ -56,9 +57,7 @@ def evaluate_candidate(kind: str, problem: Problem, values: dict, suite_data: di
     if ctl is None:
         out.update(objective=INFEASIBLE + 1.0, feasible=False, closed_loops=0)
     else:
-        seeds = suite_data.get("noise_seeds") or [None] * len(suite_data["motions"])
-        cases = [BatchCase(m, ctl, noise_seed=s) for m, s in zip(suite_data["motions"], seeds)]
-        metrics = simulate_batch(problem, cases)
+        metrics = simulate_batch(problem, controller_cases(suite_data["motions"], suite_data["noise_seeds"], ctl))
         out.update(score_metrics(metrics, suite_data["frontiers"], suite_data["passive4_drift"], stat,
                                  100.0 * float(problem.damper.stroke_m)))
         out["closed_loops"] = len(metrics)

@@ -133,7 +133,12 @@ class Suite:
 
     def controller_cases(self, controller) -> list[BatchCase]:
         """The suite's cases with ``controller`` in the loop (with the suite's sensor noise)."""
-        return [BatchCase(m, controller, noise_seed=s) for m, s in zip(self.motions, self.noise_seeds)]
+        return controller_cases(self.motions, self.noise_seeds, controller)
+
+
+def controller_cases(motions, noise_seeds, controller) -> list[BatchCase]:
+    """One closed loop of ``controller`` per motion, each with its sensor-noise seed."""
+    return [BatchCase(m, controller, noise_seed=s) for m, s in zip(motions, noise_seeds, strict=True)]
 
 
 def build_suite(problem: Problem, spec: SuiteSpec | str, where: str = "--train") -> Suite:
