@@ -265,6 +265,20 @@ def test_cli_tune_writes_the_tuned_table_and_the_validation(problem, tmp_path, c
     assert main(["tune", "lpv", "--budget", "0"]) == 2
 
 
+def test_a_bad_suite_spec_stops_tune_and_fair_before_any_work(tmp_path, capsys):
+    """A bad --validation (or a missing at2 folder) is refused before the tuning or the training
+    suite runs: no tuning folder is made, no controller is designed."""
+    from studio.cli import main
+
+    d = tmp_path / "d"
+    assert main(["tune", "clipped_optimal", "--budget", "2", "--workers", "0", "--train", "n=2,seed=7,duration=4",
+                 "--validation", "n=2,noise=x", "--dir", str(d), "--no-progress"]) == 2
+    assert "--validation: 'noise=x': the value is not a number" in capsys.readouterr().err and not d.exists()
+    assert main(["fair", "--controllers", "lpv", "--validation", f"at2={tmp_path / 'nope'}", "--dir", str(d)]) == 2
+    err = capsys.readouterr().err
+    assert "--validation: at2=" in err and "folder not found" in err and "gamma_opt" not in err and not d.exists()
+
+
 def test_fixed_choices_are_held_and_the_rest_searched(problem, toy_suite, tmp_path, capsys):
     from studio.cli import main
     from studio.tuning import tune

@@ -57,16 +57,18 @@ def register(sub) -> None:
 def cmd_fair(args) -> int:
     from studio.controllers.registry import resolve
     from studio.problem import default_problem, load_problem
-    from studio.tuning.suite import TRAIN_SPEC, VALIDATION_SPEC
+    from studio.tuning.suite import TRAIN_SPEC, VALIDATION_SPEC, parse_suite
     from studio.tuning.validate import fair_comparison
 
     problem = load_problem(args.problem) if args.problem else default_problem()
     specs = [s.strip() for s in args.controllers.split(",") if s.strip()]
     if not specs:
         raise StudioInputError("--controllers lists no controller")
+    # both suites' specs are checked before any controller is designed or any suite is run
+    suites = {"training": parse_suite(args.train or TRAIN_SPEC, "--train"),
+              "validation": parse_suite(args.validation or VALIDATION_SPEC, "--validation")}
     controllers = {s: resolve(s, problem) for s in specs}
-    res = fair_comparison(problem, controllers, {"training": args.train or TRAIN_SPEC,
-                                                 "validation": args.validation or VALIDATION_SPEC}, args.dir)
+    res = fair_comparison(problem, controllers, suites, args.dir)
     print(res["table"])
     print(f"fair.md and pareto.png in {args.dir}/")
     return 0
@@ -89,6 +91,7 @@ def cmd_tune(args) -> int:
     from studio.problem import default_problem, load_problem
     from studio.settings import settings_as_table
     from studio.tuning import tunable, tune
+    from studio.tuning.suite import VALIDATION_SPEC, parse_suite
     from studio.tuning.validate import validate_result
 
     if args.budget < 1:
@@ -96,14 +99,17 @@ def cmd_tune(args) -> int:
     if args.workers is not None and args.workers < 0:
         raise StudioInputError(f"--workers must be >= 0, got {args.workers}")
     t = tunable(args.kind)
+    # the validation suite's spec is checked before the tuning, not after it
+    validate = (args.validation or "").strip().lower() != "none"
+    validation = parse_suite(args.validation or VALIDATION_SPEC, "--validation") if validate else None
     problem = load_problem(args.problem) if args.problem else default_problem()
     out_dir = Path(args.dir) if args.dir else Path(f"tune-{t.kind}")
     result = tune(t.kind, problem, train=args.train, budget=args.budget, out_dir=out_dir, seed=args.seed,
                   population=args.population, statistic=args.statistic, workers=args.workers,
                   scheduler=args.scheduler, progress=not args.no_progress,
                   fixed=tuple(n.strip() for n in args.fix.split(",") if n.strip()))
-    if (args.validation or "").strip().lower() != "none":
-        validate_result(result, problem, args.validation, args.statistic)
+    if validate:
+        validate_result(result, problem, validation, args.statistic)
     out = Path(args.out) if args.out else out_dir / f"design_{t.table}.toml"
     # the whole table: the tuned fields over the problem's own (fields the tuner does not search,
     # such as estimator_channels, stay what the candidates were designed with)

@@ -101,6 +101,9 @@ def parse_suite(text: str, where: str = "--train") -> SuiteSpec:
         raise StudioInputError(f"{where}: n, seed and noise must be >= 0")
     if not spec.pga_g or any(not (np.isfinite(p) and p > 0) for p in spec.pga_g):
         raise StudioInputError(f"{where}: pga must be positive numbers of g, got {list(spec.pga_g)}")
+    for folder in spec.at2:
+        if not folder.is_dir():
+            raise StudioInputError(f"{where}: at2={folder}: folder not found")
     if spec.n == 0 and not spec.at2 and not spec.records and not spec.problem_cases:
         raise StudioInputError(f"{where}: the suite {text!r} has no records (give n=, at2=, records= or cases=problem)")
     return spec
@@ -150,8 +153,6 @@ def build_suite(problem: Problem, spec: SuiteSpec | str, where: str = "--train")
         for i, gm in enumerate(gen):
             raw.append((f"{spec.prefix}{spec.seed}-{i:03d}", gm, spec.pga_g[i % len(spec.pga_g)]))
     for folder in spec.at2:
-        if not folder.is_dir():
-            raise StudioInputError(f"{where}: at2={folder}: folder not found")
         files = sorted(p for p in folder.iterdir() if p.is_file() and p.suffix.lower() == ".at2")
         if not files:
             raise StudioInputError(f"{where}: at2={folder}: no .AT2 files")
