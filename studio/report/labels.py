@@ -18,6 +18,7 @@ CONTROLLER_NAMES = {
     "lpv": "LPV",
     "lpv_no_aw": "LPV without anti-windup",
     "lpv_paper": "LPV (paper's procedure)",
+    "lpv_h2": "LPV H2 (force coordinates)",
     "clipped_optimal": "Clipped-optimal",
     "nmpc_rti": "NMPC (RTI)",
     "nmpc_ipopt": "NMPC (IPOPT)",
